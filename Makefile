@@ -1,0 +1,47 @@
+# streammotp: every target sets itself up (a .venv with pinned dependencies) on first use.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# A local torch wheel directory (CPU build) is used when present, so pip never resolves a CUDA torch.
+TORCH_WHEELS ?= /opt/wheels
+FIND_LINKS := $(if $(wildcard $(TORCH_WHEELS)),--find-links $(TORCH_WHEELS),)
+SWEEP ?= slice_memory
+NPROC ?= 2
+ARGS ?=
+
+.PHONY: setup demo test test-fast bench sweep train-ddp ui clean
+
+$(STAMP): pyproject.toml requirements.lock
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q $(FIND_LINKS) torch==2.13.0
+	$(BIN)/pip install -q $(FIND_LINKS) -r requirements.lock
+	$(BIN)/pip install -q --no-deps -e .
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(BIN)/python -m streammotp.demo $(ARGS)
+
+test: setup
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q $(ARGS)
+
+test-fast: setup
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q -m "not slow" $(ARGS)
+
+bench: setup
+	$(BIN)/python -m bench $(ARGS)
+
+sweep: setup
+	$(BIN)/python -m streammotp.experiments.sweep $(SWEEP) $(ARGS)
+
+train-ddp: setup
+	bash launch/ddp.sh $(NPROC) $(ARGS)
+
+ui: setup
+	$(BIN)/mlflow ui --host 127.0.0.1 --port 5000 --backend-store-uri sqlite:///$(CURDIR)/mlflow.db --default-artifact-root $(CURDIR)/mlartifacts
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,31 @@
+# Root config of motp-train / motp-eval. Each group is a folder of conf/; `key=value` overrides any field.
+defaults:
+  - data: synth
+  - detector: centerpoint
+  - model: streammotp
+  - train: default
+  - eval: default
+  - logger: mlflow
+  - override hydra/launcher: basic
+  - _self_
+  - experiment: null
+
+seed: 0
+ckpt: null      # motp-eval: MLflow run id or checkpoint path
+resume: null    # motp-train: MLflow run id or checkpoint path to continue
+baseline: null  # motp-eval: `kalman` runs the non-learned baseline through the same path
+
+paths:
+  # Everything the framework writes by default lives under the project folder (absolute, so every
+  # process of a sweep or of torchrun agrees). STREAMMOTP_HOME moves it.
+  root: ${oc.env:STREAMMOTP_HOME,${hydra:runtime.cwd}}
+  data: ${paths.root}/data
+  runs: ${paths.root}/runs
+  cache: ${paths.root}/.cache
+
+hydra:
+  run:
+    dir: ${paths.runs}/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: ${paths.root}/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,2 @@
+# motp-data synth: the synthetic driving town written as a nuScenes-format dataroot.
+# Filled by the world package; see src/streammotp/world/.

@@ -1,0 +1,1 @@
+"""Facts of the nuScenes format shared by the writer, the reader and the metrics (numpy only)."""
