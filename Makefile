@@ -4,9 +4,12 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# A local torch wheel directory (CPU build) is used when present, so pip never resolves a CUDA torch.
+# torch comes from a local wheel directory (CPU build) when present, else from PyTorch's CPU index,
+# so pip never resolves a multi-GB CUDA build by accident.
 TORCH_WHEELS ?= /opt/wheels
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 FIND_LINKS := $(if $(wildcard $(TORCH_WHEELS)),--find-links $(TORCH_WHEELS),)
+TORCH_SOURCE := $(if $(wildcard $(TORCH_WHEELS)),$(FIND_LINKS),--index-url $(TORCH_INDEX))
 SWEEP ?= slice_memory
 NPROC ?= 2
 ARGS ?=
@@ -15,7 +18,7 @@ ARGS ?=
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q $(FIND_LINKS) torch==2.13.0
+	$(BIN)/pip install -q $(TORCH_SOURCE) torch==2.13.0
 	$(BIN)/pip install -q $(FIND_LINKS) -r requirements.lock
 	$(BIN)/pip install -q --no-deps -e .
 	touch $(STAMP)
