@@ -1,0 +1,40 @@
+# motp-eval: online tracking + prediction over whole scenes (streammotp.tracking).
+setting: multi_step      # one_step (paper Setting 1: GT detections + GT past, 3 s) | multi_step (Setting 2: tracked histories, 6 s)
+split: ${data.val_split} # which scenes are run and scored
+out_dir: null            # where tracking_results.json / predictions.json go; null = the Hydra run folder
+dt: 0.5                  # prediction step (s): the nuScenes keyframe spacing
+horizon_s: null          # null = 3 (one_step) or 6 (multi_step)
+score_min: 0.0           # pre-filter: detections below this score are never used
+max_boxes: 500           # per sample in the submission (the devkit refuses more); highest tracking_score kept
+tp_recall: null          # prediction metrics on TP detections at the score reaching this recall (paper ablation: 0.6)
+score: true              # compute metrics with streammotp.evaluation after writing the files
+export_devkit: true      # also write the devkit prediction-challenge file (predictions_devkit.json)
+
+# Online tracker around the model (streammotp.tracking.online)
+match_prob: 0.2          # a tracklet-proposal pair is matched when exp(log_plan) >= this (one-to-one, greedy)
+birth_score: 0.3         # unmatched proposals at or above this score start a track
+max_age: 3               # frames a lost track is kept (coasting on its tracklet-branch prediction); 0 = none
+output_coasted: false    # also report lost tracks' predicted boxes in the submission
+coast_score_decay: 0.5   # their tracking_score = last score * decay ** age
+
+# Non-learned baseline (`baseline=kalman`; streammotp.tracking.kalman). Tuned on the train split by
+# `python -m streammotp.tracking.tune` (see docs in that module); values recorded here.
+kalman:
+  match_distance: {car: 2.0, truck: 2.5, bus: 3.0, trailer: 3.0, motorcycle: 2.0, bicycle: 1.5, pedestrian: 1.0}
+  min_hits: 1
+  max_age: 2
+  birth_score: 0.0
+  accel_std: 2.0
+  pos_std: 0.3
+  vel_std: 1.0
+  use_det_velocity: true
+  omega_smoothing: 0.5
+  omega_max: 1.0
+  heading_min_speed: 1.0
+  modes:   # K = 6 futures: CTRV, CV, CTRV +/- 0.15 rad/s, slower, faster
+    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.30}
+    - {omega_scale: 0.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.25}
+    - {omega_scale: 1.0, omega_offset: 0.15, speed_scale: 1.0, prob: 0.10}
+    - {omega_scale: 1.0, omega_offset: -0.15, speed_scale: 1.0, prob: 0.10}
+    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 0.6, prob: 0.15}
+    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.3, prob: 0.10}

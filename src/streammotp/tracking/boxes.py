@@ -1,0 +1,98 @@
+"""Plain-array views of one frame's detections and of the tracker's output boxes.
+
+Trackers work on these (numpy, unpadded) so the Kalman baseline and the model's online tracker share
+the writers and the scene loop. `frame_detections` turns a frame record (docs/KEYS.md) into one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Detections:
+    """The valid detections of one frame, n boxes, global frame.
+
+    xyz [n,3] f64, wlh [n,3] f32, yaw [n] f64, vel [n,2] f32 (NaN allowed), cls [n] int64 (index into
+    TRACKING_CLASSES), score [n] f32, slot [n] int64 (the frame record's detection slot of each box).
+    """
+
+    xyz: np.ndarray
+    wlh: np.ndarray
+    yaw: np.ndarray
+    vel: np.ndarray
+    cls: np.ndarray
+    score: np.ndarray
+    slot: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+    def subset(self, keep: np.ndarray) -> "Detections":
+        return Detections(*(getattr(self, f)[keep] for f in ("xyz", "wlh", "yaw", "vel", "cls", "score", "slot")))
+
+    @staticmethod
+    def empty() -> "Detections":
+        return Detections(np.zeros((0, 3)), np.zeros((0, 3), np.float32), np.zeros(0), np.zeros((0, 2), np.float32),
+                          np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.int64))
+
+
+@dataclass
+class TrackedBoxes:
+    """What a tracker reports for one frame: n boxes with ids and, optionally, K predicted modes.
+
+    modes [n,K,T,2] global xy at t+dt ... t+T*dt and probs [n,K] are None when the tracker does not
+    predict. `slot` is the detection slot each box came from (-1 = coasted / not a detection).
+    """
+
+    xyz: np.ndarray
+    wlh: np.ndarray
+    yaw: np.ndarray
+    vel: np.ndarray
+    cls: np.ndarray
+    score: np.ndarray
+    track_id: np.ndarray
+    slot: np.ndarray
+    modes: np.ndarray | None = None
+    probs: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+    def subset(self, keep: np.ndarray) -> "TrackedBoxes":
+        names = ("xyz", "wlh", "yaw", "vel", "cls", "score", "track_id", "slot")
+        parts = {f: getattr(self, f)[keep] for f in names}
+        modes = None if self.modes is None else self.modes[keep]
+        probs = None if self.probs is None else self.probs[keep]
+        return TrackedBoxes(**parts, modes=modes, probs=probs, extra=dict(self.extra))
+
+
+def _np(x) -> np.ndarray:
+    return x.detach().cpu().numpy() if hasattr(x, "detach") else np.asarray(x)
+
+
+def frame_detections(frame) -> Detections:
+    """The masked detections of one frame record (a TensorDict or mapping with batch shape [])."""
+    mask = _np(frame["det", "mask"] if _has_nested(frame) else frame["det/mask"]).astype(bool)
+    get = (lambda k: _np(frame["det", k])) if _has_nested(frame) else (lambda k: _np(frame[f"det/{k}"]))
+    slot = np.nonzero(mask)[0].astype(np.int64)
+    return Detections(
+        xyz=get("xyz")[mask].astype(np.float64),
+        wlh=get("wlh")[mask].astype(np.float32),
+        yaw=get("yaw")[mask].astype(np.float64),
+        vel=get("vel")[mask].astype(np.float32),
+        cls=get("cls")[mask].astype(np.int64),
+        score=get("score")[mask].astype(np.float32),
+        slot=slot,
+    )
+
+
+def _has_nested(frame) -> bool:
+    try:
+        frame["det", "mask"]
+        return True
+    except (KeyError, TypeError):
+        return False

@@ -1,0 +1,218 @@
+"""The non-learned baseline: AB3DMOT-style 3D constant-velocity Kalman tracker + CV/CTRV futures.
+
+State per track: [x, y, z, vx, vy, vz] (global frame), white-acceleration process noise, measurement
+the detection centre (and, optionally, the detector's velocity). Association per class by Hungarian
+matching on centre distance between the predicted track and the detections, gated per class. Tracks are
+vectorised over arrays, so a frame costs a few small matrix products.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.nusc.geometry import wrap_angle
+from streammotp.tracking.association import center_distance, hungarian_per_class
+from streammotp.tracking.boxes import Detections, TrackedBoxes
+from streammotp.tracking.motion import MotionMode, rollout_modes
+
+
+@dataclass
+class KalmanConfig:
+    """Parameters of the baseline (conf/eval/baseline/kalman.yaml; tuned on train scenes)."""
+
+    match_distance: dict[str, float] = field(default_factory=lambda: {c: 2.0 for c in TRACKING_CLASSES})
+    min_hits: int = 1
+    max_age: int = 2
+    birth_score: float = 0.0
+    accel_std: float = 2.0
+    pos_std: float = 0.3
+    vel_std: float = 1.0
+    use_det_velocity: bool = True
+    omega_smoothing: float = 0.5
+    omega_max: float = 1.0
+    heading_min_speed: float = 1.0
+    modes: list[MotionMode] = field(default_factory=lambda: [
+        MotionMode(1.0, 0.0, 1.0, 0.30), MotionMode(0.0, 0.0, 1.0, 0.25),
+        MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
+        MotionMode(1.0, 0.0, 0.6, 0.15), MotionMode(1.0, 0.0, 1.3, 0.10)])
+
+    @staticmethod
+    def from_dict(d: dict) -> "KalmanConfig":
+        d = dict(d)
+        md = d.pop("match_distance", None)
+        modes = d.pop("modes", None)
+        cfg = KalmanConfig(**d)
+        if md is not None:
+            if isinstance(md, (int, float)):
+                md = {c: float(md) for c in TRACKING_CLASSES}
+            unknown = set(md) - set(TRACKING_CLASSES)
+            if unknown:
+                raise ValueError(f"eval baseline match_distance: unknown class(es) {sorted(unknown)}")
+            cfg.match_distance = {**cfg.match_distance, **{k: float(v) for k, v in md.items()}}
+        if modes is not None:
+            cfg.modes = [MotionMode(**dict(m)) for m in modes]
+            if not cfg.modes:
+                raise ValueError("eval baseline modes: at least one mode is needed")
+        return cfg
+
+
+class KalmanTracker:
+    """Online tracker over one scene at a time: `reset()` at scene start, `step()` per keyframe."""
+
+    def __init__(self, cfg: KalmanConfig, horizon_steps: int = 12, dt: float = 0.5):
+        self.cfg = cfg
+        self.horizon_steps = horizon_steps
+        self.dt = dt
+        self.gate = np.asarray([cfg.match_distance[c] for c in TRACKING_CLASSES])
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros((0, 6))
+        self.P = np.zeros((0, 6, 6))
+        self.ids = np.zeros(0, np.int64)
+        self.cls = np.zeros(0, np.int64)
+        self.wlh = np.zeros((0, 3), np.float32)
+        self.yaw = np.zeros(0)
+        self.heading = np.zeros(0)
+        self.omega = np.zeros(0)
+        self.hits = np.zeros(0, np.int64)
+        self.misses = np.zeros(0, np.int64)
+        self.next_id = 0
+        self.prev_t: float | None = None
+        self.frame_count = 0
+
+    @property
+    def num_tracks(self) -> int:
+        return int(self.ids.shape[0])
+
+    def _predict(self, dt: float) -> None:
+        if self.num_tracks == 0 or dt <= 0:
+            return
+        F = np.eye(6)
+        F[0, 3] = F[1, 4] = F[2, 5] = dt
+        q = self.cfg.accel_std ** 2
+        g = np.array([0.5 * dt * dt, dt])
+        Q1 = q * np.outer(g, g)
+        Q = np.zeros((6, 6))
+        for a in range(3):
+            Q[np.ix_([a, a + 3], [a, a + 3])] = Q1
+        self.x = self.x @ F.T
+        self.P = F @ self.P @ F.T + Q
+
+    def _update(self, ti: np.ndarray, det: Detections) -> None:
+        if ti.size == 0:
+            return
+        cfg = self.cfg
+        use_vel = cfg.use_det_velocity
+        z = det.xyz
+        H = np.zeros((5 if use_vel else 3, 6))
+        H[0, 0] = H[1, 1] = H[2, 2] = 1.0
+        r = np.full((ti.size, H.shape[0]), cfg.pos_std ** 2)
+        if use_vel:
+            H[3, 3] = H[4, 4] = 1.0
+            v = det.vel.astype(np.float64)
+            bad = ~np.isfinite(v)
+            z = np.concatenate([z, np.where(bad, 0.0, v)], axis=1)
+            r[:, 3:] = np.where(bad, 1e8, cfg.vel_std ** 2)
+        P = self.P[ti]
+        S = H @ P @ H.T + np.eye(H.shape[0])[None] * r[:, None, :]
+        K = P @ H.T @ np.linalg.inv(S)
+        innov = z - self.x[ti] @ H.T
+        self.x[ti] = self.x[ti] + np.einsum("nij,nj->ni", K, innov)
+        self.P[ti] = (np.eye(6)[None] - K @ H) @ P
+
+    def _headings(self, ti: np.ndarray, det_yaw: np.ndarray) -> np.ndarray:
+        """Heading of motion: the box yaw (sharper than the lagging KF velocity), flipped by pi when
+        it points against the estimated velocity (detector yaw flips); the yaw itself when slow."""
+        v = self.x[ti, 3:5]
+        spd = np.linalg.norm(v, axis=1)
+        from_vel = np.arctan2(v[:, 1], v[:, 0])
+        flip = np.abs(wrap_angle(det_yaw - from_vel)) > np.pi / 2
+        aligned = wrap_angle(det_yaw + np.where(flip, np.pi, 0.0))
+        return np.where(spd >= self.cfg.heading_min_speed, aligned, det_yaw)
+
+    def step(self, det: Detections, t: float) -> TrackedBoxes:
+        """Advance to time t (seconds since scene start) with this frame's detections."""
+        cfg = self.cfg
+        dt = 0.0 if self.prev_t is None else float(t - self.prev_t)
+        self.prev_t = float(t)
+        self._predict(dt)
+
+        cost = center_distance(self.x[:, :2], det.xyz[:, :2])
+        ti, di = hungarian_per_class(cost, self.cls, det.cls, self.gate)
+        matched_det = det.subset(di)
+        self._update(ti, matched_det)
+        new_heading = self._headings(ti, matched_det.yaw)
+        if ti.size and dt > 0:
+            rate = wrap_angle(new_heading - self.heading[ti]) / dt
+            # a heading jump beyond omega_max is a yaw flip or a slow-speed artefact, not a turn
+            rate = np.where(np.abs(rate) <= 2 * cfg.omega_max, rate, 0.0)
+            a = cfg.omega_smoothing
+            self.omega[ti] = np.clip((1 - a) * self.omega[ti] + a * rate, -cfg.omega_max, cfg.omega_max)
+        self.heading[ti] = new_heading
+        self.yaw[ti] = matched_det.yaw
+        self.wlh[ti] = matched_det.wlh
+        self.hits[ti] += 1
+        self.misses += 1
+        self.misses[ti] = 0
+
+        # births
+        unmatched = np.ones(len(det), bool)
+        unmatched[di] = False
+        born = np.nonzero(unmatched & (det.score >= cfg.birth_score))[0]
+        nb = born.size
+        if nb:
+            b = det.subset(born)
+            x = np.zeros((nb, 6))
+            x[:, :3] = b.xyz
+            P = np.tile(np.diag([cfg.pos_std ** 2] * 3 + [10.0 ** 2] * 3), (nb, 1, 1))
+            if cfg.use_det_velocity:
+                v = b.vel.astype(np.float64)
+                ok = np.isfinite(v).all(axis=1)
+                x[ok, 3:5] = v[ok]
+                P[ok, 3, 3] = P[ok, 4, 4] = cfg.vel_std ** 2
+            self.x = np.concatenate([self.x, x])
+            self.P = np.concatenate([self.P, P])
+            self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + nb)])
+            self.next_id += nb
+            self.cls = np.concatenate([self.cls, b.cls])
+            self.wlh = np.concatenate([self.wlh, b.wlh])
+            self.yaw = np.concatenate([self.yaw, b.yaw])
+            spd = np.linalg.norm(x[:, 3:5], axis=1)
+            from_vel = np.arctan2(x[:, 4], x[:, 3])
+            flip = np.abs(wrap_angle(b.yaw - from_vel)) > np.pi / 2
+            hd = np.where(spd >= cfg.heading_min_speed, wrap_angle(b.yaw + np.where(flip, np.pi, 0.0)), b.yaw)
+            self.heading = np.concatenate([self.heading, hd])
+            self.omega = np.concatenate([self.omega, np.zeros(nb)])
+            self.hits = np.concatenate([self.hits, np.ones(nb, np.int64)])
+            self.misses = np.concatenate([self.misses, np.zeros(nb, np.int64)])
+
+        # which tracks report a box this frame: updated now, confirmed (or the scene just started)
+        n_old = ti.size
+        rows = np.concatenate([ti, np.arange(self.num_tracks - nb, self.num_tracks)])
+        src = np.concatenate([di, born])
+        confirmed = (self.hits[rows] >= cfg.min_hits) | (self.frame_count < cfg.min_hits)
+        rows, src = rows[confirmed], src[confirmed]
+        out = self._boxes(rows, det, src)
+        del n_old
+
+        # deaths
+        alive = self.misses <= cfg.max_age
+        if not alive.all():
+            for name in ("x", "P", "ids", "cls", "wlh", "yaw", "heading", "omega", "hits", "misses"):
+                setattr(self, name, getattr(self, name)[alive])
+        self.frame_count += 1
+        return out
+
+    def _boxes(self, rows: np.ndarray, det: Detections, src: np.ndarray) -> TrackedBoxes:
+        x = self.x[rows]
+        speed = np.linalg.norm(x[:, 3:5], axis=1)
+        modes, probs = rollout_modes(x[:, :2], speed, self.heading[rows], self.omega[rows], self.cfg.modes,
+                                     self.horizon_steps, self.dt)
+        return TrackedBoxes(
+            xyz=x[:, :3].copy(), wlh=self.wlh[rows].copy(), yaw=self.yaw[rows].copy(),
+            vel=x[:, 3:5].astype(np.float32), cls=self.cls[rows].copy(), score=det.score[src].copy(),
+            track_id=self.ids[rows].copy(), slot=det.slot[src].copy(), modes=modes, probs=probs)

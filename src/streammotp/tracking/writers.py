@@ -1,0 +1,119 @@
+"""Collect tracked boxes and their futures per sample; write the two result files.
+
+`tracking_results.json`: the nuScenes tracking submission (every sample of the split present, at most
+`max_boxes` per sample by descending tracking_score, tracking_name one of the 7 classes).
+`predictions.json`: DESIGN.md "Formats" (global xy modes K x T x 2 and their probabilities).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.nusc.geometry import yaw_to_quaternion
+from streammotp.tracking.boxes import TrackedBoxes
+
+TRACKING_FILE = "tracking_results.json"
+PREDICTION_FILE = "predictions.json"
+
+
+def _r(x: float, nd: int = 4) -> float:
+    return round(float(x), nd)
+
+
+class ResultsCollector:
+    """Accumulates one split's results; ids are made unique per scene by a scene prefix."""
+
+    def __init__(self, horizon_steps: int, num_modes: int, dt: float = 0.5, max_boxes: int = 500,
+                 method: str = "streammotp"):
+        self.horizon_steps = horizon_steps
+        self.num_modes = num_modes
+        self.dt = dt
+        self.max_boxes = max_boxes
+        self.method = method
+        self.tracking: dict[str, list[dict]] = {}
+        self.predictions: dict[str, list[dict]] = {}
+        self.capped_boxes = 0
+
+    def add(self, sample_token: str, scene_key: str, boxes: TrackedBoxes) -> None:
+        """Add one frame's boxes (replaces nothing: a sample is added once)."""
+        if sample_token in self.tracking:
+            raise ValueError(f"sample {sample_token} added twice")
+        n = len(boxes)
+        if n > self.max_boxes:
+            keep = np.argsort(-boxes.score, kind="stable")[: self.max_boxes]
+            self.capped_boxes += n - self.max_boxes
+            boxes = boxes.subset(np.sort(keep))
+            n = self.max_boxes
+        quat = yaw_to_quaternion(boxes.yaw)
+        trk, pred = [], []
+        for i in range(n):
+            c = int(boxes.cls[i])
+            if not 0 <= c < len(TRACKING_CLASSES):
+                raise ValueError(f"sample {sample_token}: class index {c} is not a tracking class")
+            tid = f"{scene_key}_{int(boxes.track_id[i])}"
+            vel = [float(v) if math.isfinite(float(v)) else 0.0 for v in boxes.vel[i][:2]]
+            score = float(boxes.score[i])
+            trk.append({
+                "sample_token": sample_token,
+                "translation": [_r(v) for v in boxes.xyz[i]],
+                "size": [_r(v) for v in boxes.wlh[i]],
+                "rotation": [_r(v, 6) for v in quat[i]],
+                "velocity": [_r(v) for v in vel],
+                "tracking_id": tid,
+                "tracking_name": TRACKING_CLASSES[c],
+                "tracking_score": _r(score, 5),
+            })
+            if boxes.modes is not None:
+                m = np.asarray(boxes.modes[i])[:, : self.horizon_steps]
+                pred.append({
+                    "tracking_id": tid,
+                    "tracking_name": TRACKING_CLASSES[c],
+                    "tracking_score": _r(score, 5),
+                    "translation": [_r(v) for v in boxes.xyz[i]],
+                    "modes": np.round(m, 3).tolist(),
+                    "probs": [_r(p, 5) for p in boxes.probs[i]],
+                })
+        self.tracking[sample_token] = trk
+        self.predictions[sample_token] = pred
+
+    def ensure_samples(self, sample_tokens) -> None:
+        """Give every sample of the split an entry (the devkit refuses missing samples)."""
+        for s in sample_tokens:
+            self.tracking.setdefault(s, [])
+            self.predictions.setdefault(s, [])
+
+    def tracking_json(self) -> dict:
+        return {"meta": {"use_camera": False, "use_lidar": True, "use_radar": False, "use_map": False,
+                         "use_external": False, "method": self.method},
+                "results": self.tracking}
+
+    def prediction_json(self) -> dict:
+        return {"meta": {"dt": self.dt, "horizon": self.horizon_steps, "k": self.num_modes,
+                         "method": self.method},
+                "results": self.predictions}
+
+    @property
+    def num_boxes(self) -> int:
+        return sum(len(v) for v in self.tracking.values())
+
+    def write(self, out_dir: str | Path) -> tuple[Path, Path]:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        return (write_json_atomic(out / TRACKING_FILE, self.tracking_json()),
+                write_json_atomic(out / PREDICTION_FILE, self.prediction_json()))
+
+
+def write_json_atomic(path: Path, obj: dict) -> Path:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, allow_nan=False)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
