@@ -1,0 +1,38 @@
+# motp-train (streammotp.engine.trainer.TrainConfig). Small by default so `make demo` trains on 2 CPU
+# cores in minutes; conf/train/paper.yaml holds the paper's schedule (180 epochs, sampling from 30).
+name: default
+epochs: 12
+batch_size: 4            # B windows of data.slice_len frames per optimizer step (per rank under DDP)
+lr: 5.0e-4
+weight_decay: 0.01
+betas: [0.9, 0.999]
+grad_clip: 5.0           # max global grad norm; null = off
+lr_schedule:
+  name: cosine           # cosine | constant
+  warmup_steps: 20
+  min_ratio: 0.05
+memory_sampling:         # scheduled sampling of the memory bank (paper 'Training'; engine/schedule.py)
+  enabled: true
+  start_epoch: 2         # keep-probability p_min until here, then a sigmoid rise ...
+  ramp_epochs: 6         # ... reaching 1 after this many epochs
+  steepness: 10.0
+  p_min: 0.0
+# Memory before a window's first frame: none (paper: each training slice starts empty, which keeps
+# the slice x memory comparison meaningful) | burn_in (extension: run the model without gradients
+# over the burn_in_frames preceding frames of the scene first).
+memory_warmup: none
+burn_in_frames: 4
+device: auto             # auto | cpu | cuda
+amp: auto                # auto = on with CUDA (bf16 when supported, else fp16 + GradScaler) | true | false
+threads: 0               # CPU threads per process; 0 = torch default (1 per rank under torchrun)
+deterministic: true      # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
+max_minutes: null        # wall-clock budget; when spent: checkpoint, final validation, run ends FINISHED
+val_every: 1             # validate every N epochs (and after the last one)
+val_max_windows: null    # cap on validation windows (null = all)
+online_eval: auto        # auto: also run streammotp.tracking's whole-scene evaluation when it exists | false
+best_metric: val_loss    # metric that selects best.pt ...
+best_mode: min           # ... lower (min) or higher (max) is better
+steps_per_epoch: null    # cap on optimizer steps per epoch (smoke tests); null = every window once
+progress: true           # tqdm bars (epochs, steps) on rank 0
+log_every: 10            # step-level MLflow metrics every N optimizer steps (0 = off)
+anchor_endpoints: 20000  # at most this many training future endpoints for the k-means anchors
