@@ -1,0 +1,171 @@
+"""Sweep files (``sweeps/<name>.yaml``): one paper table each, read into a typed ``SweepSpec``.
+
+A file names the table's rows (the swept config keys), its metric columns, the grid, and two
+scales: ``small`` (CPU, minutes) and ``paper`` (the paper's settings, a GPU). The grid is either a
+Cartesian product (``grid: {key: [values]}``) or, when the table's rows are not a product (the
+ablation's five rows), a list of ``experiment=`` choices (``cells: [conf/experiment names]``), or
+both (the product of the two).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+SWEEPS_DIR = Path(__file__).resolve().parents[3] / "sweeps"
+"""The repository's sweep files (the package is installed editable, src layout)."""
+
+_TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot"}
+_SCALE_KEYS = {"seeds", "overrides", "description"}
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How big a sweep runs: seeds and the overrides every cell gets at this scale."""
+
+    name: str
+    seeds: tuple[int, ...]
+    overrides: tuple[str, ...]
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    """A sweep plot: ``y`` metrics against the row key ``x``, one line per value of ``hue``."""
+
+    x: str
+    y: tuple[str, ...]
+    hue: str | None = None
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    table: str
+    rows: tuple[str, ...]
+    metrics: tuple[str, ...]
+    grid: dict[str, tuple[str, ...]]
+    cells: tuple[str, ...]
+    overrides: tuple[str, ...]
+    scales: dict[str, Scale]
+    plot: PlotSpec | None = None
+    description: str = ""
+    path: Path | None = field(default=None, compare=False)
+
+    def scale(self, name: str) -> Scale:
+        try:
+            return self.scales[name]
+        except KeyError:
+            raise ValueError(f"sweep {self.name!r} has no scale {name!r}; it has {sorted(self.scales)}") from None
+
+    def sweep_overrides(self, seeds: tuple[int, ...]) -> list[str]:
+        """Hydra multirun sweep dimensions: ``experiment=a,b``, ``key=v1,v2``, ``seed=0,1``."""
+        out = []
+        if self.cells:
+            out.append("experiment=" + ",".join(self.cells))
+        for key, values in self.grid.items():
+            out.append(f"{key}=" + ",".join(values))
+        out.append("seed=" + ",".join(str(s) for s in seeds))
+        return out
+
+    def n_cells(self, seeds: tuple[int, ...]) -> int:
+        n = max(len(self.cells), 1) * len(seeds)
+        for values in self.grid.values():
+            n *= len(values)
+        return n
+
+    def describe(self) -> dict[str, Any]:
+        """The grid as recorded on the sweep's parent run (JSON-able)."""
+        return {
+            "name": self.name, "table": self.table, "rows": list(self.rows), "metrics": list(self.metrics),
+            "grid": {k: list(v) for k, v in self.grid.items()}, "cells": list(self.cells),
+            "overrides": list(self.overrides),
+        }
+
+
+def _str_list(value: Any, where: str) -> tuple[str, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise ValueError(f"{where}: expected a list, got {type(value).__name__}")
+    return tuple(_scalar(v, where) for v in value)
+
+
+def _scalar(v: Any, where: str) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float, str)):
+        return str(v)
+    raise ValueError(f"{where}: expected a scalar, got {v!r}")
+
+
+def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
+    """Validate a sweep file's content; errors name the file and the field."""
+    where = str(path) if path else "<sweep>"
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: a sweep file is a mapping")
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    for req in ("name", "rows", "metrics", "scales"):
+        if req not in data:
+            raise ValueError(f"{where}: missing field {req!r}")
+    grid_raw = data.get("grid") or {}
+    if not isinstance(grid_raw, dict):
+        raise ValueError(f"{where}: 'grid' must map config keys to lists of values")
+    grid = {str(k): _str_list(v, f"{where}: grid.{k}") for k, v in grid_raw.items()}
+    for k, v in grid.items():
+        if not v:
+            raise ValueError(f"{where}: grid.{k} is empty")
+    cells = _str_list(data.get("cells"), f"{where}: cells")
+    if not grid and not cells:
+        raise ValueError(f"{where}: a sweep needs 'grid' or 'cells'")
+    scales = {}
+    for sname, sdata in (data["scales"] or {}).items():
+        if not isinstance(sdata, dict):
+            raise ValueError(f"{where}: scales.{sname} must be a mapping")
+        bad = set(sdata) - _SCALE_KEYS
+        if bad:
+            raise ValueError(f"{where}: scales.{sname}: unknown field(s) {sorted(bad)}")
+        seeds = tuple(int(s) for s in _str_list(sdata.get("seeds", [0]), f"{where}: scales.{sname}.seeds"))
+        if not seeds:
+            raise ValueError(f"{where}: scales.{sname}.seeds is empty")
+        scales[str(sname)] = Scale(str(sname), seeds, _str_list(sdata.get("overrides"), f"{where}: scales.{sname}.overrides"),
+                                   str(sdata.get("description", "")))
+    if "small" not in scales or "paper" not in scales:
+        raise ValueError(f"{where}: scales must define 'small' (CPU) and 'paper' (GPU)")
+    plot = None
+    if data.get("plot"):
+        p = data["plot"]
+        y = p.get("y")
+        plot = PlotSpec(str(p["x"]), _str_list(y if isinstance(y, list) else [y], f"{where}: plot.y"),
+                        str(p["hue"]) if p.get("hue") else None)
+    return SweepSpec(
+        name=str(data["name"]), table=str(data.get("table", "")), rows=_str_list(data["rows"], f"{where}: rows"),
+        metrics=_str_list(data["metrics"], f"{where}: metrics"), grid=grid, cells=cells,
+        overrides=_str_list(data.get("overrides"), f"{where}: overrides"), scales=scales, plot=plot,
+        description=str(data.get("description", "")), path=path,
+    )
+
+
+def load(name_or_path: str, sweeps_dir: Path = SWEEPS_DIR) -> SweepSpec:
+    """A sweep by name (``sweeps/<name>.yaml``) or by path to a YAML file."""
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml"):
+        path = sweeps_dir / f"{name_or_path}.yaml"
+    if not path.exists():
+        known = sorted(p.stem for p in sweeps_dir.glob("*.yaml"))
+        raise FileNotFoundError(f"no sweep file {path}; known sweeps: {known}")
+    data = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    spec = parse(data, path)
+    if path.parent == sweeps_dir and spec.name != path.stem:
+        raise ValueError(f"{path}: name {spec.name!r} differs from the file name {path.stem!r}")
+    return spec
+
+
+def grid_json(spec: SweepSpec) -> str:
+    return json.dumps(spec.describe(), sort_keys=True)

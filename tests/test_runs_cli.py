@@ -1,0 +1,118 @@
+"""motp-runs on a real local MLflow store whose runs the test creates through the MLflow API."""
+
+import json
+import time
+
+import pytest
+
+from streammotp.engine import mlflow_store as ms
+from streammotp.experiments import runs_cli, tags
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """A sqlite store with: a sweep parent, 2 rows x 2 seeds of finished cells, one failed cell,
+    one dead RUNNING cell (stale heartbeat), and one finished train run with a checkpoint tag."""
+    root = tmp_path_factory.mktemp("runs_store")
+    st = ms.resolve_store(root, f"sqlite:///{root}/mlflow.db")
+    client = ms.connect(st)
+    exp = ms.experiment_id(client, st, "streammotp")
+    parent = client.create_run(exp, run_name="sweep-demo", tags={
+        tags.TAG_KIND: tags.KIND_SWEEP, tags.TAG_SWEEP: "demo", tags.SWEEP_SCALE: "small",
+        tags.SWEEP_ROWS: json.dumps(["model.memory_len"]), tags.SWEEP_METRICS: json.dumps(["amota", "minade_k6_3s"]),
+        tags.SWEEP_GRID: json.dumps({"row_order": [["2"], ["0"]]}),
+    }).info.run_id
+    train = client.create_run(exp, run_name="train-best", tags={tags.TAG_KIND: "train",
+                                                                 tags.TAG_CHECKPOINT: str(root / "ckpt" / "last.pt")})
+    client.set_terminated(train.info.run_id, "FINISHED")
+    values = {("0", 0): (0.50, 0.90), ("0", 1): (0.52, 0.80), ("2", 0): (0.60, 0.40), ("2", 1): (0.64, 0.50)}
+    for (mem, seed), (amota, ade) in values.items():
+        run = client.create_run(exp, run_name=f"m{mem}-s{seed}", tags={
+            tags.TAG_KIND: tags.KIND_CELL, tags.TAG_SWEEP: "demo", tags.PARENT: parent,
+            tags.TAG_TRAIN_RUN: train.info.run_id if (mem, seed) == ("2", 0) else "x"})
+        client.log_param(run.info.run_id, "model.memory_len", mem)
+        client.log_param(run.info.run_id, "seed", str(seed))
+        client.log_metric(run.info.run_id, "amota", amota)
+        client.log_metric(run.info.run_id, "minade_k6_3s", ade)
+        client.set_terminated(run.info.run_id, "FINISHED")
+    failed = client.create_run(exp, run_name="m0-s2-failed", tags={tags.TAG_KIND: tags.KIND_CELL, tags.TAG_SWEEP: "demo",
+                                                                   tags.PARENT: parent})
+    client.log_param(failed.info.run_id, "model.memory_len", "0")
+    client.log_metric(failed.info.run_id, "amota", 0.0)
+    client.set_terminated(failed.info.run_id, "FAILED")
+    dead = client.create_run(exp, run_name="m2-s2-dead", tags={
+        tags.TAG_KIND: tags.KIND_CELL, tags.TAG_SWEEP: "demo", tags.PARENT: parent,
+        ms.TAG_HEARTBEAT: f"{time.time() - 3600:.3f}", ms.TAG_PID: "999999", ms.TAG_HOST: "elsewhere"})
+    client.log_param(dead.info.run_id, "model.memory_len", "2")
+    client.log_metric(dead.info.run_id, "amota", 0.99)
+    alive = ms.RunLogger(client, exp, run_name="live-train", tags={tags.TAG_KIND: "train"}, heartbeat_s=30)
+    yield {"uri": st.tracking_uri, "root": root, "dead": dead.info.run_id, "failed": failed.info.run_id,
+           "train": train.info.run_id, "alive": alive.run_id, "parent": parent}
+    alive.close()
+
+
+def run_cli(capsys, store, *argv):
+    rc = runs_cli.main(["--tracking-uri", store["uri"], *argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_sweep_table_means_and_excludes_non_results(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--sweep", "demo", "--format", "csv")
+    assert rc == 0
+    lines = [l.split(",") for l in out.strip().splitlines()]
+    assert lines[0][:3] == ["model.memory_len", "n_finished", "n_not_finished"]
+    rows = {l[0]: l for l in lines[1:]}
+    assert [l[0] for l in lines[1:]] == ["2", "0"]  # the sweep's declared row order
+    h = lines[0]
+    assert float(rows["2"][h.index("amota_mean")]) == pytest.approx(0.62)
+    assert float(rows["2"][h.index("amota_std")]) == pytest.approx(0.028284, abs=1e-5)
+    assert float(rows["0"][h.index("amota_mean")]) == pytest.approx(0.51)  # the failed 0.0 is not averaged
+    assert rows["0"][h.index("n_not_finished")] == "1" and rows["2"][h.index("n_not_finished")] == "1"
+    assert float(rows["0"][h.index("minade_k6_3s_mean")]) == pytest.approx(0.85)
+
+
+def test_text_table_names_failed_and_dead_runs(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--sweep", "demo")
+    assert rc == 0
+    assert "0.620 +- 0.028" in out
+    assert f"{store['dead']}  dead" in out
+    assert f"{store['failed']}  failed" in out
+    assert "0.990" not in out
+
+
+def test_list_shows_dead_running_and_live_runs(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--format", "json")
+    runs = {r["run_id"]: r for r in json.loads(out)}
+    assert runs[store["dead"]]["mlflow_status"] == "RUNNING" and runs[store["dead"]]["status"] == "dead"
+    assert runs[store["alive"]]["status"] == "running"
+    assert runs[store["failed"]]["status"] == "failed"
+    rc, out, _ = run_cli(capsys, store, "--status", "dead")
+    assert store["dead"] in out and store["alive"] not in out
+
+
+def test_filter_syntax_and_bad_filter(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--filter", "params.`model.memory_len` = '2' and metrics.amota > 0.61", "--format", "json")
+    assert rc == 0
+    names = sorted(r["name"] for r in json.loads(out))
+    assert names == ["m2-s1", "m2-s2-dead"]
+    rc, _, err = run_cli(capsys, store, "--filter", "params.x === 'nope'")
+    assert rc == 2 and "--filter" in err
+
+
+def test_best_names_checkpoint_and_skips_dead(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--sweep", "demo", "--best", "minade_k6_3s", "--format", "json")
+    best = json.loads(out)
+    assert rc == 0 and best["value"] == pytest.approx(0.40) and best["direction"] == "min"
+    assert best["train_run_id"] == store["train"] and best["checkpoint"].endswith("last.pt")
+    rc, out, _ = run_cli(capsys, store, "--sweep", "demo", "--best", "amota")
+    assert "= 0.640" in out  # not the dead run's 0.99
+    rc, _, err = run_cli(capsys, store, "--sweep", "nosuch")
+    assert rc == 2 and "no sweep named 'nosuch'" in err
+
+
+def test_group_by_any_key(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--kind", "cell", "--group-by", "seed", "--metrics", "amota", "--format", "markdown")
+    assert rc == 0
+    assert "| seed | n | amota |" in out
+    assert "| 0 | 2 | 0.550 +- 0.071 |" in out
