@@ -1,0 +1,5 @@
+"""The one exception type of the data stage: bad input, with the file, field or token in the message."""
+
+
+class DataError(ValueError):
+    """Input data (dataroot tables, splits, detection JSON, config) is malformed or inconsistent."""

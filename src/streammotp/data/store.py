@@ -1,0 +1,211 @@
+"""``load_frames``: build (or load from the cache) every frame record of the requested splits.
+
+Cache layout under ``cache_dir`` (``paths.cache``): ``frames/<key>/td/`` is the memory-mapped
+TensorDict ``[num_frames]`` and ``frames/<key>/index.json`` the sidecar (scenes, sample tokens per
+frame, instance tokens per scene, split membership, drop counters, hashes). ``<key>`` hashes the
+inputs: dataroot identity (resolved path, version, size + mtime of the 13 tables and splits.json),
+the detection file's sha256, the frame-shaping config and the split scene lists. A build writes into
+a temporary folder renamed into place under a file lock, so concurrent processes never see a half cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from .config import DataConfig
+from .detections import file_sha256, read_detections
+from .errors import DataError
+from .frames import FrameShape, SceneCounts, build_scene
+from .splits import custom_splits_path, scenes_of_split
+from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
+
+CACHE_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    name: str
+    token: str
+    start: int  # first frame (row of FrameStore.frames)
+    stop: int  # one past the last frame
+    splits: tuple[str, ...]
+
+    @property
+    def num_frames(self) -> int:
+        return self.stop - self.start
+
+
+class FrameStore:
+    """Frame records of some scenes: ``frames`` is a TensorDict ``[num_frames]`` (scenes contiguous,
+    keyframes in temporal order); ``index`` the parsed ``index.json``."""
+
+    def __init__(self, frames: TensorDict, index: dict[str, Any], path: Path | None = None):
+        self.frames = frames
+        self.index = index
+        self.path = path
+        self.scenes = [SceneInfo(s["name"], s["token"], s["start"], s["stop"], tuple(s["splits"]))
+                       for s in index["scenes"]]
+        self._by_name = {s.name: i for i, s in enumerate(self.scenes)}
+
+    @property
+    def key(self) -> str:
+        return self.index["key"]
+
+    @property
+    def max_objects(self) -> int:
+        return int(self.index["max_objects"])
+
+    def scene_id(self, scene: int | str) -> int:
+        if isinstance(scene, str):
+            if scene not in self._by_name:
+                raise DataError(f"scene {scene!r} is not in this frame store ({len(self.scenes)} scenes)")
+            return self._by_name[scene]
+        if not 0 <= scene < len(self.scenes):
+            raise DataError(f"scene id {scene} out of range [0, {len(self.scenes)})")
+        return int(scene)
+
+    def scene_frames(self, scene: int | str) -> TensorDict:
+        """Every keyframe of one scene in temporal order, ``[T]``; ``is_init`` is true at frame 0 only."""
+        s = self.scenes[self.scene_id(scene)]
+        return self.frames[s.start:s.stop]
+
+    def split_scene_ids(self, split: str) -> list[int]:
+        if split not in self.index["splits"]:
+            raise DataError(f"split {split!r} was not loaded; this store has {sorted(self.index['splits'])}")
+        return list(self.index["splits"][split])
+
+    def sample_tokens(self, scene: int | str) -> list[str]:
+        s = self.scenes[self.scene_id(scene)]
+        return self.index["samples"][s.start:s.stop]
+
+    def instance_tokens(self, scene: int | str) -> list[str]:
+        """Scene-local GT instance index -> instance token (``det/gt_inst``, ``trk/id`` in training)."""
+        return self.index["scenes"][self.scene_id(scene)]["instances"]
+
+
+def dataroot_identity(dataroot: str | Path, version: str) -> dict[str, Any]:
+    check_tables_exist(Path(dataroot), version)
+    files = [table_path(Path(dataroot), version, t) for t in DEVKIT_TABLES] + [custom_splits_path(dataroot, version)]
+    stats = {p.name: [p.stat().st_size, p.stat().st_mtime_ns] for p in files if p.exists()}
+    return {"dataroot": str(Path(dataroot).resolve()), "version": version, "tables": stats}
+
+
+def load_frames(
+    data: DataConfig | Mapping[str, Any],
+    detections: str | Path,
+    cache_dir: str | Path | None = None,
+    splits: Sequence[str] | None = None,
+    rebuild: bool = False,
+) -> FrameStore:
+    """Frame records of the scenes of ``splits`` (default: ``data.train_split`` and ``data.val_split``).
+
+    ``detections``: a detection-results JSON. ``cache_dir``: where to keep the memmap cache
+    (``None`` = build in memory, no cache). A scene named by a split but absent from the dataroot is
+    skipped and counted in ``index['missing_scenes']``; a split with no scene present is an error.
+    """
+    cfg = data if isinstance(data, DataConfig) else DataConfig.from_mapping(data)
+    split_names = list(dict.fromkeys(splits if splits is not None else [cfg.train_split, cfg.val_split]))
+    split_lists = {s: scenes_of_split(s, cfg.dataroot, cfg.version) for s in split_names}
+    det_path = Path(detections)
+    if not det_path.is_file():
+        raise DataError(f"{det_path}: detection file not found (detector.path)")
+    ident = {
+        "format": CACHE_FORMAT, **dataroot_identity(cfg.dataroot, cfg.version),
+        "detections_sha256": file_sha256(det_path), "frames": cfg.frame_key(), "splits": split_lists,
+    }
+    key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:20]
+    if cache_dir is None:
+        frames, index = _build(cfg, det_path, split_lists, ident, key)
+        return FrameStore(frames, index)
+
+    import filelock
+
+    root = Path(cache_dir) / "frames"
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / key
+    with filelock.FileLock(str(root / f"{key}.lock")):
+        if rebuild and final.exists():
+            shutil.rmtree(final)
+        if not (final / "index.json").is_file():
+            frames, index = _build(cfg, det_path, split_lists, ident, key)
+            tmp = root / f"{key}.tmp-{os.getpid()}"
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir()
+            frames.memmap(prefix=str(tmp / "td"))
+            (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
+            os.replace(tmp, final)
+    index = json.loads((final / "index.json").read_text(encoding="utf-8"))
+    return FrameStore(TensorDict.load_memmap(str(final / "td")), index, final)
+
+
+def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], ident: dict, key: str):
+    root = read_dataroot(cfg.dataroot, cfg.version)
+    by_name = root.scene_by_name()
+    chosen: set[str] = set()
+    missing: dict[str, int] = {}
+    for split, names in split_lists.items():
+        present = [n for n in names if n in by_name]
+        if not present:
+            raise DataError(f"split {split!r}: none of its {len(names)} scenes is in "
+                            f"{Path(cfg.dataroot) / cfg.version / 'scene.json'}")
+        missing[split] = len(names) - len(present)
+        chosen.update(present)
+    scenes = [root.scenes[by_name[n]] for n in sorted(chosen)]
+    all_tokens = [t for s in root.scenes for t in s.sample_tokens]
+    dets, det_counts = read_detections(det_path, all_tokens, cfg.min_score)
+
+    n = cfg.max_objects
+    if n is None:
+        most = max((len(dets[t]) for s in scenes for t in s.sample_tokens), default=0)
+        n = max(8, int(math.ceil(most / 8) * 8))
+    shape = FrameShape(max_objects=int(n), history_len=cfg.history_len, future_len=cfg.future_len)
+
+    parts, entries, samples = [], [], []
+    total = SceneCounts()
+    start = 0
+    for sid, scene in enumerate(scenes):
+        rec, counts = build_scene(scene, [dets[t] for t in scene.sample_tokens], shape)
+        rec["scene_id"][:] = sid
+        rec["sample_idx"][:] = np.arange(start, start + scene.num_frames)
+        parts.append(rec)
+        for f in ("dropped_over_max", "detections", "matched", "gt_boxes"):
+            setattr(total, f, getattr(total, f) + getattr(counts, f))
+        entries.append({
+            "name": scene.name, "token": scene.token, "start": start, "stop": start + scene.num_frames,
+            "splits": [s for s, names in split_lists.items() if scene.name in names],
+            "instances": scene.instance_tokens,
+        })
+        samples.extend(scene.sample_tokens)
+        start += scene.num_frames
+    frames = _stack(parts, start)
+    index = {
+        "format": CACHE_FORMAT, "key": key, "dataroot": ident["dataroot"], "version": cfg.version,
+        "detections": str(det_path.resolve()), "detections_sha256": ident["detections_sha256"],
+        "config": asdict(cfg), "max_objects": shape.max_objects, "num_frames": start,
+        "scenes": entries, "samples": samples,
+        "splits": {s: [i for i, e in enumerate(entries) if s in e["splits"]] for s in split_lists},
+        "missing_scenes": missing,
+        "counters": {"detections": det_counts.as_dict(), "frames": asdict(total)},
+    }
+    return frames, index
+
+
+def _stack(parts: list[dict], num_frames: int) -> TensorDict:
+    def cat(vals: list) -> Any:
+        if isinstance(vals[0], dict):
+            return {k: cat([v[k] for v in vals]) for k in vals[0]}
+        return torch.from_numpy(np.ascontiguousarray(np.concatenate(vals, axis=0)))
+
+    return TensorDict(cat(parts), batch_size=[num_frames])
