@@ -1,0 +1,97 @@
+"""Render chosen frames of one scene from files (used by ``motp-viz`` and by evaluation)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from streammotp.data.tables import Dataroot, SceneGT, read_dataroot
+from streammotp.viz import bev
+from streammotp.viz.inputs import VizInputError, load_boxes, load_predictions
+
+
+def pick_scene(root: Dataroot, name: str | None, results: str | Path) -> SceneGT:
+    """The named scene, or the first scene of the dataroot that the results file covers."""
+    if name is not None:
+        idx = root.scene_by_name()
+        if name not in idx:
+            raise VizInputError(f"scene {name!r} is not in {root.path}/{root.version} "
+                                f"(it has {len(idx)} scenes, e.g. {sorted(idx)[:5]})")
+        return root.scenes[idx[name]]
+    import json
+
+    with open(results, encoding="utf-8") as f:
+        tokens = set(json.load(f).get("results", {}))
+    for scene in root.scenes:
+        if any(t in tokens for t in scene.sample_tokens):
+            return scene
+    raise VizInputError(f"{results}: covers no scene of {root.path}/{root.version}")
+
+
+def parse_frames(spec: str | None, n: int) -> list[int]:
+    """``"0,5,10"``, ``"3:12"`` (python slice, step allowed), ``"all"``; default: 3 frames spread over the scene."""
+    if not spec:
+        return sorted({0, n // 2, n - 1}) if n else []
+    if spec == "all":
+        return list(range(n))
+    out: list[int] = []
+    for part in spec.split(","):
+        if ":" in part:
+            bits = [int(b) if b else None for b in part.split(":")]
+            out.extend(range(n)[slice(*bits)])
+        else:
+            f = int(part)
+            if not -n <= f < n:
+                raise VizInputError(f"frame {f} out of range: the scene has {n} keyframes")
+            out.append(f % n)
+    return out
+
+
+def render_scene(dataroot: str | Path, version: str, results: str | Path, out_dir: str | Path, *,
+                 predictions: str | Path | None = None, detections: str | Path | None = None,
+                 scene: str | None = None, frames: str | None = None, gif: bool = False,
+                 style: bev.BevStyle = bev.BevStyle(), root: Dataroot | None = None) -> list[Path]:
+    """Write ``<scene>_f<frame>.png`` per chosen frame (and ``<scene>.gif`` over them); returns the paths."""
+    root = root or read_dataroot(dataroot, version)
+    sc = pick_scene(root, scene, results)
+    tracks = load_boxes(results, sc.sample_tokens, tracking=True)
+    preds = load_predictions(predictions, sc.sample_tokens) if predictions else None
+    dets = load_boxes(detections, sc.sample_tokens, tracking=False) if detections else None
+    chosen = parse_frames(frames, sc.num_frames)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for f in chosen:
+        fig = bev.render_frame(sc, f, tracks=tracks, predictions=preds, detections=dets, style=style)
+        path = out / f"{sc.name}_f{f:03d}.png"
+        bev.save_png(fig, path)
+        written.append(path)
+    if gif:
+        path = out / f"{sc.name}.gif"
+        bev.save_gif(sc, chosen, path, tracks=tracks, predictions=preds, detections=dets, style=style)
+        written.append(path)
+    return written
+
+
+def log_figures(client, run_id: str, dataroot: str | Path, version: str, results: str | Path, *,
+                predictions: str | Path | None = None, scenes: int = 2, frames_per_scene: int = 3,
+                artifact_path: str = "figures", work_dir: str | Path | None = None) -> list[str]:
+    """For evaluation: render a few frames of the first ``scenes`` scenes covered by ``results`` and log
+    them as artifacts of ``run_id`` under ``figures/``. Returns the artifact paths logged."""
+    import json
+    import tempfile
+
+    root = read_dataroot(dataroot, version)
+    with open(results, encoding="utf-8") as f:
+        tokens = set(json.load(f).get("results", {}))
+    covered = [s for s in root.scenes if any(t in tokens for t in s.sample_tokens)][:scenes]
+    logged = []
+    with tempfile.TemporaryDirectory(dir=work_dir) as tmp:
+        for sc in covered:
+            n = sc.num_frames
+            picks = sorted({int(round(i * (n - 1) / max(frames_per_scene - 1, 1))) for i in range(frames_per_scene)})
+            paths = render_scene(dataroot, version, results, tmp, predictions=predictions, scene=sc.name,
+                                 frames=",".join(map(str, picks)), root=root)
+            for p in paths:
+                client.log_artifact(run_id, str(p), artifact_path)
+                logged.append(f"{artifact_path}/{p.name}")
+    return logged
