@@ -1,1 +1,26 @@
-"""data stage."""
+"""Data stage: nuScenes-format dataroot + detection JSON -> frame records (cached memmap TensorDict)
+-> window batches ``[B, k]`` from a torchrl replay buffer. Keys and shapes: docs/KEYS.md.
+
+Public entry points (imported lazily, so ``motp-data info`` starts without torch)::
+
+    from streammotp.data import load_frames, load_frames_from_cfg, make_window_buffer, DataConfig, DataError
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "DataConfig": ".config", "DataError": ".errors", "FrameStore": ".store", "SceneInfo": ".store",
+    "load_frames": ".store", "load_frames_from_cfg": ".store", "make_window_buffer": ".sampler",
+    "WindowSampler": ".sampler", "read_dataroot": ".tables", "read_detections": ".detections",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'streammotp.data' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name], __name__), name)

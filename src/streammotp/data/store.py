@@ -209,3 +209,16 @@ def _stack(parts: list[dict], num_frames: int) -> TensorDict:
         return torch.from_numpy(np.ascontiguousarray(np.concatenate(vals, axis=0)))
 
     return TensorDict(cat(parts), batch_size=[num_frames])
+
+
+def load_frames_from_cfg(cfg: Mapping[str, Any], splits: Sequence[str] | None = None) -> FrameStore:
+    """``load_frames`` from the root Hydra config: ``cfg.data``, ``cfg.detector.path``, ``cfg.paths.cache``."""
+    try:
+        det = cfg["detector"]["path"]
+    except Exception:
+        raise DataError("detector.path is not set (detector=gt|centerpoint|megvii, or detector=json "
+                        "detector.path=/path/to/results.json)") from None
+    if det in (None, "", "???"):
+        raise DataError("detector.path is not set (detector=json needs detector.path=/path/to/results.json)")
+    cache = cfg["paths"]["cache"] if "paths" in cfg else None
+    return load_frames(cfg["data"], det, cache, splits=splits)

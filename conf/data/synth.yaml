@@ -1,0 +1,12 @@
+# The embedded synthetic default: `motp-data synth out=${paths.data}/synth` writes it.
+dataroot: ${paths.data}/synth
+version: v1.0-trainval
+train_split: synth_train   # custom splits from <dataroot>/<version>/splits.json
+val_split: synth_val
+slice_len: 3               # k: consecutive keyframes per training window
+window_stride: 1           # frames between window starts (1 = sliding window, as the paper)
+max_objects: null          # N detection slots per frame; null = derived (max kept count, rounded up to 8)
+history_len: 4             # Th keyframes of tracklet history (2 s)
+future_len: 12             # Tf keyframes (6 s); futures are stored with Tf + 1 steps
+min_score: null            # drop detections below this score before padding (null = keep all)
+num_workers: 0             # replay-buffer prefetch (batches sampled ahead in threads; 0 = none)
