@@ -1,0 +1,67 @@
+"""Typed configuration of the StreamMOTP model (the fields of ``conf/model/streammotp.yaml``)."""
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Hyper-parameters of the model. Lengths in metres, times in seconds."""
+
+    dim: int = 128
+    heads: int = 8
+    num_layers: int = 2
+    ffn_mult: int = 2
+    neighbours: int = 16
+    radius: float | None = 50.0
+    num_modes: int = 6
+    pred_layers: int = 2
+    history_len: int = 4
+    future_len: int = 12
+    num_classes: int = 7
+    memory_len: int = 2
+    memory_max_age_s: float = 3.0
+    stpe: bool = True
+    dual_stream: bool = True
+    dual_tokens: str = "step"
+    infer_assoc: str = "hard"
+    sinkhorn_iters: int = 20
+    uncertainty_bound: float | None = 6.0
+    pred_loss: str = "wta"
+    track_loss_weight: float = 1.0
+    track_loss_norm: str = "all"
+    pos_scale: float = 10.0
+    abs_pos_scale: float = 100.0
+    vel_scale: float = 10.0
+    time_scale: float = 1.0
+    num_freqs: int = 8
+    log_sigma_min: float = -4.0
+    log_sigma_max: float = 5.0
+
+    def __post_init__(self) -> None:
+        choices = {
+            "pred_loss": ("wta", "mixture"),
+            "dual_tokens": ("step", "mode"),
+            "infer_assoc": ("hard", "soft"),
+            "track_loss_norm": ("all", "matches"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"model.{name}={getattr(self, name)!r}; expected one of {allowed}")
+        if self.dim % self.heads:
+            raise ValueError(f"model.dim={self.dim} is not divisible by model.heads={self.heads}")
+        for name in ("memory_len", "sinkhorn_iters"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"model.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("num_modes", "neighbours", "pred_layers", "history_len", "future_len"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"model.{name} must be >= 1, got {getattr(self, name)}")
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping[str, Any]) -> "ModelConfig":
+        """Build from a (Hydra) mapping; unknown keys are an error naming them. ``name`` is ignored."""
+        known = {f.name for f in fields(cls)}
+        extra = sorted(set(cfg) - known - {"name", "_target_"})
+        if extra:
+            raise ValueError(f"unknown model config key(s) {extra}; known: {sorted(known)}")
+        return cls(**{k: v for k, v in cfg.items() if k in known})

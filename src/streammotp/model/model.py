@@ -1,0 +1,190 @@
+"""The StreamMOTP step as TensorDict modules: ``StreamMOTPCore`` (frame t + state -> ``out/*``) then
+``MemoryWriter`` (``out/feat_det`` + ``det/id`` -> ``("next", "state")``), chained in ``StreamMOTP.step``.
+
+The split lets the online tracker run the core, decide ids from ``out/log_plan``, set ``det/id``
+and then run the writer; training runs both with ``det/id = det/gt_inst``. Batch shape ``[B]``.
+"""
+
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torch import Tensor, nn
+
+from .anchors import default_anchors
+from .config import ModelConfig
+from .encoder import Encoder
+from .geometry import rotate
+from .interaction import Interaction
+from .layers import gather
+from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
+from .mot_head import MOTHead, hard_association
+from .objects import Objects, read_objects
+from .predictor import AuxiliaryTokens, GMMPredictor
+
+FRAME_KEYS = [
+    "is_init", "timestamp", "ego",
+    *[("det", k) for k in ("mask", "xyz", "wlh", "yaw", "vel", "cls", "score")],
+    *[("trk", k) for k in ("mask", "id", "xyz", "wlh", "yaw", "vel", "cls", "score", "t",
+                           "hist_xy", "hist_yaw", "hist_t", "hist_mask")],
+]
+OUT_KEYS = [("out", k) for k in ("affinity", "log_plan", "uncertainty", "pred_det", "prob_det", "pred_trk",
+                                 "prob_trk", "feat_det")]
+
+
+def map_tracklet_predictions(mu_trk: Tensor, trk: Objects, det: Objects, assoc: Tensor,
+                             centre: Tensor) -> tuple[Tensor, Tensor]:
+    """A^T Y_t re-expressed in each proposal's frame (Eq. 8's input).
+
+    ``mu_trk [B, M, K, T, 2]`` (tracklet agent frames), ``assoc [B, M, N]`` (soft plan or 0/1),
+    ``centre [B, 2]`` float64 (ego xy, to keep sums well-conditioned). Computed as
+    R_j^T (sum_i A_ij (R_i y_i + p_i) - (sum_i A_ij) p_j) in float64, which equals the association-
+    weighted sum of each tracklet prediction transformed into proposal j's frame. Returns
+    ``[B, N, K, T, 2]`` float32 and the association mass on real tracklets ``[B, N]``.
+    """
+    b, m, k, t, _ = mu_trk.shape
+    a = assoc.to(torch.float64)
+    g = rotate(mu_trk.to(torch.float64), trk.yaw[:, :, None, None]) + (trk.xy - centre[:, None])[:, :, None, None]
+    s = torch.einsum("bmn,bmktc->bnktc", a, g)
+    mass = a.sum(1)
+    rel = s - mass[:, :, None, None, None] * (det.xy - centre[:, None])[:, :, None, None]
+    return rotate(rel, -det.yaw[:, :, None, None]).float(), mass.float()
+
+
+class StreamMOTPCore(TensorDictModuleBase):
+    """Encoder, memory fusion, interaction, MOT head and predictors: frame t + ``state`` -> ``out/*``.
+
+    Also writes back ``state`` as used (cleared where ``is_init``), for the writer.
+    """
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.in_keys = [*FRAME_KEYS, *[("state", k) for k in STATE_KEYS]]
+        self.out_keys = [*OUT_KEYS, *[("state", k) for k in STATE_KEYS]]
+        self.encoder = Encoder(cfg)
+        self.memory = MemoryFusion(cfg) if cfg.memory_len > 0 else None
+        self.interaction = Interaction(cfg)
+        self.mot = MOTHead(cfg)
+        dt = 0.5
+        self.register_buffer("anchors", default_anchors(cfg.num_modes, cfg.future_len * dt))
+        self.det_pred = GMMPredictor(cfg, cfg.future_len, aux=cfg.dual_stream)
+        if cfg.dual_stream:
+            self.trk_pred = GMMPredictor(cfg, cfg.future_len + 1, aux=False)
+            self.aux_tokens = AuxiliaryTokens(cfg, cfg.future_len)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        cfg = self.cfg
+        det, trk = read_objects(td, "det"), read_objects(td, "trk")
+        b, n = det.mask.shape
+        if trk.mask.shape[1] == 0 or n == 0:
+            raise ValueError("frames need at least one det and one trk slot (pad with masked slots)")
+        ego = td.get("ego").to(torch.float64)
+        now = td.get("timestamp").to(torch.float64).reshape(b)
+        is_init = td.get("is_init", None)
+        if is_init is None:
+            is_init = torch.zeros(b, 1, dtype=torch.bool, device=ego.device)
+        state = reset_state(td.get("state", None), is_init, b, n, cfg)
+        td.set("state", state)
+
+        f_det = self.encoder.encode_proposals(det)
+        f_trk = self.encoder.encode_tracklets(trk, td.get(("trk", "hist_xy")).to(torch.float64),
+                                              td.get(("trk", "hist_yaw")).to(torch.float64),
+                                              td.get(("trk", "hist_t")).to(torch.float64),
+                                              td.get(("trk", "hist_mask")).bool())
+        if self.memory is not None:
+            mem, mem_mask, mem_ego, mem_t = read_memory(state, td.get(("trk", "id")).long(), trk.mask)
+            keep = td.get("mem_keep_prob", None)
+            if self.training and keep is not None:
+                p = keep.float().reshape(-1)[0] if keep.numel() == 1 else keep.float().reshape(b, 1, 1)
+                mem_mask = mem_mask & (torch.rand(mem_mask.shape, device=mem_mask.device) < p)
+            f_trk = self.memory(f_trk, mem, mem_mask, mem_ego, mem_t, ego, now)
+
+        sets = self.interaction.neighbour_sets(det, trk)
+        c_det, c_trk = self.interaction(f_det, f_trk, sets)
+        c_det = c_det * det.mask.unsqueeze(-1)
+        c_trk = c_trk * trk.mask.unsqueeze(-1)
+        aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask)
+
+        aux = aux_valid = None
+        if cfg.dual_stream:
+            tt = sets["tt"]
+            pred_trk, logit_trk = self.trk_pred(gather(c_trk, tt.idx), tt.valid, tt.delta, self.anchors, trk.mask)
+            if self.training or cfg.infer_assoc == "soft":
+                assoc = torch.exp(log_plan[:, :-1, :-1])
+            else:
+                assoc = hard_association(log_plan)
+            mapped, mass = map_tracklet_predictions(pred_trk[..., 1:, :2], trk, det, assoc, ego[:, :2])
+            aux = self.aux_tokens(mapped, mass)
+            aux_valid = (mass > 1e-6).unsqueeze(-1).expand(*aux.shape[:-1])
+            td.set(("out", "pred_trk"), pred_trk)
+            td.set(("out", "prob_trk"), _probs(logit_trk, trk.mask))
+        dd = sets["dd"]
+        pred_det, logit_det = self.det_pred(gather(c_det, dd.idx), dd.valid, dd.delta, self.anchors, det.mask,
+                                            aux, aux_valid)
+        td.set(("out", "affinity"), aff)
+        td.set(("out", "log_plan"), log_plan)
+        td.set(("out", "uncertainty"), unc)
+        td.set(("out", "pred_det"), pred_det)
+        td.set(("out", "prob_det"), _probs(logit_det, det.mask))
+        td.set(("out", "feat_det"), c_det)
+        return td
+
+
+def _probs(logit: Tensor, mask: Tensor) -> Tensor:
+    return torch.softmax(logit, -1) * mask.unsqueeze(-1)
+
+
+class MemoryWriter(TensorDictModuleBase):
+    """FIFO write of ``out/feat_det`` under ``det/id`` -> ``("next", "state", *)`` (see memory.write_memory)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.in_keys = [("out", "feat_det"), ("det", "id"), ("det", "mask"), "ego", "timestamp",
+                        *[("state", k) for k in STATE_KEYS]]
+        self.out_keys = [("next", "state", k) for k in STATE_KEYS]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        ids = td.get(("det", "id"), None)
+        if ids is None:
+            raise KeyError("model memory write needs det/id (GT instance in training, tracker id online)")
+        b = td.batch_size[0]
+        new = write_memory(td.get("state"), td.get(("out", "feat_det")), ids.long(), td.get(("det", "mask")).bool(),
+                           td.get("ego").to(torch.float64), td.get("timestamp").to(torch.float64).reshape(b), self.cfg)
+        td.set(("next", "state"), new)
+        return td
+
+
+class StreamMOTP(nn.Module):
+    """The model: ``core`` and ``writer``; ``step`` is their TensorDictSequential (one streaming step)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.core = StreamMOTPCore(cfg)
+        self.writer = MemoryWriter(cfg)
+        self.step = TensorDictSequential(self.core, self.writer)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        return self.step(td)
+
+    def set_anchors(self, anchors: Tensor) -> None:
+        """Install k-means anchors ``[K, 2]`` (agent frame, metres at the Tf horizon)."""
+        if tuple(anchors.shape) != (self.cfg.num_modes, 2):
+            raise ValueError(f"anchors must be [{self.cfg.num_modes}, 2], got {tuple(anchors.shape)}")
+        self.core.anchors.copy_(anchors.to(self.core.anchors))
+
+    @property
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+def build_model(cfg: ModelConfig | dict) -> StreamMOTP:
+    """A StreamMOTP from a ModelConfig or a plain mapping (e.g. the resolved ``cfg.model``)."""
+    if not isinstance(cfg, ModelConfig):
+        cfg = ModelConfig.from_mapping(dict(cfg))
+    return StreamMOTP(cfg)
+
+
+__all__ = ["StreamMOTP", "StreamMOTPCore", "MemoryWriter", "build_model", "map_tracklet_predictions"]

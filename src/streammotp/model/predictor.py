@@ -1,0 +1,123 @@
+"""Dual-stream GMM predictor (paper III-D, Eq. 7-9).
+
+Each agent decodes K modes from queries Q^l = I + phi(A_T) + phi(x_T^{l-1}) (learnable intention
+embedding, sinusoidal-encoded anchor endpoint and previous-layer endpoint, Eq. 7). Reading of the
+paper: the content I + phi(A_T) is carried and updated from layer to layer (as in MTR), and
+phi(x_T^{l-1}) is re-added at every layer with x_T^0 = A_T. Each decoder layer: cross-attention to
+the agent's context (its own context feature and its neighbours', with STPE: the temporal and
+social dimensions), then (dual stream, Eq. 9) cross-attention to the auxiliary tokens F_Yt, then
+self-attention among the K modes, then a GMM head per step. Everything is in the agent's frame. Each layer's means are offsets from the straight path to the
+previous endpoint; endpoints are not detached, so every layer's head gets gradient.
+"""
+
+import torch
+from torch import Tensor, nn
+
+from .config import ModelConfig
+from .layers import MLP, AttentionBlock, sinusoidal
+
+GMM_DIMS = 5  # mu x, mu y, log sigma x, log sigma y, rho
+
+
+class PointEncoding(nn.Module):
+    """phi: sinusoidal encoding of agent-frame points ``[..., 2]`` (metres) followed by an MLP."""
+
+    def __init__(self, cfg: ModelConfig, extra: int = 0):
+        super().__init__()
+        self.cfg = cfg
+        self.mlp = MLP(4 * cfg.num_freqs + extra, cfg.dim)
+
+    def forward(self, xy: Tensor, extra: Tensor | None = None) -> Tensor:
+        e = sinusoidal(xy / self.cfg.pos_scale, self.cfg.num_freqs)
+        if extra is not None:
+            e = torch.cat([e, extra], -1)
+        return self.mlp(e)
+
+
+class DecoderLayer(nn.Module):
+    def __init__(self, cfg: ModelConfig, horizon: int, aux: bool):
+        super().__init__()
+        d = cfg.dim
+        self.pos = PointEncoding(cfg)
+        self.ctx_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult)
+        self.aux_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult) if aux else None
+        self.self_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult)
+        self.head = MLP(d, horizon * GMM_DIMS + 1, hidden=2 * d)
+        self.horizon = horizon
+        self.cfg = cfg
+        self.register_buffer("path", torch.arange(1, horizon + 1, dtype=torch.float32) / cfg.future_len,
+                             persistent=False)
+
+    def forward(self, h: Tensor, prev_end: Tensor, ctx: Tensor, ctx_valid: Tensor, ctx_bias: Tensor | None,
+                aux: Tensor | None, aux_valid: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+        """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]``, ``ctx [B, A, c, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``."""
+        q = h + self.pos(prev_end)
+        # STPE of the context tokens is per (agent, token): shared by the K queries.
+        q = self.ctx_attn(q, ctx, ctx_valid, ctx_bias)
+        if self.aux_attn is not None and aux is not None:
+            q = self.aux_attn(q, aux, aux_valid)
+        q = self.self_attn(q, q, torch.ones(q.shape[:-1], dtype=torch.bool, device=q.device))
+        out = self.head(q)
+        gmm = out[..., :-1].unflatten(-1, (self.horizon, GMM_DIMS))
+        c = self.cfg
+        # Means are offsets from the straight path to the previous endpoint (the anchor at layer 1).
+        mu = self.path.to(gmm.dtype).unsqueeze(-1) * prev_end.unsqueeze(-2) + gmm[..., :2] * c.pos_scale
+        log_sigma = gmm[..., 2:4].clamp(c.log_sigma_min, c.log_sigma_max)
+        rho = 0.95 * torch.tanh(gmm[..., 4:5])
+        return q, torch.cat([mu, log_sigma, rho], -1), out[..., -1]
+
+
+class GMMPredictor(nn.Module):
+    """K-mode GMM decoder for one branch with ``horizon`` steps (Tf proposals, Tf+1 tracklets)."""
+
+    def __init__(self, cfg: ModelConfig, horizon: int, aux: bool):
+        super().__init__()
+        self.intention = nn.Parameter(torch.randn(cfg.num_modes, cfg.dim) * 0.1)
+        self.anchor_enc = PointEncoding(cfg)
+        self.layers = nn.ModuleList(DecoderLayer(cfg, horizon, aux) for _ in range(cfg.pred_layers))
+        self.cfg = cfg
+
+    def forward(self, ctx: Tensor, ctx_valid: Tensor, ctx_bias: Tensor | None, anchors: Tensor, agent_mask: Tensor,
+                aux: Tensor | None = None, aux_valid: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """``ctx [B, A, c, D]`` context tokens per agent, ``anchors [K, 2]`` -> gmm ``[B, A, K, T, 5]``, logits ``[B, A, K]``."""
+        b, a = ctx.shape[:2]
+        anchors = anchors.to(ctx.dtype)
+        h = (self.intention + self.anchor_enc(anchors)).expand(b, a, -1, -1)
+        end = anchors.expand(b, a, -1, -1)
+        if aux_valid is not None:
+            aux_valid = aux_valid & agent_mask.unsqueeze(-1)
+        ctx_valid = ctx_valid & agent_mask.unsqueeze(-1)
+        gmm = logit = None
+        for layer in self.layers:
+            h, gmm, logit = layer(h, end, ctx, ctx_valid, ctx_bias, aux, aux_valid)
+            end = gmm[..., -1, :2]
+        m = agent_mask.to(gmm.dtype)
+        return gmm * m[..., None, None, None], logit * m[..., None]
+
+
+class AuxiliaryTokens(nn.Module):
+    """Eq. 8: F_Yt = MLP(PE(A^T Y_t)): the tracklet branch's overlapping Tf steps, mapped to proposals.
+
+    ``mapped [B, N, K, Tf, 2]`` (tracklet modes re-expressed in each proposal's frame, weighted by the
+    association), ``mass [B, N]`` (the association's total weight on real tracklets). Returns tokens
+    ``[B, N, K*Tf, D]`` (``dual_tokens=step``: one token per mode and step, as printed) or
+    ``[B, N, K, D]`` (``mode``: the steps of a mode pooled into one token).
+    """
+
+    def __init__(self, cfg: ModelConfig, horizon: int):
+        super().__init__()
+        self.cfg = cfg
+        if cfg.dual_tokens == "step":
+            self.enc = PointEncoding(cfg, extra=1)
+            self.step_emb = nn.Parameter(torch.zeros(horizon, cfg.dim))
+        else:
+            self.enc = MLP(horizon * 4 * cfg.num_freqs + 1, cfg.dim)
+
+    def forward(self, mapped: Tensor, mass: Tensor) -> Tensor:
+        b, n, k, t, _ = mapped.shape
+        m = mass[:, :, None, None, None].expand(b, n, k, t, 1)
+        if self.cfg.dual_tokens == "step":
+            tok = self.enc(mapped, m) + self.step_emb
+            return tok.reshape(b, n, k * t, -1)
+        e = sinusoidal(mapped / self.cfg.pos_scale, self.cfg.num_freqs).flatten(-2)
+        return self.enc(torch.cat([e, mass[:, :, None, None].expand(b, n, k, 1)], -1))
