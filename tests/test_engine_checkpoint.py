@@ -1,0 +1,77 @@
+"""Checkpoint files: atomic, weights_only-loadable, torn/corrupt files detected, previous one used."""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+import torch
+
+from streammotp.engine import checkpoint as ck
+
+
+def _state(epoch: int) -> dict:
+    return {"format_version": ck.FORMAT_VERSION, "model": {"w": torch.full((4,), float(epoch))}, "epoch": epoch,
+            "step": 10 * epoch, "config": {"seed": 0, "train": {"betas": [0.9, 0.99]}, "x": None},
+            "rng": ck.rng_state()}
+
+
+def test_roundtrip_is_weights_only_and_keeps_previous(tmp_path):
+    ck.save_last(_state(1), tmp_path)
+    ck.save_last(_state(2), tmp_path)
+    state, path = ck.load_latest(tmp_path)
+    assert path.name == ck.LAST and state["epoch"] == 2
+    assert ck.load(tmp_path / ck.PREVIOUS)["epoch"] == 1
+    assert not list(tmp_path.glob("*.tmp")), "temp files left behind"
+    torch.load(tmp_path / ck.LAST, weights_only=True)  # plain types and tensors only
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "empty"])
+def test_torn_checkpoint_detected_and_previous_used(tmp_path, damage, caplog):
+    ck.save_last(_state(1), tmp_path)
+    ck.save_last(_state(2), tmp_path)
+    last = tmp_path / ck.LAST
+    blob = bytearray(last.read_bytes())
+    if damage == "truncate":
+        blob = blob[: len(blob) * 2 // 3]
+    elif damage == "flip":
+        blob[len(blob) // 2] ^= 0xFF
+    else:
+        blob = bytearray()
+    last.write_bytes(bytes(blob))
+    with pytest.raises(ck.CheckpointError, match=str(last)):
+        ck.load(last)
+    with caplog.at_level(logging.ERROR):
+        state, path = ck.load_latest(tmp_path)
+    assert path.name == ck.PREVIOUS and state["epoch"] == 1
+    assert str(last) in caplog.text
+
+
+def test_no_usable_checkpoint_is_a_clear_error(tmp_path):
+    (tmp_path / ck.LAST).write_bytes(b"garbage")
+    with pytest.raises(ck.CheckpointError, match="no usable checkpoint"):
+        ck.load_latest(tmp_path)
+
+
+def test_rng_state_restores_streams(tmp_path):
+    import random
+
+    import numpy as np
+
+    torch.manual_seed(3)
+    saved = ck.rng_state()
+    a = (torch.rand(3), np.random.rand(3), random.random())
+    ck.save_atomic({**_state(1), "rng": saved}, tmp_path / "x.pt")
+    ck.set_rng_state(ck.load(tmp_path / "x.pt")["rng"])
+    b = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+
+
+def test_resolve_checkpoint_paths(tmp_path):
+    ck.save_last(_state(1), tmp_path)
+    assert ck.resolve_checkpoint(tmp_path) == (tmp_path / ck.LAST).resolve()
+    assert ck.resolve_checkpoint(tmp_path / ck.LAST) == (tmp_path / ck.LAST).resolve()
+    with pytest.raises(ck.CheckpointError, match="holds no best.pt"):
+        ck.resolve_checkpoint(tmp_path, which="best")
+    with pytest.raises(ck.CheckpointError, match="does not exist"):
+        ck.resolve_checkpoint(tmp_path / "nope" / "last.pt")

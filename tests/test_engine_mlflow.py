@@ -1,0 +1,128 @@
+"""mlflow_store on a real local sqlite store and a real `mlflow server` on 127.0.0.1 (no mocks)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from streammotp.engine import mlflow_store as ms
+
+MLFLOW = Path(sys.executable).parent / "mlflow"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def mlflow_server(tmp_path_factory):
+    """A real tracking server owning its own sqlite file; yields its http URI."""
+    root = tmp_path_factory.mktemp("mlflow_server")
+    port = _free_port()
+    env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true")
+    proc = subprocess.Popen(
+        [str(MLFLOW), "server", "--host", "127.0.0.1", "--port", str(port), "--workers", "1",
+         "--backend-store-uri", f"sqlite:///{root / 'mlflow.db'}", "--default-artifact-root", (root / "art").as_uri()],
+        stdout=subprocess.DEVNULL, stderr=open(root / "server.log", "wb"), env=env, start_new_session=True)
+    uri = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(uri + "/health", timeout=2) as r:
+                if r.status == 200:
+                    break
+        except OSError:
+            time.sleep(0.5)
+        if proc.poll() is not None:
+            pytest.fail(f"mlflow server exited: {(root / 'server.log').read_text()[-2000:]}")
+    else:
+        proc.kill()
+        pytest.fail("mlflow server did not start within 90 s")
+    yield uri
+    os.killpg(proc.pid, 15)
+    proc.wait(timeout=30)
+
+
+def test_embedded_store_is_absolute_and_env_wins(tmp_path, monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    store = ms.resolve_store(tmp_path)
+    assert store.tracking_uri == f"sqlite:///{tmp_path.resolve() / 'mlflow.db'}"
+    assert store.artifact_root == (tmp_path.resolve() / "mlartifacts").as_uri()
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:5999")
+    assert ms.resolve_store(tmp_path, "sqlite:////x/y.db").tracking_uri == "http://127.0.0.1:5999"
+
+
+def test_unreachable_server_fails_fast_and_clearly():
+    port = _free_port()
+    t0 = time.monotonic()
+    with pytest.raises(ms.TrackingUnreachable, match=rf"127\.0\.0\.1:{port} is unreachable"):
+        ms.connect(ms.TrackingStore(f"http://127.0.0.1:{port}"), timeout_s=2)
+    assert time.monotonic() - t0 < 10
+
+
+def test_flatten_config_dotted_and_group_name():
+    flat = ms.flatten_config({"model": {"memory_len": 2, "stpe": True}, "detector": {"name": "centerpoint", "path": None},
+                              "train": {"betas": [0.9, 0.99]}, "hydra": {"x": 1}, "seed": 3})
+    assert flat == {"model.memory_len": "2", "model.stpe": "True", "detector.name": "centerpoint", "detector.path": "None",
+                    "detector": "centerpoint", "train.betas": "[0.9, 0.99]", "seed": "3"}
+
+
+def _exercise(client, store, name):
+    exp = ms.experiment_id(client, store, name)
+    assert ms.experiment_id(client, store, name) == exp
+    tags = ms.standard_tags(repo_dir=Path(__file__).parent, data_hash="d" * 8, detection_hash="e" * 8,
+                            detector="gt", sweep="s1")
+    run = ms.RunLogger(client, exp, run_name="t", tags=tags, heartbeat_s=0.5)
+    run.log_params({"model.memory_len": 2, "seed": 0})
+    run.log_metrics({"loss": 1.5, "amota": 0.25}, step=1)
+    run.log_metrics({"loss": 1.0}, step=2)
+    first = float(client.get_run(run.run_id).data.tags[ms.TAG_HEARTBEAT])
+    time.sleep(1.6)
+    second = float(client.get_run(run.run_id).data.tags[ms.TAG_HEARTBEAT])
+    assert second > first, "heartbeat did not refresh"
+    run.close("KILLED")
+    got = client.get_run(run.run_id)
+    assert got.info.status == "KILLED"
+    assert got.data.params["model.memory_len"] == "2"
+    assert got.data.metrics["loss"] == 1.0
+    assert [m.step for m in client.get_metric_history(run.run_id, "loss")] == [1, 2]
+    for key in (ms.TAG_GIT_COMMIT, ms.TAG_GIT_DIRTY, ms.TAG_HOST, ms.TAG_PID, ms.TAG_DATA_HASH,
+                ms.TAG_DETECTION_HASH, ms.TAG_DETECTOR, ms.TAG_SWEEP):
+        assert key in got.data.tags, key
+    assert got.data.tags[ms.TAG_PID] == str(os.getpid())
+    # the dead-run rule: KILLED is not "dead RUNNING"; a RUNNING run with an old beat is
+    assert not ms.is_dead(got.info.status, got.data.tags)
+    assert ms.is_dead("RUNNING", got.data.tags, now=second + ms.DEAD_AFTER_S + 1)
+    # resume the same run: RUNNING again, steps continue
+    again = ms.RunLogger(client, run_id=run.run_id, heartbeat_s=0.5)
+    assert client.get_run(run.run_id).info.status == "RUNNING"
+    again.log_metrics({"loss": 0.5}, step=3)
+    again.close("FINISHED")
+    assert [m.step for m in client.get_metric_history(run.run_id, "loss")] == [1, 2, 3]
+    assert client.get_run(run.run_id).info.status == "FINISHED"
+
+
+def test_local_store_run_roundtrip(tmp_path, monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    store = ms.resolve_store(tmp_path)
+    client = ms.connect(store)
+    _exercise(client, store, "local")
+    assert (tmp_path / "mlflow.db").exists()
+
+
+def test_server_store_run_roundtrip(mlflow_server, tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    store = ms.resolve_store(tmp_path)
+    assert store.tracking_uri == mlflow_server and store.artifact_root is None
+    client = ms.connect(store)
+    _exercise(client, store, "server")
+    assert not (tmp_path / "mlflow.db").exists()
