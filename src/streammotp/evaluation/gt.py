@@ -1,0 +1,201 @@
+"""Ground truth of one split, read once from a nuScenes-format dataroot and reused for every scoring.
+
+Reads the v1.0 JSON tables directly (no devkit import, so it is fast) and rebuilds exactly the
+joins the devkit builds at load time: ``sample['anns']`` (annotation table order), the LIDAR_TOP
+keyframe of each sample, its ego pose, and the tracking class of each annotation. GT boxes are
+filtered as nuscenes-devkit 1.2.0's ``filter_eval_boxes`` does (class range, points, bike racks).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
+from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
+from streammotp.nusc.classes import (
+    BICYCLE_RACK_CATEGORY,
+    TRACKING_CLASSES,
+    category_to_tracking_name,
+)
+
+
+class DatarootError(ValueError):
+    """The dataroot's tables are missing or inconsistent."""
+
+
+@dataclass
+class SampleGT:
+    """Filtered GT boxes of one keyframe (those the tracking evaluation keeps), in ``sample['anns']`` order."""
+
+    token: str
+    timestamp: int
+    ego_xyz: np.ndarray  # [3] ego pose of the LIDAR_TOP keyframe
+    instance: list[str]  # [n] instance tokens (the GT tracking_id)
+    ann: list[str]  # [n] annotation tokens
+    cls: np.ndarray  # [n] int64 tracking class index
+    xyz: np.ndarray  # [n, 3] float64 box centres, global
+    racks: BikeRacks  # bicycle racks annotated in this sample (they filter bicycles / motorcycles)
+
+
+@dataclass
+class SceneGT:
+    token: str
+    name: str
+    samples: list[SampleGT]  # chronological (first_sample_token -> next ...)
+
+
+@dataclass
+class GroundTruth:
+    """Everything the metrics need from a dataroot for one split; build it with :meth:`load`."""
+
+    dataroot: str
+    version: str
+    split: str
+    scenes: list[SceneGT]
+    sample_tokens: list[str]  # split samples in sample-table order (the devkit's order)
+    all_sample_tokens: frozenset[str]  # every sample of the dataroot (to tell 'unknown' from 'not in split')
+    predefined: bool
+    ann_next: dict[str, str] = field(repr=False)  # annotation token -> next annotation token ('' = none)
+    ann_xy: dict[str, tuple[float, float]] = field(repr=False)  # annotation token -> global xy
+    ann_sample: dict[str, str] = field(repr=False)  # annotation token -> sample token
+    sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
+
+    @property
+    def samples(self) -> dict[str, SampleGT]:
+        return {s.token: s for sc in self.scenes for s in sc.samples}
+
+    def num_boxes(self) -> int:
+        return sum(len(s.instance) for sc in self.scenes for s in sc.samples)
+
+    def future_xy(self, ann_token: str, seconds: float) -> np.ndarray:
+        """GT future of an annotation as ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``.
+
+        At most ``2 * seconds`` following annotations, only those less than ``seconds + 0.15`` s after
+        the current one (the devkit's BUFFER); shape [<= 2*seconds, 2].
+        """
+        if seconds <= 0:
+            return np.zeros((0, 2))
+        limit = seconds + 0.15
+        t0 = self.sample_timestamp[self.ann_sample[ann_token]]
+        out: list[tuple[float, float]] = []
+        max_n = int(2 * seconds)
+        tok = ann_token
+        elapsed = 0.0
+        while elapsed <= limit and len(out) < max_n:
+            tok = self.ann_next[tok]
+            if tok == "":
+                break
+            elapsed = abs(self.sample_timestamp[self.ann_sample[tok]] - t0) / 1e6
+            if elapsed < limit:
+                out.append(self.ann_xy[tok])
+        return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+    @classmethod
+    def load(cls, dataroot: str | Path, version: str, split: str) -> "GroundTruth":
+        """Read the tables of ``<dataroot>/<version>`` and the GT of ``split`` (predefined or splits.json)."""
+        root = Path(dataroot)
+        tables = _read_tables(root / version)
+        names = scenes_of_split(root, version, split)
+        predefined = is_predefined(split)
+        if predefined:
+            predefined_splits()  # fail early if the devkit's lists cannot be read
+
+        category = {c["token"]: c["name"] for c in tables["category"]}
+        inst_cat = {}
+        for inst in tables["instance"]:
+            try:
+                inst_cat[inst["token"]] = category[inst["category_token"]]
+            except KeyError:
+                raise DatarootError(f"instance {inst['token']}: unknown category_token {inst['category_token']!r}") from None
+        sensor_channel = {s["token"]: s["channel"] for s in tables["sensor"]}
+        cs_channel = {c["token"]: sensor_channel.get(c["sensor_token"]) for c in tables["calibrated_sensor"]}
+        ego = {e["token"]: e["translation"] for e in tables["ego_pose"]}
+        lidar_ego: dict[str, list[float]] = {}
+        for sd in tables["sample_data"]:
+            if sd["is_key_frame"] and cs_channel.get(sd["calibrated_sensor_token"]) == "LIDAR_TOP":
+                lidar_ego[sd["sample_token"]] = ego[sd["ego_pose_token"]]
+
+        sample_rec = {s["token"]: s for s in tables["sample"]}
+        anns_of: dict[str, list[dict]] = {}
+        ann_next: dict[str, str] = {}
+        ann_xy: dict[str, tuple[float, float]] = {}
+        ann_sample: dict[str, str] = {}
+        for a in tables["sample_annotation"]:
+            anns_of.setdefault(a["sample_token"], []).append(a)
+            ann_next[a["token"]] = a["next"]
+            ann_xy[a["token"]] = (float(a["translation"][0]), float(a["translation"][1]))
+            ann_sample[a["token"]] = a["sample_token"]
+
+        wanted = set(names)
+        scene_by_token = {s["token"]: s for s in tables["scene"]}
+        split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
+        sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
+
+        scenes: list[SceneGT] = []
+        for sc in tables["scene"]:
+            if sc["token"] not in split_scene_tokens:
+                continue
+            samples: list[SampleGT] = []
+            tok = sc["first_sample_token"]
+            while True:
+                rec = sample_rec.get(tok)
+                if rec is None:
+                    raise DatarootError(f"scene {sc['name']}: sample {tok!r} is not in sample.json")
+                if tok not in lidar_ego:
+                    raise DatarootError(f"sample {tok}: no LIDAR_TOP keyframe sample_data (needed for the ego pose)")
+                samples.append(_sample_gt(rec, lidar_ego[tok], anns_of.get(tok, []), inst_cat))
+                if tok == sc["last_sample_token"]:
+                    break
+                tok = rec["next"]
+                if tok == "":
+                    raise DatarootError(f"scene {sc['name']}: sample chain ends before last_sample_token")
+            scenes.append(SceneGT(token=sc["token"], name=sc["name"], samples=samples))
+        del scene_by_token
+        return cls(
+            dataroot=str(root), version=version, split=split, scenes=scenes, sample_tokens=sample_tokens,
+            all_sample_tokens=frozenset(sample_rec), predefined=predefined, ann_next=ann_next, ann_xy=ann_xy,
+            ann_sample=ann_sample, sample_timestamp={t: int(r["timestamp"]) for t, r in sample_rec.items()},
+        )
+
+
+_TABLES = ("category", "instance", "sensor", "calibrated_sensor", "ego_pose", "sample_data", "sample",
+           "sample_annotation", "scene")
+
+
+def _read_tables(folder: Path) -> dict[str, list[dict]]:
+    if not folder.is_dir():
+        raise DatarootError(f"no table folder {folder} (dataroot/version)")
+    out = {}
+    for name in _TABLES:
+        path = folder / f"{name}.json"
+        if not path.is_file():
+            raise DatarootError(f"missing table {path}")
+        with open(path) as f:
+            out[name] = json.load(f)
+    return out
+
+
+def _sample_gt(rec: dict, ego_xyz: list[float], anns: list[dict], inst_cat: dict[str, str]) -> SampleGT:
+    racks = [a for a in anns if inst_cat[a["instance_token"]] == BICYCLE_RACK_CATEGORY]
+    rack_boxes = BikeRacks.from_annotations(racks)
+    keep_anns, cls = [], []
+    for a in anns:
+        name = category_to_tracking_name(inst_cat[a["instance_token"]])
+        if name is not None:
+            keep_anns.append(a)
+            cls.append(TRACKING_CLASSES.index(name))
+    xyz = np.array([a["translation"] for a in keep_anns], dtype=np.float64).reshape(-1, 3)
+    cls_arr = np.array(cls, dtype=np.int64)
+    npts = np.array([a["num_lidar_pts"] + a["num_radar_pts"] for a in keep_anns], dtype=np.int64)
+    ego = np.asarray(ego_xyz, dtype=np.float64)
+    keep = keep_mask(xyz, cls_arr, npts, ego, rack_boxes)
+    idx = np.flatnonzero(keep)
+    return SampleGT(
+        token=rec["token"], timestamp=int(rec["timestamp"]), ego_xyz=ego,
+        instance=[keep_anns[i]["instance_token"] for i in idx], ann=[keep_anns[i]["token"] for i in idx],
+        cls=cls_arr[idx], xyz=xyz[idx], racks=rack_boxes,
+    )
