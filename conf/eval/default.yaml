@@ -31,6 +31,7 @@ kalman:
   omega_smoothing: 0.5
   omega_max: 1.0
   heading_min_speed: 1.0
+  report_detection: true   # report the matched detection's centre (false: the KF posterior)
   modes:   # K = 6 futures: CTRV, CV, CTRV +/- 0.15 rad/s, slower, faster
     - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.30}
     - {omega_scale: 0.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.25}

@@ -34,6 +34,7 @@ class KalmanConfig:
     omega_smoothing: float = 0.5
     omega_max: float = 1.0
     heading_min_speed: float = 1.0
+    report_detection: bool = True  # report the matched detection's centre (else the KF posterior)
     modes: list[MotionMode] = field(default_factory=lambda: [
         MotionMode(1.0, 0.0, 1.0, 0.30), MotionMode(0.0, 0.0, 1.0, 0.25),
         MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
@@ -209,10 +210,11 @@ class KalmanTracker:
 
     def _boxes(self, rows: np.ndarray, det: Detections, src: np.ndarray) -> TrackedBoxes:
         x = self.x[rows]
+        xyz = det.xyz[src] if self.cfg.report_detection else x[:, :3]
         speed = np.linalg.norm(x[:, 3:5], axis=1)
         modes, probs = rollout_modes(x[:, :2], speed, self.heading[rows], self.omega[rows], self.cfg.modes,
                                      self.horizon_steps, self.dt)
         return TrackedBoxes(
-            xyz=x[:, :3].copy(), wlh=self.wlh[rows].copy(), yaw=self.yaw[rows].copy(),
+            xyz=np.array(xyz, dtype=np.float64), wlh=self.wlh[rows].copy(), yaw=self.yaw[rows].copy(),
             vel=x[:, 3:5].astype(np.float32), cls=self.cls[rows].copy(), score=det.score[src].copy(),
             track_id=self.ids[rows].copy(), slot=det.slot[src].copy(), modes=modes, probs=probs)
