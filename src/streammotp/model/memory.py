@@ -67,7 +67,8 @@ def read_memory(state: TensorDictBase, ids: Tensor, valid: Tensor) -> tuple[Tens
         return torch.gather(x, 1, slot.view(*slot.shape, *([1] * (x.dim() - 2))).expand(*slot.shape, *x.shape[2:]))
 
     mask = take(state.get("mem_mask")) & has.unsqueeze(-1)
-    return take(state.get("mem")) * mask.unsqueeze(-1), mask, take(state.get("mem_ego")), take(state.get("mem_t"))
+    return (take(state.get("mem")) * mask.unsqueeze(-1), mask, take(state.get("mem_ego")) * mask.unsqueeze(-1),
+            take(state.get("mem_t")) * mask)
 
 
 class MemoryFusion(nn.Module):

@@ -164,7 +164,14 @@ class StreamMOTP(nn.Module):
         self.cfg = cfg
         self.core = StreamMOTPCore(cfg)
         self.writer = MemoryWriter(cfg)
-        self.step = TensorDictSequential(self.core, self.writer)
+        # Not registered as a submodule: it holds the same two modules, and a second name for every
+        # parameter would double the state dict.
+        self.__dict__["_sequence"] = TensorDictSequential(self.core, self.writer)
+
+    @property
+    def step(self) -> TensorDictSequential:
+        """TensorDictSequential(core, writer): frame t + state -> out/* and ("next", "state")."""
+        return self.__dict__["_sequence"]
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         return self.step(td)
