@@ -6,9 +6,9 @@ defaults:
   - train: default
   - eval: default
   - logger: mlflow
-  - override hydra/launcher: basic
   - _self_
   - experiment: null
+  - override hydra/launcher: basic
 
 seed: 0
 ckpt: null      # motp-eval: MLflow run id or checkpoint path

@@ -1,0 +1,148 @@
+"""Wire the data package and the model into what ``Trainer`` drives (objective, batches, validation).
+
+Anchors: k-means of training future endpoints (agent frame at the Tf horizon, matched detections
+with a full future), cached under ``paths.cache/anchors`` keyed by the frame store's hash; a resume
+keeps the checkpoint's anchors (they are a model buffer).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+from torch import nn
+
+from streammotp.engine.batches import WindowBatches
+from streammotp.engine.distributed import DistContext, all_reduce_sum, broadcast_object
+from streammotp.engine.objective import WindowObjective
+from streammotp.engine.trainer import TrainConfig
+
+log = logging.getLogger("streammotp.train")
+
+
+@dataclass
+class Components:
+    objective: WindowObjective
+    batches: WindowBatches
+    validate: Callable[[nn.Module], dict[str, float]]
+    store: Any
+    data_hash: str
+    detection_hash: str
+    detector: str | None
+    extra_state: dict = field(default_factory=dict)
+
+
+def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int, seed: int) -> torch.Tensor:
+    """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``)."""
+    from streammotp.model import global_to_agent
+
+    rows = torch.cat([torch.arange(store.scenes[s].start, store.scenes[s].stop) for s in scene_ids])
+    frames = store.frames[rows]
+    det = frames.get("det")
+    ok = det.get("mask") & (det.get("gt_inst") >= 0) & det.get("gt_future_mask")[..., future_len - 1]
+    xy = det.get("xyz")[..., :2].to(torch.float64)
+    end = global_to_agent(det.get("gt_future")[..., future_len - 1:future_len, :].to(torch.float64), xy,
+                          det.get("yaw").to(torch.float64))[..., 0, :]
+    points = end[ok]
+    if points.shape[0] > limit:
+        g = torch.Generator().manual_seed(seed)
+        points = points[torch.randperm(points.shape[0], generator=g)[:limit]]
+    return points
+
+
+def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None) -> Components:
+    from omegaconf import OmegaConf
+
+    from streammotp.data import load_frames_from_cfg, make_window_buffer
+    from streammotp.model import build_model, load_or_compute_anchors
+
+    store = load_frames_from_cfg(cfg)
+    data_cfg = cfg.data
+    seed = int(cfg.seed)
+    train_ids = store.split_scene_ids(str(data_cfg.train_split))
+    val_ids = store.split_scene_ids(str(data_cfg.val_split))
+    stride = int(data_cfg.get("window_stride", 1))
+    buffer = make_window_buffer(store, train_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
+                                seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride)
+    batches = WindowBatches(buffer, train_cfg.batch_size)
+
+    model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
+    model = build_model(model_cfg)
+    if saved_state is None:
+        k = model.cfg.num_modes
+        anchors = None
+        if ctx.is_main:
+            cache = Path(str(cfg.paths.cache)) / "anchors" / f"{store.key}.pt"
+            anchors = load_or_compute_anchors(
+                cache, {"frames": store.key, "split": str(data_cfg.train_split), "tf": model.cfg.future_len,
+                        "limit": train_cfg.anchor_endpoints},
+                lambda: training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed),
+                k, seed)
+        anchors = broadcast_object(ctx, anchors)
+        model.set_anchors(anchors)
+    model = model.to(ctx.device)
+    objective = WindowObjective(model, train_cfg.memory_warmup, train_cfg.burn_in_frames,
+                                frames=store.frames if train_cfg.memory_warmup == "burn_in" else None)
+
+    val_buffer = make_window_buffer(store, val_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
+                                    seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride, shuffle=False)
+    val_batches = WindowBatches(val_buffer, train_cfg.batch_size)
+    online = _online_evaluator(cfg, train_cfg, store, ctx)
+
+    def validate(obj: nn.Module) -> dict[str, float]:
+        """Val window losses + association accuracy (summed over ranks), then the online evaluation."""
+        n = len(val_batches)
+        if train_cfg.val_max_windows:
+            n = min(n, max(1, train_cfg.val_max_windows // train_cfg.batch_size))
+        sums = {"loss": 0.0, "loss_track": 0.0, "loss_pred": 0.0, "assoc_correct": 0.0, "assoc_total": 0.0, "n": 0.0}
+        it = val_batches.iterate(0, 0)
+        obj.eval()
+        for _ in range(n):
+            window = next(it).to(ctx.device)
+            out = obj(window, None)
+            b = float(window.batch_size[0])
+            for key in ("loss", "loss_track", "loss_pred"):
+                sums[key] += float(out[key]) * b
+            sums["assoc_correct"] += float(out["assoc_correct"])
+            sums["assoc_total"] += float(out["assoc_total"])
+            sums["n"] += b
+        sums = all_reduce_sum(ctx, sums)
+        count = max(sums["n"], 1.0)
+        metrics = {f"val_{k}": sums[k] / count for k in ("loss", "loss_track", "loss_pred")}
+        metrics["assoc_acc"] = sums["assoc_correct"] / max(sums["assoc_total"], 1.0)
+        if online is not None:
+            metrics.update(online(obj.model))
+        return metrics
+
+    index = store.index
+    det_hash = str(index.get("detections_sha256", ""))
+    detector = None
+    if "detector" in cfg and cfg.detector is not None:
+        detector = cfg.detector.get("name", None) if hasattr(cfg.detector, "get") else str(cfg.detector)
+    extra = {"data_hash": store.key, "detection_hash": det_hash}
+    return Components(objective, batches, validate, store, store.key, det_hash, detector, extra)
+
+
+def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext):
+    """``streammotp.tracking.evaluate_model`` over whole val scenes (rank 0; metrics shared), if it exists."""
+    if train_cfg.online_eval in (False, "false", "off", None):
+        return None
+    try:
+        from streammotp.tracking import evaluate_model  # the tracking engineer's evaluation path
+    except ImportError:
+        if train_cfg.online_eval not in ("auto",):
+            raise
+        log.info("streammotp.tracking.evaluate_model is not available: validation logs losses and "
+                 "association accuracy only")
+        return None
+
+    def run(model: nn.Module) -> dict[str, float]:
+        metrics = None
+        if ctx.is_main:
+            metrics = {k: float(v) for k, v in evaluate_model(model, store, str(cfg.data.val_split), cfg.eval).items()}
+        return broadcast_object(ctx, metrics) or {}
+
+    return run

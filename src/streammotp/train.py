@@ -1,0 +1,240 @@
+"""``motp-train``: train StreamMOTP (Hydra app on conf/config.yaml).
+
+    motp-train [key=value ...]                      one process
+    torchrun --nproc_per_node=N -m streammotp.train   DDP (gloo on CPU, NCCL on CUDA); launch/ddp.sh
+    motp-train resume=<mlflow run id | run folder | checkpoint file> [edits]
+
+A resume continues the same MLflow run and run folder from the newest good checkpoint, with the
+checkpoint's config plus the overrides given on this command line (changes recorded as a tag).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+REPO_DIR = CONF_DIR.parent
+log = logging.getLogger("streammotp.train")
+
+# Config keys that say how to run, not what is trained: never params, never "changes".
+_NOT_PARAMS = ("resume", "ckpt", "baseline")
+
+
+def _setup_logging(rank: int) -> None:
+    level = logging.INFO if rank == 0 else logging.WARNING
+    logging.getLogger("streammotp").setLevel(level)
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=level, format="[%(asctime)s][%(name)s][%(levelname)s] - %(message)s")
+
+
+def _command_line_overrides() -> list[str]:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return list(HydraConfig.get().overrides.task)
+    except Exception:  # noqa: BLE001 - not under Hydra (library use)
+        return []
+
+
+def _run_dir_from_hydra() -> Path:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001
+        return Path.cwd()
+
+
+def merge_resume_config(saved: dict, cfg, overrides: list[str]):
+    """The checkpoint's config with this command line's overrides applied (group choices included)."""
+    from omegaconf import OmegaConf
+
+    merged = OmegaConf.create(saved)
+    for item in overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key in _NOT_PARAMS or key.startswith("hydra"):
+            continue
+        value = OmegaConf.select(cfg, key, default=None)
+        OmegaConf.update(merged, key, value, merge=False, force_add=True)
+    return merged
+
+
+def _seed_everything(seed: int, deterministic: bool) -> None:
+    import random
+
+    import numpy as np
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    torch.manual_seed(seed)
+    if deterministic:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        if torch.cuda.is_available():
+            os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+
+
+def run_training(cfg) -> dict[str, Any]:
+    """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``)."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.engine.distributed import broadcast_object, init_distributed, shutdown
+    from streammotp.engine.signals import StopRequest
+    from streammotp.engine.trainer import Trainer, TrainConfig
+
+    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))  # fail on bad keys first
+    ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
+    _setup_logging(ctx.rank)
+    logger_cfg = cfg.logger
+    client = store = None
+    if ctx.is_main and logger_cfg.enabled:
+        store = ms.resolve_store(cfg.paths.root, logger_cfg.tracking_uri)
+        client = ms.connect(store, timeout_s=float(logger_cfg.connect_timeout_s))  # fails fast and clearly
+
+    saved_state = None
+    run_dir = None
+    if cfg.resume:
+        if ctx.is_main:
+            path = ckpt.resolve_checkpoint(cfg.resume, client=client)
+            run_dir = str(path.parent)
+        run_dir = broadcast_object(ctx, run_dir)
+        if Path(run_dir).joinpath(ckpt.LAST).exists() or Path(run_dir).joinpath(ckpt.PREVIOUS).exists():
+            saved_state, used = ckpt.load_latest(run_dir)
+        else:
+            used = Path(run_dir)
+            saved_state = ckpt.load(used)
+        log.info("resuming from %s (epoch %d, step %d)", used, saved_state["epoch"], saved_state["step"])
+        cfg = merge_resume_config(saved_state["config"], cfg, _command_line_overrides())
+    else:
+        run_dir = broadcast_object(ctx, str(_run_dir_from_hydra()) if ctx.is_main else None)
+    run_dir = Path(run_dir)
+    if ctx.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+
+    config_dict = OmegaConf.to_container(cfg, resolve=True)
+    config_dict = {k: v for k, v in config_dict.items() if k != "hydra"}
+    train_cfg = TrainConfig.from_mapping(config_dict["train"])
+    _seed_everything(int(cfg.seed), train_cfg.deterministic)
+
+    from streammotp.engine.components import build_components
+
+    parts = build_components(cfg, train_cfg, ctx, saved_state)
+
+    run: ms.RunLogger | ms.NullRunLogger = ms.NullRunLogger()
+    if ctx.is_main and client is not None:
+        params = {k: v for k, v in ms.flatten_config(config_dict).items() if k.split(".")[0] not in _NOT_PARAMS}
+        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
+                                detector=parts.detector, sweep=logger_cfg.sweep, kind="train")
+        tags[ms.TAG_CHECKPOINT] = str(run_dir)
+        if saved_state and saved_state.get("mlflow_run_id"):
+            run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
+                               heartbeat_s=float(logger_cfg.heartbeat_s))
+            logged = run.logged_params()
+            changed = {k: [logged[k], v] for k, v in params.items() if k in logged and logged[k] != v}
+            new = {k: v for k, v in params.items() if k not in logged}
+            if new:
+                run.log_params(new)
+            n = sum(1 for k in client.get_run(run.run_id).data.tags if k.startswith("streammotp.resume.")) + 1
+            run.set_tags({f"streammotp.resume.{n}": json.dumps({"from_epoch": saved_state["epoch"],
+                                                                "from_step": saved_state["step"],
+                                                                "changed": changed})})
+            if changed:
+                log.warning("resume with a changed config (recorded in tag streammotp.resume.%d): %s", n, changed)
+        else:
+            exp = ms.experiment_id(client, store, str(logger_cfg.experiment))
+            run = ms.RunLogger(client, exp, run_name=logger_cfg.run_name, tags=tags,
+                               heartbeat_s=float(logger_cfg.heartbeat_s))
+            run.log_params(params)
+        run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
+        log.info("MLflow run %s in %s", run.run_id, store.tracking_uri)
+    elif saved_state:
+        run = ms.NullRunLogger(saved_state.get("mlflow_run_id"))
+
+    trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx, run_dir=run_dir,
+                      run=run, config_dict=config_dict, extra_state=parts.extra_state)
+    if saved_state:
+        trainer.load(saved_state)
+    status, result = "FAILED", None
+    try:
+        with StopRequest() as stop:
+            result = trainer.fit(stop)
+        resumable = result.end_reason != "finished"
+        status = "KILLED" if result.end_reason.startswith("signal") else "FINISHED"
+        if ctx.is_main:
+            run.set_tags({ms.TAG_END_REASON: result.end_reason, ms.TAG_RESUMABLE: str(resumable).lower()})
+            if logger_cfg.log_checkpoints:
+                for name in (ckpt.BEST, ckpt.LAST):
+                    if (run_dir / name).exists():
+                        run.log_artifact(run_dir / name, "checkpoints")
+            _log_curves(run, result.history, run_dir)
+            log.info("%s after epoch %d (step %d); checkpoints in %s; run %s", result.end_reason, result.state.epoch,
+                     result.state.step, run_dir, run.run_id)
+    except BaseException as err:
+        if ctx.is_main:
+            try:
+                run.set_tags({ms.TAG_END_REASON: f"error:{type(err).__name__}",
+                              ms.TAG_RESUMABLE: str((run_dir / ckpt.LAST).exists()).lower()})
+                run.log_text(traceback.format_exc(), "logs/error.txt")
+            except Exception:  # noqa: BLE001 - keep the original error
+                pass
+        raise
+    finally:
+        run.close(status)
+        shutdown(ctx)
+    out = dict(result.state.metrics)
+    out.update(run_id=run.run_id, run_dir=str(run_dir), end_reason=result.end_reason, epoch=result.state.epoch,
+               step=result.state.step)
+    return out
+
+
+def _log_curves(run, history: list[dict], run_dir: Path) -> None:
+    """Loss curves as a PNG artifact (matplotlib without a display)."""
+    if not history or run.run_id is None:
+        return
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4))
+    epochs = [h["epoch"] for h in history]
+    for key in ("loss", "loss_track", "loss_pred", "val_loss"):
+        ys = [h.get(key) for h in history]
+        if any(y is not None for y in ys):
+            ax.plot(epochs, [float("nan") if y is None else y for y in ys], label=key, marker=".")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    path = run_dir / "loss_curves.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    run.log_artifact(path, "plots")
+
+
+def main() -> None:
+    import hydra
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+    def _app(cfg):
+        metrics = run_training(cfg)
+        best = cfg.train.best_metric
+        value = metrics.get(best)
+        return float(value) if value is not None else None
+
+    _app()
+
+
+if __name__ == "__main__":
+    main()
