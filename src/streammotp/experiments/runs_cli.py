@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,7 +26,8 @@ LIST_METRICS = ("amota", "mota", "minade_k6_3s", "minade_k6_6s", "loss")
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="motp-runs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tracking-uri", help="MLflow URI (default: MLFLOW_TRACKING_URI, else <root>/mlflow.db)")
-    p.add_argument("--root", default=".", help="project folder of the embedded store (default: current folder)")
+    p.add_argument("--root", default=os.environ.get("STREAMMOTP_HOME", "."),
+                   help="project folder of the embedded store (default: STREAMMOTP_HOME, else the current folder)")
     p.add_argument("--experiment", action="append", help="experiment name (repeatable; default: all)")
     p.add_argument("--filter", default="", help="MLflow filter string, e.g. \"params.seed = '0' and metrics.amota > 0.5\"")
     p.add_argument("--sweep", help="the table of the named sweep (its latest parent run unless --sweep-run)")

@@ -19,7 +19,8 @@ from omegaconf import OmegaConf
 SWEEPS_DIR = Path(__file__).resolve().parents[3] / "sweeps"
 """The repository's sweep files (the package is installed editable, src layout)."""
 
-_TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot"}
+_TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot", "search"}
+_SEARCH_KEYS = {"objective", "direction", "n_trials", "n_jobs", "sampler_seed", "params"}
 _SCALE_KEYS = {"seeds", "overrides", "description"}
 
 
@@ -43,6 +44,25 @@ class PlotSpec:
 
 
 @dataclass(frozen=True)
+class SearchSpec:
+    """A hyper-parameter search with hydra-optuna-sweeper instead of a grid.
+
+    ``params`` are Optuna sweep expressions (``interval(1e-4, 1e-3)``, ``choice(64, 128)``,
+    ``range(1, 4)``, ``tag(log, interval(...))``). The study lives in memory (a sqlite study storage
+    fails under SQLAlchemy 2): a killed search restarts its study from scratch when re-run; its
+    finished trials stay in MLflow (same sweep run), and ``motp-runs --sweep NAME --best METRIC``
+    ranks the trials of every attempt.
+    """
+
+    objective: str
+    direction: str
+    n_trials: int
+    n_jobs: int
+    sampler_seed: int
+    params: dict[str, str]
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     name: str
     table: str
@@ -54,6 +74,7 @@ class SweepSpec:
     scales: dict[str, Scale]
     plot: PlotSpec | None = None
     description: str = ""
+    search: SearchSpec | None = None
     path: Path | None = field(default=None, compare=False)
 
     def scale(self, name: str) -> Scale:
@@ -63,7 +84,21 @@ class SweepSpec:
             raise ValueError(f"sweep {self.name!r} has no scale {name!r}; it has {sorted(self.scales)}") from None
 
     def sweep_overrides(self, seeds: tuple[int, ...]) -> list[str]:
-        """Hydra multirun sweep dimensions: ``experiment=a,b``, ``key=v1,v2``, ``seed=0,1``."""
+        """Hydra multirun sweep dimensions: ``experiment=a,b``, ``key=v1,v2``, ``seed=0,1``.
+
+        For a search: the Optuna sweeper, its settings and search space (seeds as a choice).
+        """
+        if self.search is not None:
+            s = self.search
+            out = ["hydra/sweeper=optuna", f"hydra.sweeper.direction={s.direction}", f"hydra.sweeper.n_trials={s.n_trials}",
+                   f"hydra.sweeper.n_jobs={s.n_jobs}", "hydra.sweeper.storage=null",
+                   f"hydra.sweeper.study_name={self.name}", f"hydra.sweeper.sampler.seed={s.sampler_seed}"]
+            out += [f"{k}={v}" for k, v in s.params.items()]
+            if len(seeds) > 1:
+                out.append("seed=choice(" + ",".join(str(x) for x in seeds) + ")")
+            else:
+                out.append(f"seed={seeds[0]}")
+            return out
         out = []
         if self.cells:
             out.append("experiment=" + ",".join(self.cells))
@@ -72,7 +107,18 @@ class SweepSpec:
         out.append("seed=" + ",".join(str(s) for s in seeds))
         return out
 
+    def row_order(self) -> list[tuple[str, ...]]:
+        """Rows in the grid's order when every row key is a grid key (else [], i.e. sorted)."""
+        import itertools
+
+        if not self.rows or any(r not in self.grid for r in self.rows):
+            return []
+        keys = list(self.grid)
+        return [tuple(combo[keys.index(r)] for r in self.rows) for combo in itertools.product(*self.grid.values())]
+
     def n_cells(self, seeds: tuple[int, ...]) -> int:
+        if self.search is not None:
+            return self.search.n_trials
         n = max(len(self.cells), 1) * len(seeds)
         for values in self.grid.values():
             n *= len(values)
@@ -84,6 +130,7 @@ class SweepSpec:
             "name": self.name, "table": self.table, "rows": list(self.rows), "metrics": list(self.metrics),
             "grid": {k: list(v) for k, v in self.grid.items()}, "cells": list(self.cells),
             "overrides": list(self.overrides),
+            "search": None if self.search is None else {**self.search.__dict__},
         }
 
 
@@ -122,8 +169,23 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
         if not v:
             raise ValueError(f"{where}: grid.{k} is empty")
     cells = _str_list(data.get("cells"), f"{where}: cells")
-    if not grid and not cells:
-        raise ValueError(f"{where}: a sweep needs 'grid' or 'cells'")
+    search = None
+    if data.get("search"):
+        sd = data["search"]
+        bad = set(sd) - _SEARCH_KEYS
+        if bad:
+            raise ValueError(f"{where}: search: unknown field(s) {sorted(bad)}; allowed: {sorted(_SEARCH_KEYS)}")
+        if sd.get("direction") not in ("minimize", "maximize"):
+            raise ValueError(f"{where}: search.direction must be minimize or maximize, got {sd.get('direction')!r}")
+        if not sd.get("objective") or not sd.get("params"):
+            raise ValueError(f"{where}: search needs 'objective' (a metric key) and 'params' (the search space)")
+        search = SearchSpec(str(sd["objective"]), str(sd["direction"]), int(sd.get("n_trials", 10)),
+                            int(sd.get("n_jobs", 1)), int(sd.get("sampler_seed", 0)),
+                            {str(k): str(v) for k, v in sd["params"].items()})
+        if grid or cells:
+            raise ValueError(f"{where}: a search has no 'grid' or 'cells' (its space is search.params)")
+    elif not grid and not cells:
+        raise ValueError(f"{where}: a sweep needs 'grid', 'cells' or 'search'")
     scales = {}
     for sname, sdata in (data["scales"] or {}).items():
         if not isinstance(sdata, dict):
@@ -148,7 +210,7 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
         name=str(data["name"]), table=str(data.get("table", "")), rows=_str_list(data["rows"], f"{where}: rows"),
         metrics=_str_list(data["metrics"], f"{where}: metrics"), grid=grid, cells=cells,
         overrides=_str_list(data.get("overrides"), f"{where}: overrides"), scales=scales, plot=plot,
-        description=str(data.get("description", "")), path=path,
+        description=str(data.get("description", "")), search=search, path=path,
     )
 
 
@@ -165,6 +227,26 @@ def load(name_or_path: str, sweeps_dir: Path = SWEEPS_DIR) -> SweepSpec:
     if path.parent == sweeps_dir and spec.name != path.stem:
         raise ValueError(f"{path}: name {spec.name!r} differs from the file name {path.stem!r}")
     return spec
+
+
+def override_key(override: str) -> str:
+    """The key an override sets (``+a.b=1`` -> ``a.b``, ``hydra/launcher=x`` -> ``hydra/launcher``)."""
+    key = override.split("=", 1)[0].strip()
+    if key.startswith("override "):
+        key = key[len("override "):]
+    return key.lstrip("+~")
+
+
+def merge_overrides(*lists) -> list[str]:
+    """Concatenate override lists; for a key set more than once the last value wins (Hydra refuses
+    the same key twice on one command line)."""
+    out: dict[str, str] = {}
+    for lst in lists:
+        for o in lst:
+            key = override_key(o)
+            out.pop(key, None)
+            out[key] = o
+    return list(out.values())
 
 
 def grid_json(spec: SweepSpec) -> str:

@@ -1,0 +1,239 @@
+"""One sweep cell as a Hydra app: train (unless a baseline), evaluate, record, skip when done.
+
+``python -m streammotp.experiments.cell -m key=a,b seed=0,1 ...`` is what ``motp-sweep`` runs
+(through any ``hydra/launcher``). Per cell (one resolved config):
+
+1. hash the resolved config (``cellkey.cell_hash``); if the sweep already has a FINISHED cell run
+   with this hash, skip it (return its objective);
+2. otherwise open the cell run (a child of the sweep's parent run; an interrupted cell's run is
+   reopened), then train: a training run named ``cell-<hash>`` that FINISHED is reused, one that
+   was interrupted (killed, dead, preempted) is continued with ``resume=<its run id>``;
+3. evaluate the trained model (``motp-eval ckpt=<training run>``, or ``baseline=...``) and copy the
+   evaluation metrics onto the cell run, which links both runs (they are re-parented under it).
+
+The sweep context comes from environment variables set by the sweep command (they cross every
+launcher: joblib workers, submitit jobs, SLURM): ``STREAMMOTP_SWEEP`` (name),
+``STREAMMOTP_SWEEP_RUN`` (parent run id), ``STREAMMOTP_SWEEP_NPROC`` (DDP processes per cell,
+via torchrun) and ``STREAMMOTP_SWEEP_OBJECTIVE`` (the metric returned to an Optuna sweeper).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from streammotp.experiments import tags
+from streammotp.experiments.cellkey import cell_hash
+
+CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
+log = logging.getLogger("streammotp.experiments.cell")
+
+ENV_SWEEP = "STREAMMOTP_SWEEP"
+ENV_SWEEP_RUN = "STREAMMOTP_SWEEP_RUN"
+ENV_NPROC = "STREAMMOTP_SWEEP_NPROC"
+ENV_OBJECTIVE = "STREAMMOTP_SWEEP_OBJECTIVE"
+
+
+class CellInterrupted(RuntimeError):
+    """Training stopped on a signal (preemption, Ctrl-C): the cell stays resumable."""
+
+
+@dataclass(frozen=True)
+class SweepContext:
+    name: str | None
+    parent_run_id: str | None
+    nproc: int
+    objective: str | None
+
+    @staticmethod
+    def from_env() -> "SweepContext":
+        return SweepContext(os.environ.get(ENV_SWEEP) or None, os.environ.get(ENV_SWEEP_RUN) or None,
+                            int(os.environ.get(ENV_NPROC, "1") or 1), os.environ.get(ENV_OBJECTIVE) or None)
+
+
+def _hydra_job() -> tuple[list[str], Path, str | None]:
+    """(this job's overrides, its output folder, its experiment= choice)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    hc = HydraConfig.get()
+    return list(hc.overrides.task), Path(hc.runtime.output_dir), hc.runtime.choices.get("experiment")
+
+
+def _search(client, experiment_id: str, flt: str):
+    return client.search_runs([experiment_id], filter_string=flt, order_by=["attributes.start_time DESC"], max_results=50)
+
+
+def find_cells(client, experiment_id: str, h: str, parent: str | None):
+    flt = f"tags.`{tags.TAG_KIND}` = '{tags.KIND_CELL}' and tags.`{tags.CELL_HASH}` = '{h}'"
+    if parent:
+        flt += f" and tags.`{tags.PARENT}` = '{parent}'"
+    return _search(client, experiment_id, flt)
+
+
+def find_training(client, experiment_id: str, h: str):
+    """Training runs of this cell (named ``cell-<hash>``), newest first."""
+    return _search(client, experiment_id, f"attributes.run_name = 'cell-{h}' and tags.`{tags.TAG_KIND}` = 'train'")
+
+
+def _objective(metrics: dict[str, float], key: str | None) -> float | None:
+    if key is None:
+        return None
+    v = metrics.get(key)
+    return float(v) if v is not None else math.nan
+
+
+def _train_in_process(cfg) -> dict[str, Any]:
+    from streammotp.train import run_training
+
+    return run_training(cfg)
+
+
+def _train_torchrun(overrides: list[str], extra: list[str], nproc: int, run_dir: Path) -> None:
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}",
+           "-m", "streammotp.train", *overrides, *extra, f"hydra.run.dir={run_dir}"]
+    log.info("training with DDP: %s", " ".join(cmd))
+    proc = subprocess.run(cmd)
+    if proc.returncode != 0:
+        raise RuntimeError(f"torchrun training exited with {proc.returncode}")
+
+
+def _evaluate(cfg) -> tuple[dict[str, float], str | None]:
+    """Run ``motp-eval`` in this process; returns (DESIGN.md metrics, eval run id)."""
+    from streammotp import evaluate
+
+    out = evaluate.run_evaluation(cfg)
+    metrics = {k: float(v) for k, v in out.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return metrics, out.get("run_id")
+
+
+def run_cell(cfg) -> float | None:
+    """The body of one Hydra job; returns the objective metric (Optuna) or None."""
+    from omegaconf import OmegaConf, open_dict
+
+    from streammotp.engine import mlflow_store as ms
+
+    ctx = SweepContext.from_env()
+    overrides, out_dir, choice = _hydra_job()
+    config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
+    h = cell_hash(config)
+    store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
+    client = ms.connect(store, timeout_s=float(cfg.logger.connect_timeout_s))
+    exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
+    label = " ".join(o for o in overrides if not o.startswith("hydra")) or "(defaults)"
+
+    prior = find_cells(client, exp, h, ctx.parent_run_id)
+    done = [r for r in prior if r.info.status == "FINISHED"]
+    if done:
+        log.info("cell %s [%s] already finished in run %s: skipped", h, label, done[0].info.run_id)
+        return _objective(dict(done[0].data.metrics), ctx.objective)
+
+    cell_tags = {tags.TAG_KIND: tags.KIND_CELL, tags.CELL_HASH: h, tags.STAGE: "train"}
+    if ctx.name:
+        cell_tags[tags.TAG_SWEEP] = ctx.name
+    if prior:
+        cell = ms.RunLogger(client, run_id=prior[0].info.run_id, tags=cell_tags)
+        log.info("cell %s [%s]: resuming interrupted cell run %s", h, label, cell.run_id)
+    else:
+        cell = ms.RunLogger(client, exp, run_name=f"{ctx.name or 'cell'}:{label}"[:250], tags=cell_tags,
+                            parent_run_id=ctx.parent_run_id)
+        params = ms.flatten_config(config)
+        params["experiment"] = choice or "none"
+        cell.log_params(params)
+        log.info("cell %s [%s]: run %s", h, label, cell.run_id)
+    try:
+        with open_dict(cfg):
+            cfg.logger.sweep = ctx.name
+            cfg.logger.run_name = f"cell-{h}"
+        train_id = None
+        if not cfg.get("baseline"):
+            train_id = _train_stage(cfg, client, exp, h, overrides, out_dir, ctx)
+            ckpt_path = client.get_run(train_id).data.tags.get(tags.TAG_CHECKPOINT, "")
+            cell.set_tags({tags.TAG_TRAIN_RUN: train_id, tags.TAG_CHECKPOINT: ckpt_path, tags.STAGE: "eval"})
+            client.set_tag(train_id, tags.PARENT, cell.run_id)
+        with open_dict(cfg):
+            cfg.ckpt = train_id
+            cfg.eval.out_dir = str(out_dir / "eval")
+            cfg.logger.run_name = f"cell-{h}-eval"
+        metrics, eval_id = _evaluate(cfg)
+        if eval_id:
+            client.set_tag(eval_id, tags.PARENT, cell.run_id)
+            cell.set_tags({tags.EVAL_RUN: eval_id})
+        cell.log_metrics(metrics, step=0)
+        cell.set_tags({tags.STAGE: "done"})
+        cell.close("FINISHED")
+        log.info("cell %s [%s] finished: %s", h, label,
+                 ", ".join(f"{k}={metrics[k]:.4f}" for k in ("amota", "mota") if k in metrics))
+        return _objective(metrics, ctx.objective)
+    except CellInterrupted:
+        cell.close("KILLED")
+        raise
+    except KeyboardInterrupt:
+        cell.close("KILLED")
+        raise
+    except Exception as err:  # noqa: BLE001 - one failed cell must not stop the sweep; it is recorded FAILED
+        log.exception("cell %s [%s] failed: %s", h, label, err)
+        try:
+            cell.set_tags({"streammotp.error": f"{type(err).__name__}: {err}"[:5000]})
+        finally:
+            cell.close("FAILED")
+        return math.nan if ctx.objective else None
+
+
+def _has_checkpoint(run) -> bool:
+    from streammotp.engine import checkpoint as ckpt
+
+    folder = run.data.tags.get(tags.TAG_CHECKPOINT)
+    return bool(folder) and any((Path(folder) / n).exists() for n in (ckpt.LAST, ckpt.PREVIOUS))
+
+
+def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: Path, ctx: SweepContext) -> str:
+    """Reuse, resume or start this cell's training run; returns its MLflow run id."""
+    from omegaconf import open_dict
+
+    runs = find_training(client, exp, h)
+    if runs and runs[0].info.status == "FINISHED":
+        log.info("cell %s: training run %s already finished: reused", h, runs[0].info.run_id)
+        return runs[0].info.run_id
+    resume = runs[0].info.run_id if runs else None
+    if resume and not _has_checkpoint(runs[0]):
+        log.info("cell %s: interrupted training run %s left no checkpoint: training again", h, resume)
+        if runs[0].info.status == "RUNNING":
+            client.set_terminated(resume, "KILLED")
+        resume = None
+    if resume:
+        log.info("cell %s: continuing interrupted training run %s (%s)", h, resume, runs[0].info.status)
+    if ctx.nproc > 1:
+        extra = [f"logger.run_name=cell-{h}"] + ([f"logger.sweep={ctx.name}"] if ctx.name else [])
+        extra += [f"resume={resume}"] if resume else []
+        _train_torchrun(overrides, extra, ctx.nproc, out_dir / "train")
+    else:
+        with open_dict(cfg):
+            cfg.resume = resume
+        result = _train_in_process(cfg)
+        if str(result.get("end_reason", "")).startswith("signal"):
+            raise CellInterrupted(f"training of cell {h} stopped by {result['end_reason']}; re-run the sweep to resume")
+    runs = find_training(client, exp, h)
+    if not runs or runs[0].info.status != "FINISHED":
+        status = runs[0].info.status if runs else "missing"
+        raise RuntimeError(f"training run cell-{h} did not finish (status {status})")
+    return runs[0].info.run_id
+
+
+def main() -> None:
+    import hydra
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+    def _app(cfg):
+        return run_cell(cfg)
+
+    _app()
+
+
+if __name__ == "__main__":
+    main()

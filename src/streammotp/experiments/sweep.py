@@ -1,0 +1,238 @@
+"""``make sweep SWEEP=<name> ARGS=...`` = ``python -m streammotp.experiments.sweep <name> [args]``.
+
+Runs one sweep file (``sweeps/<name>.yaml``) as a Hydra multirun of sweep cells
+(``streammotp.experiments.cell``), records it in MLflow (one parent run with the name, scale and
+grid; one child run per cell), and prints/saves its paper-style table and plot.
+
+Arguments: ``sweep.scale=small|paper`` (default small), ``sweep.seeds=[0,1,2]`` (default: the
+scale's), ``sweep.nproc=N`` (DDP processes per cell, via torchrun), ``sweep.new=true`` (a fresh
+sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
+command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=joblib``,
+``train.epochs=3``.
+
+Re-running a sweep continues its parent run: finished cells (same config hash) are skipped,
+interrupted ones resume from their checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from streammotp.experiments import spec as spec_mod
+from streammotp.experiments import tags
+from streammotp.experiments.cell import ENV_NPROC, ENV_OBJECTIVE, ENV_SWEEP, ENV_SWEEP_RUN
+
+PARALLEL_LAUNCHERS = ("joblib", "submitit_local")
+CLUSTER_LAUNCHERS = ("submitit_slurm",)
+
+
+@dataclass
+class SweepArgs:
+    name: str
+    scale: str = "small"
+    seeds: tuple[int, ...] | None = None
+    nproc: int = 1
+    new: bool = False
+    dry_run: bool = False
+    overrides: tuple[str, ...] = ()
+
+    @property
+    def launcher(self) -> str:
+        for o in self.overrides:
+            if o.startswith(("hydra/launcher=", "override hydra/launcher=")):
+                return o.split("=", 1)[1]
+        return "basic"
+
+    def override(self, key: str) -> str | None:
+        for o in reversed(self.overrides):
+            if o.lstrip("+").split("=", 1)[0] == key:
+                return o.split("=", 1)[1]
+        return None
+
+
+def _bool(text: str, key: str) -> bool:
+    if text.lower() in ("true", "1", "yes"):
+        return True
+    if text.lower() in ("false", "0", "no"):
+        return False
+    raise ValueError(f"{key}: expected true or false, got {text!r}")
+
+
+def parse_args(argv: list[str]) -> SweepArgs:
+    if not argv or argv[0].startswith("-") or "=" in argv[0]:
+        known = sorted(p.stem for p in spec_mod.SWEEPS_DIR.glob("*.yaml"))
+        raise ValueError(f"usage: python -m streammotp.experiments.sweep <name> [sweep.key=value] [overrides]; "
+                         f"sweeps: {known}")
+    out = SweepArgs(argv[0])
+    rest = []
+    for a in argv[1:]:
+        key, eq, value = a.partition("=")
+        if not key.startswith("sweep."):
+            rest.append(a)
+            continue
+        if not eq:
+            raise ValueError(f"{a}: expected sweep.key=value")
+        if key == "sweep.scale":
+            out.scale = value
+        elif key == "sweep.seeds":
+            items = [v for v in value.strip("[]").split(",") if v.strip()]
+            try:
+                out.seeds = tuple(int(v) for v in items)
+            except ValueError:
+                raise ValueError(f"{a}: seeds are integers, e.g. sweep.seeds=[0,1,2]") from None
+            if not out.seeds:
+                raise ValueError(f"{a}: no seeds")
+        elif key == "sweep.nproc":
+            out.nproc = int(value)
+        elif key == "sweep.new":
+            out.new = _bool(value, key)
+        elif key == "sweep.dry_run":
+            out.dry_run = _bool(value, key)
+        else:
+            raise ValueError(f"unknown sweep argument {key!r}; known: sweep.scale, sweep.seeds, sweep.nproc, "
+                             f"sweep.new, sweep.dry_run")
+    out.overrides = tuple(rest)
+    return out
+
+
+def project_root() -> Path:
+    return Path(os.environ.get("STREAMMOTP_HOME") or os.getcwd()).resolve()
+
+
+def cell_command(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...], sweep_dir: Path) -> list[str]:
+    scale = spec.scale(args.scale)
+    merged = spec_mod.merge_overrides(spec.sweep_overrides(seeds), spec.overrides, scale.overrides, args.overrides,
+                                      [f"hydra.sweep.dir={sweep_dir}"])
+    return [sys.executable, "-m", "streammotp.experiments.cell", "-m", *merged]
+
+
+def _find_parent(client, experiment_id: str, name: str, scale: str):
+    runs = client.search_runs([experiment_id], filter_string=(
+        f"tags.`{tags.TAG_KIND}` = '{tags.KIND_SWEEP}' and tags.`{tags.TAG_SWEEP}` = '{name}' "
+        f"and tags.`{tags.SWEEP_SCALE}` = '{scale}'"), order_by=["attributes.start_time DESC"], max_results=1)
+    return runs[0] if runs else None
+
+
+def _kill_parent_on_exit():
+    """preexec_fn: the server gets SIGTERM when the sweep command dies, even by SIGKILL (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def run(argv: list[str]) -> int:
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.experiments import plots, runs_cli, tables
+    from streammotp.experiments.mlflow_server import LocalMlflowServer
+
+    args = parse_args(argv)
+    spec = spec_mod.load(args.name)
+    scale = spec.scale(args.scale)
+    seeds = args.seeds or scale.seeds
+    root = project_root()
+    stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+    sweep_dir = root / "multirun" / "sweeps" / spec.name / f"{args.scale}_{stamp}"
+    cmd = cell_command(spec, args, seeds, sweep_dir)
+    n = spec.n_cells(seeds)
+    print(f"sweep {spec.name} ({spec.table or spec.description}) at scale {args.scale!r}: {n} cells "
+          f"({len(seeds)} seed(s)), launcher {args.launcher}")
+    if scale.description:
+        print(f"  scale: {scale.description}")
+    if args.dry_run:
+        print(" ".join(cmd))
+        return 0
+
+    store = ms.resolve_store(root, args.override("logger.tracking_uri"))
+    client = ms.connect(store)
+    exp_name = args.override("logger.experiment") or "streammotp"
+    exp = ms.experiment_id(client, store, exp_name)  # created by the embedded store: file artifact location
+    if args.launcher in CLUSTER_LAUNCHERS and store.is_embedded:
+        raise ValueError(f"hydra/launcher={args.launcher}: compute nodes cannot write this machine's sqlite store "
+                         f"or reach a 127.0.0.1 server; set MLFLOW_TRACKING_URI to a shared `mlflow server`")
+    server = None
+    env = dict(os.environ)
+    if (args.launcher in PARALLEL_LAUNCHERS or (spec.search and spec.search.n_jobs > 1)) and store.is_embedded:
+        server = LocalMlflowServer(store.tracking_uri, store.artifact_root, log_path=sweep_dir / "mlflow_server.log")
+        server.start()
+        print(f"  parallel cells log through mlflow server {server.url} (owns {store.tracking_uri})")
+        env["MLFLOW_TRACKING_URI"] = server.url
+        client = ms.connect(ms.TrackingStore(server.url))
+
+    parent_tags = {tags.TAG_KIND: tags.KIND_SWEEP, tags.TAG_SWEEP: spec.name, tags.SWEEP_SCALE: args.scale,
+                   tags.SWEEP_ROWS: json.dumps(list(spec.rows)), tags.SWEEP_METRICS: json.dumps(list(spec.metrics)),
+                   tags.SWEEP_GRID: json.dumps({**spec.describe(), "seeds": list(seeds), "scale": args.scale,
+                                                "scale_overrides": list(scale.overrides),
+                                                "user_overrides": list(args.overrides),
+                                                "row_order": [list(r) for r in spec.row_order()]})}
+    old = None if args.new else _find_parent(client, exp, spec.name, args.scale)
+    if old is not None:
+        parent = ms.RunLogger(client, run_id=old.info.run_id, tags=parent_tags)
+        print(f"  continuing sweep run {parent.run_id} (finished cells are skipped)")
+    else:
+        parent = ms.RunLogger(client, exp, run_name=f"sweep:{spec.name}:{args.scale}", tags=parent_tags)
+        print(f"  sweep run {parent.run_id}")
+    env.update({ENV_SWEEP: spec.name, ENV_SWEEP_RUN: parent.run_id, ENV_NPROC: str(args.nproc)})
+    if spec.search:
+        env[ENV_OBJECTIVE] = spec.search.objective
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    (sweep_dir / "command.txt").write_text(" ".join(cmd) + "\n")
+
+    status = "FAILED"
+    proc = subprocess.Popen(cmd, env=env)
+    try:
+        rc = proc.wait()
+        status = "FINISHED" if rc == 0 else "FAILED"
+    except KeyboardInterrupt:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait()
+        status = "KILLED"
+    try:
+        parent_rec = runs_cli.find_sweep_run(client, spec.name, run_id=parent.run_id)
+        table = runs_cli.sweep_table(client, parent_rec)
+        text = tables.render_text(table)
+        print()
+        print(text, end="")
+        for fmt, ext in (("text", "txt"), ("markdown", "md"), ("csv", "csv")):
+            path = sweep_dir / f"table.{ext}"
+            path.write_text(tables.render(table, fmt))
+            parent.log_artifact(path, "table")
+        if spec.plot:
+            png = plots.sweep_plot(table, spec.plot, sweep_dir / f"{spec.name}.png")
+            if png:
+                parent.log_artifact(png, "plots")
+                print(f"plot: {png}")
+        bad = [r for r in table.not_results]
+        if bad and status == "FINISHED":
+            status = "FAILED"
+        print(f"sweep folder: {sweep_dir}")
+        print(f"table again: motp-runs --sweep {spec.name} --scale {args.scale}")
+    finally:
+        parent.close(status)
+        if server:
+            server.stop()
+    if status != "FINISHED":
+        print(f"sweep {spec.name}: {status.lower()} (rc {rc}); re-run the same command to finish it", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        return run(sys.argv[1:] if argv is None else argv)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"sweep: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

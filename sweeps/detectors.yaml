@@ -1,0 +1,23 @@
+# Table V: the full model with Megvii vs CenterPoint detections, Setting 2, 3 s TP metrics at recall
+# 0.6 (the CenterPoint row is Table II's last).
+#   make sweep SWEEP=detectors
+#   make sweep SWEEP=detectors ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"  (detector=json runs, see below)
+name: detectors
+table: "Table V: detectors, Setting 2, 3 s TP metrics at recall 0.6"
+rows: [detector]
+metrics: [amota, amotp, mota, minade_k6_3s, minfde_k6_3s, mr_k6_3s]
+grid:
+  detector: [megvii, centerpoint]
+overrides: [eval.setting=multi_step, eval.tp_recall=0.6, data.slice_len=10]
+scales:
+  small:
+    description: "synthetic town (data=synth) with its synthetic megvii/centerpoint profiles, tiny model (dim 32, 1 layer), 2 epochs capped at 4 min per cell"
+    seeds: [0]
+    overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
+  paper:
+    description: "real nuScenes trainval, paper model + schedule; on real data each detector is a results file: run it as two sweeps with detector=json detector.path=<megvii|centerpoint val results> sweep.new=true, or give the detector configs their paths; one GPU per cell"
+    seeds: [0, 1, 2]
+    overrides: [data=nuscenes, train=paper]
+plot:
+  x: detector
+  y: [amota, minade_k6_3s]

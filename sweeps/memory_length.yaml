@@ -1,0 +1,22 @@
+# Table IV: memory length 0 / 1 / 2 at slice length 3, CenterPoint, Setting 2, 3 s TP metrics at
+# recall 0.6 (its rows 0 and 2 are Table III's slice-3 rows).
+#   make sweep SWEEP=memory_length
+name: memory_length
+table: "Table IV: memory length at slice 3, CenterPoint, Setting 2, 3 s TP metrics at recall 0.6"
+rows: [model.memory_len]
+metrics: [amota, mota, minade_k6_3s, minfde_k6_3s, mr_k6_3s]
+grid:
+  model.memory_len: [0, 1, 2]
+overrides: [detector=centerpoint, eval.setting=multi_step, eval.tp_recall=0.6, data.slice_len=3]
+scales:
+  small:
+    description: "synthetic town (data=synth), tiny model (dim 32, 1 layer), 2 epochs capped at 4 min per cell"
+    seeds: [0]
+    overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
+  paper:
+    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot and the CenterPoint results file; one GPU per cell"
+    seeds: [0, 1, 2]
+    overrides: [data=nuscenes, train=paper]
+plot:
+  x: model.memory_len
+  y: [minade_k6_3s, minfde_k6_3s, mr_k6_3s]
