@@ -12,7 +12,11 @@ motmetrics would build, so tie-breaking is the same.
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
 from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -54,10 +58,34 @@ def make_frame(gt_ids: list[int], gt_xy: np.ndarray, pr_ids: list[int], pr_xy: n
     return FrameData(gt_ids, pr_ids, pr_scores, d, nbr)
 
 
-def _lsa_like_motmetrics(costs: np.ndarray) -> list[tuple[int, int]]:
-    """motmetrics.lap.linear_sum_assignment with the scipy solver: admissible pairs of the optimum."""
+@lru_cache(maxsize=1)
+def _scipy_lsa():
+    """scipy's compiled ``linear_sum_assignment`` (the very function ``scipy.optimize`` exports).
+
+    Loaded from its extension file so that ``scipy.optimize``'s slow package import (~0.5 s) is
+    skipped; falls back to the ordinary import.
+    """
+    try:
+        spec = importlib.util.find_spec("scipy")
+        folder = Path(list(spec.submodule_search_locations)[0]) / "optimize"
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = folder / f"_lsap{suffix}"
+            if path.is_file():
+                loader = importlib.machinery.ExtensionFileLoader("scipy.optimize._lsap", str(path))
+                mod_spec = importlib.util.spec_from_file_location("scipy.optimize._lsap", str(path), loader=loader)
+                module = importlib.util.module_from_spec(mod_spec)
+                loader.exec_module(module)
+                return module.linear_sum_assignment
+    except Exception:  # noqa: BLE001 - any failure: use the public import below
+        pass
     from scipy.optimize import linear_sum_assignment
 
+    return linear_sum_assignment
+
+
+def _lsa_like_motmetrics(costs: np.ndarray) -> list[tuple[int, int]]:
+    """motmetrics.lap.linear_sum_assignment with the scipy solver: admissible pairs of the optimum."""
+    linear_sum_assignment = _scipy_lsa()
     valid = np.isfinite(costs)
     if valid.all():
         finite = costs.copy()

@@ -62,6 +62,7 @@ class GroundTruth:
     ann_next: dict[str, str] = field(repr=False)  # annotation token -> next annotation token ('' = none)
     ann_xy: dict[str, tuple[float, float]] = field(repr=False)  # annotation token -> global xy
     ann_sample: dict[str, str] = field(repr=False)  # annotation token -> sample token
+    ann_instance: dict[str, str] = field(repr=False)  # annotation token -> instance token
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
 
     @property
@@ -124,11 +125,13 @@ class GroundTruth:
         ann_next: dict[str, str] = {}
         ann_xy: dict[str, tuple[float, float]] = {}
         ann_sample: dict[str, str] = {}
+        ann_instance: dict[str, str] = {}
         for a in tables["sample_annotation"]:
             anns_of.setdefault(a["sample_token"], []).append(a)
             ann_next[a["token"]] = a["next"]
             ann_xy[a["token"]] = (float(a["translation"][0]), float(a["translation"][1]))
             ann_sample[a["token"]] = a["sample_token"]
+            ann_instance[a["token"]] = a["instance_token"]
 
         wanted = set(names)
         scene_by_token = {s["token"]: s for s in tables["scene"]}
@@ -158,7 +161,7 @@ class GroundTruth:
         return cls(
             dataroot=str(root), version=version, split=split, scenes=scenes, sample_tokens=sample_tokens,
             all_sample_tokens=frozenset(sample_rec), predefined=predefined, ann_next=ann_next, ann_xy=ann_xy,
-            ann_sample=ann_sample, sample_timestamp={t: int(r["timestamp"]) for t, r in sample_rec.items()},
+            ann_sample=ann_sample, ann_instance=ann_instance, sample_timestamp={t: int(r["timestamp"]) for t, r in sample_rec.items()},
         )
 
 

@@ -1,0 +1,59 @@
+"""The one scoring entry point: ``motp-score``, training validation, evaluation and sweeps call it,
+so MLflow holds exactly these numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from streammotp.evaluation.gt import GroundTruth
+from streammotp.evaluation.prediction import evaluate_prediction, parse_predictions
+from streammotp.evaluation.submission import load_json, parse_tracking
+from streammotp.evaluation.tracking import evaluate_tracking
+from streammotp.nusc.classes import TRACKING_CLASSES
+
+_GT_CACHE: dict[tuple[str, str, str], GroundTruth] = {}
+
+
+def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: bool = True) -> GroundTruth:
+    """GT of a split, read once per process (training validates every N epochs on the same split)."""
+    key = (str(Path(dataroot).resolve()), version, split)
+    if cache and key in _GT_CACHE:
+        return _GT_CACHE[key]
+    gt = GroundTruth.load(dataroot, version, split)
+    if cache:
+        _GT_CACHE[key] = gt
+    return gt
+
+
+def _as_data(obj: str | Path | dict) -> tuple[Any, str]:
+    if isinstance(obj, dict):
+        return obj, "results"
+    return load_json(obj), str(obj)
+
+
+def score(dataroot: str | Path, version: str, split: str, results: str | Path | dict,
+          predictions: str | Path | dict | None = None, *, tp_recall: float | None = None,
+          classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None) -> dict[str, float]:
+    """Tracking metrics of ``results`` (a nuScenes tracking submission: path or parsed dict) and, with
+    ``predictions``, the prediction metrics; keys as DESIGN.md's metric table.
+
+    ``classes`` restricts the *prediction* metrics (e.g. ``VEHICLE_CLASSES`` for the paper's
+    Setting 2; tracking always covers the 7 classes, as the devkit does). ``tp_recall`` (e.g. 0.6)
+    keeps, for prediction, only detections above the score threshold reaching that recall.
+    ``gt`` reuses an already loaded :class:`GroundTruth` of the same split.
+    Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
+    """
+    if gt is None:
+        gt = load_ground_truth(dataroot, version, split)
+    data, source = _as_data(results)
+    boxes = parse_tracking(data, gt, source)
+    out, _ = evaluate_tracking(gt, boxes)
+    if predictions is not None:
+        pdata, psource = _as_data(predictions)
+        if psource == "results":
+            psource = "predictions"
+        pf = parse_predictions(pdata, gt, psource)
+        pm, _ = evaluate_prediction(pf, gt, classes=tuple(classes or TRACKING_CLASSES), tp_recall=tp_recall)
+        out.update(pm)
+    return out
