@@ -1,0 +1,7 @@
+# App config of `motp-data synth out=DIR [overrides]` (also `python -m streammotp.world.cli`).
+defaults:
+  - synth: default
+  - _self_
+
+out: ???          # the dataroot to write
+progress: true    # tqdm bar over scenes

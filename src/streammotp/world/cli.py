@@ -1,0 +1,68 @@
+"""`motp-data synth out=DIR [overrides]`: write the synthetic town as a nuScenes-format dataroot plus
+one detection JSON per detector profile (``DIR/detections/<profile>.json``).
+
+Config: ``conf/data_synth.yaml`` (app) + ``conf/synth/default.yaml`` (the world); detector profiles are
+``conf/detector/<name>.yaml`` (their ``profile`` key), picked by ``synth.detectors=[...]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from streammotp.world.config import SynthConfig
+from streammotp.world.detections import DetectorProfile
+
+CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
+
+
+def compose(argv: list[str]) -> DictConfig:
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="motp-data-synth"):
+        return hydra_compose(config_name="data_synth", overrides=list(argv))
+
+
+def load_profiles(names: tuple[str, ...], conf_dir: Path = CONF_DIR) -> dict[str, DetectorProfile]:
+    """The ``profile`` block of ``conf/detector/<name>.yaml`` for each name."""
+    profiles = {}
+    for name in names:
+        path = conf_dir / "detector" / f"{name}.yaml"
+        if not path.exists():
+            available = sorted(p.stem for p in (conf_dir / "detector").glob("*.yaml"))
+            raise ValueError(f"synth.detectors: no detector profile {name!r} ({path} missing); available: {available}")
+        node = OmegaConf.load(path)
+        if "profile" not in node:
+            raise ValueError(f"{path}: detector {name!r} has no 'profile' block, so it cannot be synthesized")
+        profiles[name] = DetectorProfile.from_mapping(OmegaConf.to_container(node.profile, resolve=True),
+                                                      where=f"{path}:profile")
+    return profiles
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "synth":
+        argv = argv[1:]
+    cfg = compose(argv)
+    if OmegaConf.is_missing(cfg, "out"):
+        print("motp-data synth: give the output dataroot, e.g. `motp-data synth out=data/synth`", file=sys.stderr)
+        return 2
+    from streammotp.world.synth import synthesize
+
+    synth = SynthConfig.from_mapping(OmegaConf.to_container(cfg.synth, resolve=True))
+    profiles = load_profiles(synth.detectors)
+    out = Path(str(cfg.out)).expanduser().resolve()
+    t0 = time.perf_counter()
+    summary = synthesize(synth, profiles, out, progress=bool(cfg.progress))
+    dets = ", ".join(f"{k}: {v}" for k, v in summary.detections.items())
+    print(f"wrote {out} ({synth.version}): {summary.scenes} scenes, {summary.samples} samples, "
+          f"{summary.annotations} annotations; detections {dets} [{time.perf_counter() - t0:.1f} s]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
