@@ -3,7 +3,9 @@ version checks) and custom splits from ``<dataroot>/<version>/splits.json`` (no 
 
 from __future__ import annotations
 
+import ast
 import functools
+import importlib.util
 import json
 from pathlib import Path
 
@@ -17,10 +19,27 @@ _VERSION_SUFFIX = {
 
 @functools.lru_cache(maxsize=1)
 def predefined_splits() -> dict[str, tuple[str, ...]]:
-    """The devkit's hard-coded split -> scene names (imported lazily: the module pulls in the devkit)."""
-    from nuscenes.utils.splits import create_splits_scenes
+    """The devkit's hard-coded split -> scene names, read from ``nuscenes/utils/splits.py`` itself.
 
-    return {k: tuple(v) for k, v in create_splits_scenes().items()}
+    The lists are parsed from the devkit's source (literal lists; ``train`` is its own
+    ``sorted(set(train_detect + train_track))``) because importing that module imports the whole
+    devkit (sklearn, matplotlib: seconds). A test checks equality with ``create_splits_scenes()``.
+    """
+    spec = importlib.util.find_spec("nuscenes")
+    if spec is None or not spec.submodule_search_locations:
+        raise DataError("nuscenes-devkit is not installed (needed for the predefined splits)")
+    path = Path(list(spec.submodule_search_locations)[0]) / "utils" / "splits.py"
+    lists: dict[str, list[str]] = {}
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            try:
+                value = ast.literal_eval(node.value)
+            except ValueError:
+                continue
+            if isinstance(value, list):
+                lists[node.targets[0].id] = value
+    lists["train"] = sorted(set(lists["train_detect"] + lists["train_track"]))
+    return {k: tuple(lists[k]) for k in ("train", "val", "test", "mini_train", "mini_val", "train_detect", "train_track")}
 
 
 def custom_splits_path(dataroot: str | Path, version: str) -> Path:
