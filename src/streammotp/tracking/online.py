@@ -101,7 +101,9 @@ class OnlineTracker:
         self.cfg = cfg
         self.capacity = capacity
         self.coast_len = model.future_len + 1
+        self.dt = 0.5
         self.dropped_births = 0
+        self.evicted = 0
 
     def new_bank(self) -> TensorDict:
         return empty_bank(self.capacity, self.model.history_len, self.coast_len)
@@ -138,12 +140,7 @@ class OnlineTracker:
         det_id = np.full(N, -1, np.int64)
         det = {k: _np(td["det", k]) for k in ("xyz", "wlh", "yaw", "vel", "cls", "score")}
 
-        # tracklet-branch futures of this step, global, best mode: [M, Tf+1, 2] from t onwards
-        pred_trk = td["out", "pred_trk"]  # [M, K, Tf+1, 5] agent frame of the tracklet at t-1
-        prob_trk = td["out", "prob_trk"]
-        best = prob_trk.argmax(-1)
-        mu = pred_trk[torch.arange(M), best, :, :2]  # [M, Tf+1, 2]
-        coast = _np(self._to_global(mu[:, None], bank["xyz"][:, :2], bank["yaw"])[:, 0])
+        coast = self._coast_paths(td, bank, t_now)
 
         matched = np.zeros(M, bool)
         matched[ti] = True
@@ -178,6 +175,16 @@ class OnlineTracker:
         born = np.nonzero(free_det & (det["score"] >= cfg.birth_score))[0]
         born = born[np.argsort(-det["score"][born], kind="stable")]
         free_slots = np.nonzero(~b["mask"])[0]
+        if born.size > free_slots.size and alive_lost.size:
+            # a full bank makes room for new detections by dropping the longest-lost tracks first
+            need = min(born.size - free_slots.size, alive_lost.size)
+            order = np.lexsort((b["score"][alive_lost], -b["age"][alive_lost]))
+            evict = alive_lost[order[:need]]
+            b["mask"][evict] = False
+            b["id"][evict] = -1
+            self.evicted += int(evict.size)
+            alive_lost = np.setdiff1d(alive_lost, evict)
+            free_slots = np.nonzero(~b["mask"])[0]
         if born.size > free_slots.size:
             self.dropped_births += int(born.size - free_slots.size)
             born = born[: free_slots.size]
@@ -195,6 +202,18 @@ class OnlineTracker:
         boxes = self._report(td, b, det_id, det, alive_lost)
         new_bank = TensorDict({k: torch.as_tensor(v) for k, v in b.items()}, batch_size=[])
         return new_bank, torch.as_tensor(det_id), boxes
+
+    def _coast_paths(self, td: TensorDict, bank: TensorDict, t_now: float) -> np.ndarray:
+        """Where each tracklet goes from t on, global xy ``[M, Tf+1, 2]``: the best mode of the
+        tracklet branch (``out/pred_trk``, agent frame of the tracklet at t-1); constant velocity when
+        the model has no tracklet branch (``model.dual_stream=false``)."""
+        M = self.capacity
+        if ("out", "pred_trk") in td.keys(True):
+            best = td["out", "prob_trk"].argmax(-1)
+            mu = td["out", "pred_trk"][torch.arange(M), best, :, :2]
+            return _np(self._to_global(mu[:, None], bank["xyz"][:, :2], bank["yaw"])[:, 0])
+        steps = t_now - _np(bank["t"])[:, None] + self.dt * np.arange(self.coast_len)[None]
+        return _np(bank["xyz"])[:, None, :2] + _np(bank["vel"]).astype(np.float64)[:, None] * steps[..., None]
 
     def _to_global(self, xy_agent: torch.Tensor, origin_xy: torch.Tensor, origin_yaw: torch.Tensor) -> torch.Tensor:
         """Agent-frame ``[n, K, T, 2]`` -> global float64 via the model's one geometry utility."""

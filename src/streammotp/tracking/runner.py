@@ -97,8 +97,12 @@ class RunStats:
 
 
 def run_split(store, split: str, tracker: SceneTracker, collector: ResultsCollector, score_min: float = 0.0,
-              sample_tokens=None, scenes=None) -> RunStats:
-    """Track every scene of ``split`` in temporal order into ``collector``; every sample gets an entry."""
+              sample_tokens=None, scenes=None, keep_prediction=None) -> RunStats:
+    """Track every scene of ``split`` in temporal order into ``collector``; every sample gets an entry.
+
+    ``keep_prediction(scene, frame, sample_token, boxes) -> bool [n]`` (optional) selects the boxes
+    whose futures go into the prediction file (Setting 1's agent list); all boxes are tracked.
+    """
     from streammotp.tracking.store_access import sample_token_of, scene_key, split_scenes, split_sample_tokens
 
     stats = RunStats()
@@ -111,7 +115,9 @@ def run_split(store, split: str, tracker: SceneTracker, collector: ResultsCollec
         for t in order:
             frame = prefilter(frames[int(t)], score_min)
             boxes = tracker.step(frame)
-            collector.add(sample_token_of(store, frame), key, boxes)
+            token = sample_token_of(store, frame)
+            pred_mask = None if keep_prediction is None else keep_prediction(scene, frame, token, boxes)
+            collector.add(token, key, boxes, pred_mask)
         dt = time.perf_counter() - t0
         stats.scenes += 1
         stats.frames += len(order)

@@ -40,15 +40,17 @@ class ResultsCollector:
         self.predictions: dict[str, list[dict]] = {}
         self.capped_boxes = 0
 
-    def add(self, sample_token: str, scene_key: str, boxes: TrackedBoxes) -> None:
-        """Add one frame's boxes (replaces nothing: a sample is added once)."""
+    def add(self, sample_token: str, scene_key: str, boxes: TrackedBoxes, pred_mask: np.ndarray | None = None) -> None:
+        """Add one frame's boxes (a sample is added once); ``pred_mask [n]`` picks whose futures are written."""
         if sample_token in self.tracking:
             raise ValueError(f"sample {sample_token} added twice")
         n = len(boxes)
         if n > self.max_boxes:
             keep = np.argsort(-boxes.score, kind="stable")[: self.max_boxes]
             self.capped_boxes += n - self.max_boxes
-            boxes = boxes.subset(np.sort(keep))
+            keep = np.sort(keep)
+            boxes = boxes.subset(keep)
+            pred_mask = None if pred_mask is None else np.asarray(pred_mask)[keep]
             n = self.max_boxes
         quat = yaw_to_quaternion(boxes.yaw)
         trk, pred = [], []
@@ -69,7 +71,7 @@ class ResultsCollector:
                 "tracking_name": TRACKING_CLASSES[c],
                 "tracking_score": _r(score, 5),
             })
-            if boxes.modes is not None:
+            if boxes.modes is not None and (pred_mask is None or pred_mask[i]):
                 m = np.asarray(boxes.modes[i])[:, : self.horizon_steps]
                 pred.append({
                     "tracking_id": tid,

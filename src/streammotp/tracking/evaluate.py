@@ -1,0 +1,251 @@
+"""The evaluation path: track + predict whole scenes of a split, write the two files, score them.
+
+``evaluate_model(model, store, split, eval_cfg)`` is what the trainer calls for validation and what
+``motp-eval`` runs; ``evaluate_baseline`` runs the Kalman baseline through the same loop, writers
+and metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+
+from streammotp.tracking.boxes import TrackedBoxes
+from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
+from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
+from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, run_split
+from streammotp.tracking.writers import ResultsCollector
+
+log = logging.getLogger(__name__)
+
+SETTINGS = ("one_step", "multi_step")
+DEVKIT_PREDICTION_FILE = "predictions_devkit.json"
+DEFAULT_HORIZON_S = {"one_step": 3.0, "multi_step": 6.0}
+
+
+@dataclass
+class EvalConfig:
+    """Typed ``eval.*`` (conf/eval/default.yaml)."""
+
+    setting: str = "multi_step"
+    split: str | None = None
+    out_dir: str | None = None
+    dt: float = 0.5
+    horizon_s: float | None = None
+    score_min: float = 0.0
+    max_boxes: int = 500
+    tp_recall: float | None = None
+    score: bool = True
+    export_devkit: bool = True
+    match_prob: float = 0.2
+    birth_score: float = 0.3
+    max_age: int = 3
+    same_class: bool = True
+    output_coasted: bool = False
+    coast_score_decay: float = 0.5
+    kalman: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.setting not in SETTINGS:
+            raise ValueError(f"eval.setting={self.setting!r}; expected one of {SETTINGS}")
+        if not 0 < self.max_boxes <= 500:
+            raise ValueError(f"eval.max_boxes={self.max_boxes}: the nuScenes format allows 1..500")
+        if self.max_age < 0:
+            raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":
+        if hasattr(m, "_get_node"):  # an OmegaConf node (e.g. the trainer's cfg.eval)
+            from omegaconf import OmegaConf
+
+            m = OmegaConf.to_container(m, resolve=True)
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(m) - names)
+        if unknown:
+            raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")
+        return cls(**{k: (dict(v) if k == "kalman" and v is not None else v) for k, v in m.items()})
+
+    @property
+    def horizon(self) -> float:
+        return DEFAULT_HORIZON_S[self.setting] if self.horizon_s is None else float(self.horizon_s)
+
+    @property
+    def horizon_steps(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    def online(self) -> OnlineConfig:
+        return OnlineConfig(match_prob=self.match_prob, birth_score=self.birth_score, max_age=self.max_age,
+                            same_class=self.same_class, output_coasted=self.output_coasted,
+                            coast_score_decay=self.coast_score_decay)
+
+
+def model_step(model) -> ModelStep:
+    """The model's core/writer split as the tracker uses it."""
+    from streammotp.model import agent_to_global
+
+    c = model.cfg
+    return ModelStep(associate=model.core, commit=model.writer, history_len=c.history_len,
+                     num_modes=c.num_modes, future_len=c.future_len, agent_to_global=agent_to_global)
+
+
+def make_model_tracker(model, store, cfg: EvalConfig) -> ModelSceneTracker:
+    online = OnlineTracker(model_step(model), cfg.online(), capacity=store.max_objects)
+    return ModelSceneTracker(online, gt_tracklets=cfg.setting == "one_step")
+
+
+def make_kalman_tracker(cfg: EvalConfig) -> KalmanSceneTracker:
+    return KalmanSceneTracker(KalmanTracker(KalmanConfig.from_dict(cfg.kalman), cfg.horizon_steps, cfg.dt))
+
+
+def prediction_agents(dataroot: str | Path) -> set[tuple[str, str]]:
+    """(instance, sample) pairs of ``maps/prediction/prediction_scenes.json`` (Setting 1's agents)."""
+    path = Path(dataroot) / "maps" / "prediction" / "prediction_scenes.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: eval.setting=one_step needs the prediction challenge's agent list")
+    data = json.loads(path.read_text())
+    out = set()
+    for scene, entries in data.items():
+        for e in entries:
+            inst, _, sample = str(e).partition("_")
+            if not sample:
+                raise ValueError(f"{path}: scene {scene}: entry {e!r} is not '<instance>_<sample>'")
+            out.add((inst, sample))
+    return out
+
+
+class _AgentFilter:
+    """Setting 1: keep the futures of the detections whose GT instance is a challenge agent."""
+
+    def __init__(self, store, agents: set[tuple[str, str]]):
+        self.store = store
+        self.agents = agents
+        self.kept = 0
+
+    def __call__(self, scene: int, frame, token: str, boxes: TrackedBoxes) -> np.ndarray:
+        inst = frame["det", "gt_inst"].numpy()[np.maximum(boxes.slot, 0)]
+        names = self.store.instance_tokens(scene)
+        keep = np.array([s >= 0 and i >= 0 and (names[i], token) in self.agents for s, i in zip(boxes.slot, inst)],
+                        dtype=bool)
+        self.kept += int(keep.sum())
+        return keep
+
+
+def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tuple[ResultsCollector, RunStats, dict]:
+    """Run ``tracker`` over every scene of ``split``; returns the filled collector, timings, counters."""
+    num_modes = _num_modes(tracker)
+    collector = ResultsCollector(cfg.horizon_steps, num_modes, cfg.dt, cfg.max_boxes, method=method)
+    keep = None
+    extra: dict[str, float] = {}
+    if cfg.setting == "one_step":
+        keep = _AgentFilter(store, prediction_agents(store.index["dataroot"]))
+    stats = run_split(store, split, tracker, collector, cfg.score_min, keep_prediction=keep)
+    if keep is not None:
+        extra["pred_agents"] = float(keep.kept)
+    extra["capped_boxes"] = float(collector.capped_boxes)
+    if isinstance(tracker, ModelSceneTracker):
+        extra["dropped_births"] = float(tracker.tracker.dropped_births)
+    return collector, stats, extra
+
+
+def _num_modes(tracker) -> int:
+    if isinstance(tracker, KalmanSceneTracker):
+        return len(tracker.tracker.cfg.modes)
+    return tracker.tracker.model.num_modes
+
+
+_GT_CACHE: dict[tuple[str, str, str], Any] = {}
+
+
+def ground_truth(store, split: str):
+    """The split's GT for scoring, loaded once per process (validation runs every few epochs)."""
+    from streammotp.evaluation import load_ground_truth
+
+    key = (store.index["dataroot"], store.index["version"], split)
+    if key not in _GT_CACHE:
+        _GT_CACHE[key] = load_ground_truth(*key)
+    return _GT_CACHE[key]
+
+
+def prediction_classes(cfg: EvalConfig) -> tuple[str, ...]:
+    """Setting 2 scores prediction on the vehicle classes (paper), Setting 1 on all 7."""
+    from streammotp.nusc.classes import TRACKING_CLASSES, VEHICLE_CLASSES
+
+    return tuple(VEHICLE_CLASSES) if cfg.setting == "multi_step" else tuple(TRACKING_CLASSES)
+
+
+def score_files(store, split: str, cfg: EvalConfig, tracking_path: Path, prediction_path: Path | None) -> dict[str, float]:
+    """Metrics of the written files with ``streammotp.evaluation.score`` (what ``motp-score`` runs)."""
+    from streammotp import evaluation
+
+    return dict(evaluation.score(store.index["dataroot"], store.index["version"], split, str(tracking_path),
+                                 str(prediction_path) if prediction_path else None, tp_recall=cfg.tp_recall,
+                                 classes=prediction_classes(cfg), gt=ground_truth(store, split)))
+
+
+def export_devkit(store, split: str, cfg: EvalConfig, prediction_path: Path, out_path: Path) -> Path:
+    """The prediction file in the devkit's prediction-challenge format (the pairs our metrics score)."""
+    from streammotp.evaluation.prediction import parse_predictions
+    from streammotp.evaluation.prediction_format import to_devkit
+    from streammotp.evaluation.submission import load_json
+
+    gt = ground_truth(store, split)
+    pf = parse_predictions(load_json(prediction_path), gt, str(prediction_path))
+    entries = to_devkit(pf, gt, int(round(cfg.horizon)), prediction_classes(cfg), cfg.tp_recall)
+    with open(out_path, "w") as f:
+        json.dump(entries, f)
+    return out_path
+
+
+def evaluate_tracker(tracker, store, split: str, cfg: EvalConfig, out_dir: str | Path | None = None,
+                     method: str = "streammotp") -> tuple[dict[str, float], dict[str, Path]]:
+    """Track, write ``tracking_results.json`` + ``predictions.json`` into ``out_dir``, score."""
+    collector, stats, extra = track_split(tracker, store, split, cfg, method)
+    tmp = None
+    if out_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="motp-eval-")
+        out_dir = tmp.name
+    out = Path(out_dir)
+    trk_path, pred_path = collector.write(out)
+    files = {"tracking": trk_path, "predictions": pred_path}
+    metrics: dict[str, float] = {"ms_per_frame": stats.ms_per_frame, **extra}
+    try:
+        if cfg.export_devkit:
+            files["predictions_devkit"] = export_devkit(store, split, cfg, pred_path, out / DEVKIT_PREDICTION_FILE)
+        if cfg.score:
+            if collector.num_boxes == 0:
+                raise RuntimeError(f"the tracker reported no box on split {split!r}: nothing to score "
+                                   f"(eval.score_min={cfg.score_min}, eval.birth_score={cfg.birth_score}?)")
+            metrics.update(score_files(store, split, cfg, trk_path, pred_path))
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+            files = {}
+    return metrics, files
+
+
+@torch.no_grad()
+def evaluate_model(model, store, split: str, eval_cfg: EvalConfig | Mapping[str, Any],
+                   out_dir: str | Path | None = None) -> dict[str, float]:
+    """Validation entry for the trainer: DESIGN.md metric keys (+ ``ms_per_frame``) of ``model`` on ``split``."""
+    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
+    was_training = model.training
+    model.eval()
+    try:
+        metrics, _ = evaluate_tracker(make_model_tracker(model, store, cfg), store, split, cfg, out_dir)
+    finally:
+        model.train(was_training)
+    return metrics
+
+
+def evaluate_baseline(store, split: str, eval_cfg: EvalConfig | Mapping[str, Any],
+                      out_dir: str | Path | None = None) -> dict[str, float]:
+    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
+    metrics, _ = evaluate_tracker(make_kalman_tracker(cfg), store, split, cfg, out_dir, method="kalman")
+    return metrics
