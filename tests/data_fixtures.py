@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from streammotp.nusc.classes import category_to_tracking_name
 from streammotp.nusc.geometry import yaw_to_quaternion
@@ -176,9 +177,37 @@ def tiny_nusc(tiny_dataroot):
     return NuScenes(TINY_VERSION, str(tiny_dataroot), verbose=False)
 
 
-def synth_or_skip(request) -> Path:
-    """The world engineer's shared ``synth_dataroot`` fixture (2 scenes + detections), or skip."""
-    try:
-        return Path(request.getfixturevalue("synth_dataroot"))
-    except pytest.FixtureLookupError:
-        pytest.skip("synth_dataroot fixture not available yet")
+def check_tracklets(store, scene):
+    fr = store.scene_frames(scene)
+    dm, dg = fr["det", "mask"], fr["det", "gt_inst"]
+    assert not fr["trk", "mask"][0].any() and fr["is_init"][0].all() and not fr["is_init"][1:].any()
+    tm = fr["trk", "mask"]
+    assert torch.equal(tm[1:], (dm & (dg >= 0))[:-1])
+    for k in ("xyz", "wlh", "yaw", "vel", "cls", "score"):
+        assert torch.equal(fr["trk", k][1:][tm[1:]], fr["det", k][:-1][tm[1:]]), k
+    assert torch.equal(fr["trk", "id"][1:][tm[1:]], dg[:-1][tm[1:]])
+    assert (fr["trk", "id"][~tm] == -1).all()
+    t_prev = fr["timestamp"][:-1, None].expand_as(tm[1:])
+    assert torch.equal(fr["trk", "t"][1:][tm[1:]], t_prev[tm[1:]])
+    hm, hxy = fr["trk", "hist_mask"], fr["trk", "hist_xy"]
+    assert torch.equal(hm[..., -1], tm)
+    assert torch.equal(hxy[..., -1, :][tm], fr["trk", "xyz"][..., :2][tm])
+    th = hm.shape[-1]
+    checked = 0
+    for t, i, s in zip(*torch.nonzero(hm, as_tuple=True)):
+        f = t - th + s
+        g = fr["trk", "id"][t, i]
+        j = torch.nonzero(dg[f] == g).flatten()
+        assert len(j) == 1, "history step without the matched detection of that frame"
+        assert torch.equal(hxy[t, i, s], fr["det", "xyz"][f, j[0], :2])
+        assert fr["trk", "hist_t"][t, i, s] == fr["timestamp"][f]
+        checked += 1
+    # steps without a matched detection of the instance are masked
+    for t in range(1, len(fr)):
+        for i in torch.nonzero(tm[t]).flatten():
+            g = fr["trk", "id"][t, i]
+            for s in range(th):
+                f = t - th + s
+                has = f >= 0 and bool((dg[f] == g).any())
+                assert bool(hm[t, i, s]) == has
+    return checked

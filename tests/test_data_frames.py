@@ -13,7 +13,7 @@ from streammotp.data import DataConfig, load_frames
 from streammotp.nusc.classes import TRACKING_CLASSES
 
 from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, mini_det, mini_nusc, tiny_dataroot,  # noqa: F401
-                           tiny_gt_det, tok, write_json)
+                           tiny_gt_det, tok, write_json, check_tracklets)
 
 
 def tiny_cfg(root, **kw):
@@ -58,42 +58,6 @@ def test_association_same_class_nearest_greedy_by_score_under_2m(tiny_dataroot, 
     assert f["det", "cls"][:n].tolist() == [TRACKING_CLASSES.index(c) for c in
                                             ("pedestrian", "car", "car", "car", "truck", "pedestrian", "pedestrian")]
     assert store.index["counters"]["frames"]["matched"] == 3
-
-
-def check_tracklets(store, scene):
-    fr = store.scene_frames(scene)
-    dm, dg = fr["det", "mask"], fr["det", "gt_inst"]
-    assert not fr["trk", "mask"][0].any() and fr["is_init"][0].all() and not fr["is_init"][1:].any()
-    tm = fr["trk", "mask"]
-    assert torch.equal(tm[1:], (dm & (dg >= 0))[:-1])
-    for k in ("xyz", "wlh", "yaw", "vel", "cls", "score"):
-        assert torch.equal(fr["trk", k][1:][tm[1:]], fr["det", k][:-1][tm[1:]]), k
-    assert torch.equal(fr["trk", "id"][1:][tm[1:]], dg[:-1][tm[1:]])
-    assert (fr["trk", "id"][~tm] == -1).all()
-    t_prev = fr["timestamp"][:-1, None].expand_as(tm[1:])
-    assert torch.equal(fr["trk", "t"][1:][tm[1:]], t_prev[tm[1:]])
-    hm, hxy = fr["trk", "hist_mask"], fr["trk", "hist_xy"]
-    assert torch.equal(hm[..., -1], tm)
-    assert torch.equal(hxy[..., -1, :][tm], fr["trk", "xyz"][..., :2][tm])
-    th = hm.shape[-1]
-    checked = 0
-    for t, i, s in zip(*torch.nonzero(hm, as_tuple=True)):
-        f = t - th + s
-        g = fr["trk", "id"][t, i]
-        j = torch.nonzero(dg[f] == g).flatten()
-        assert len(j) == 1, "history step without the matched detection of that frame"
-        assert torch.equal(hxy[t, i, s], fr["det", "xyz"][f, j[0], :2])
-        assert fr["trk", "hist_t"][t, i, s] == fr["timestamp"][f]
-        checked += 1
-    # steps without a matched detection of the instance are masked
-    for t in range(1, len(fr)):
-        for i in torch.nonzero(tm[t]).flatten():
-            g = fr["trk", "id"][t, i]
-            for s in range(th):
-                f = t - th + s
-                has = f >= 0 and bool((dg[f] == g).any())
-                assert bool(hm[t, i, s]) == has
-    return checked
 
 
 def test_tracklets_are_matched_detections_of_previous_frame_tiny(tiny_dataroot, tiny_gt_det):

@@ -8,7 +8,7 @@ from pyquaternion import Quaternion
 from streammotp.data.tables import read_dataroot
 from streammotp.nusc.classes import TRACKING_CLASSES, category_to_tracking_name
 
-from data_fixtures import TINY_VERSION, mini_nusc, synth_or_skip, tiny_dataroot, tiny_nusc  # noqa: F401
+from data_fixtures import TINY_VERSION, mini_nusc, tiny_dataroot, tiny_nusc  # noqa: F401
 
 
 def assert_matches_devkit(nusc, dataroot, version):
@@ -65,10 +65,10 @@ def test_reader_equals_devkit_on_tiny_dataroot(tiny_nusc, tiny_dataroot):
     assert_matches_devkit(tiny_nusc, tiny_dataroot, TINY_VERSION)
 
 
-def test_reader_equals_devkit_on_synthetic_dataroot(request):
+def test_reader_equals_devkit_on_synthetic_dataroot(synth_dataroot):
     from nuscenes.nuscenes import NuScenes
 
-    root = synth_or_skip(request)
+    root = synth_dataroot
     assert_matches_devkit(NuScenes("v1.0-trainval", str(root), verbose=False), root, "v1.0-trainval")
 
 
