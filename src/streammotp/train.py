@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -229,8 +230,10 @@ def main() -> None:
     @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
     def _app(cfg):
         metrics = run_training(cfg)
-        best = cfg.train.best_metric
-        value = metrics.get(best)
+        if metrics["end_reason"].startswith("signal:"):
+            # Stopped cleanly with a resumable checkpoint, but not done: schedulers must not count it finished.
+            raise SystemExit(128 + int(getattr(signal, metrics["end_reason"].split(":", 1)[1], signal.SIGTERM)))
+        value = metrics.get(cfg.train.best_metric)
         return float(value) if value is not None else None
 
     _app()

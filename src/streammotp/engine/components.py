@@ -76,11 +76,16 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
         anchors = None
         if ctx.is_main:
             cache = Path(str(cfg.paths.cache)) / "anchors" / f"{store.key}.pt"
+            points = training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed)
+            if torch.unique(points, dim=0).shape[0] < 4 * k:
+                log.warning("only %d training detections have a full %d-step GT future: keeping the model's default "
+                            "anchors instead of k-means ones", points.shape[0], model.cfg.future_len)
+                anchors = model.core.anchors.detach().clone()
+        if ctx.is_main and anchors is None:
             anchors = load_or_compute_anchors(
                 cache, {"frames": store.key, "split": str(data_cfg.train_split), "tf": model.cfg.future_len,
                         "limit": train_cfg.anchor_endpoints},
-                lambda: training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed),
-                k, seed)
+                lambda: points, k, seed)
         anchors = broadcast_object(ctx, anchors)
         model.set_anchors(anchors)
     model = model.to(ctx.device)

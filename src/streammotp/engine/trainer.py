@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, fields
@@ -129,6 +130,17 @@ def _amp_settings(cfg: TrainConfig, device: torch.device) -> tuple[bool, torch.d
     if torch.cuda.is_bf16_supported():
         return True, torch.bfloat16, False
     return True, torch.float16, True
+
+
+def _fault_injection_pause(epoch: int, stop: StopRequest | None) -> None:
+    """``STREAMMOTP_PAUSE_AFTER_EPOCH=n``: hold the process after epoch n's checkpoint until a signal
+    arrives (or it is killed), so crash/preemption tests can hit an exact point. Unset: no effect."""
+    wanted = os.environ.get("STREAMMOTP_PAUSE_AFTER_EPOCH")
+    if wanted is None or int(wanted) != epoch:
+        return
+    log.warning("STREAMMOTP_PAUSE_AFTER_EPOCH=%s: holding after the checkpoint of epoch %d", wanted, epoch)
+    while stop is None or not stop.requested:
+        time.sleep(0.05)
 
 
 class Trainer:
@@ -356,6 +368,7 @@ class Trainer:
                 self._finish_epoch(time.monotonic() - t0, frames, final=self.state.epoch + 1 == cfg.epochs or
                                    stopped == "time_limit")
                 epoch_bar.update(1)
+                _fault_injection_pause(self.state.epoch, stop)
             if stopped is not None:
                 end_reason = stopped
                 if self.state.batch_in_epoch:  # mid-epoch: checkpoint the exact position

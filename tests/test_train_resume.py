@@ -1,0 +1,172 @@
+"""motp-train end to end as real processes: MLflow logging, exact resume after SIGKILL, SIGTERM
+checkpoint + resumable status, resume of the same MLflow run with continuous steps."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
+from streammotp.engine import checkpoint as ck
+
+pytestmark = pytest.mark.slow
+
+TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
+              "model.num_modes=3"]
+
+
+def _overrides(root: Path, dataroot: Path, det: Path, name: str, epochs: int = 3) -> list[str]:
+    return [
+        "data=nuscenes", f"data.dataroot={dataroot}", f"data.version={TINY_VERSION}", f"data.train_split={TINY_TRAIN}",
+        f"data.val_split={TINY_VAL}", "data.future_len=2", "data.history_len=2", "detector=json", f"detector.path={det}", *TINY_MODEL,
+        f"train.epochs={epochs}", "train.batch_size=2", "train.progress=false", "train.threads=1",
+        "train.lr_schedule.warmup_steps=2", "train.memory_sampling.start_epoch=1", "train.memory_sampling.ramp_epochs=2",
+        "train.log_every=1", f"paths.root={root}", f"hydra.run.dir={root}/runs/{name}", f"logger.run_name={name}",
+        "logger.heartbeat_s=2", "train.online_eval=false",
+    ]
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    env.update(OMP_NUM_THREADS="1", MLFLOW_DISABLE_TELEMETRY="true", PYTHONUNBUFFERED="1", **extra)
+    return env
+
+
+def _train(args: list[str], **env) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "streammotp.train", *args], capture_output=True, text=True,
+                          env=_env(**env), timeout=240)
+
+
+def _start(args: list[str], **env) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "streammotp.train", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=_env(**env))
+
+
+def _wait_for_epoch(run_dir: Path, epoch: int, proc: subprocess.Popen, timeout: float = 180) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"training exited early ({proc.returncode}):\n{proc.stdout.read()[-4000:]}")
+        try:
+            if ck.load(run_dir / ck.LAST)["epoch"] >= epoch:
+                return
+        except ck.CheckpointError:
+            pass
+        time.sleep(0.1)
+    proc.kill()
+    pytest.fail(f"no checkpoint of epoch {epoch} in {run_dir} within {timeout} s")
+
+
+def _params(path: Path) -> dict[str, torch.Tensor]:
+    return ck.load(path)["model"]
+
+
+def _assert_same_params(a: Path, b: Path) -> None:
+    pa, pb = _params(a), _params(b)
+    assert pa.keys() == pb.keys()
+    different = [k for k in pa if not torch.equal(pa[k], pb[k])]
+    assert not different, f"parameters differ after resume: {different[:5]}"
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("train_home")
+
+
+@pytest.fixture(scope="module")
+def reference(root, tiny_dataroot, tiny_gt_det) -> Path:  # noqa: F811
+    """An uninterrupted 3-epoch run."""
+    res = _train(_overrides(root, tiny_dataroot, tiny_gt_det, "ref"))
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    return root / "runs" / "ref"
+
+
+def _client(root: Path):
+    from streammotp.engine import mlflow_store as ms
+
+    return ms.connect(ms.resolve_store(root))
+
+
+def test_run_logs_params_tags_metrics_artifacts(reference, root):
+    from streammotp.engine import mlflow_store as ms
+
+    state = ck.load(reference / ck.LAST)
+    assert state["epoch"] == 3 and (reference / ck.BEST).exists()
+    client = _client(root)
+    run = client.get_run(state["mlflow_run_id"])
+    assert run.info.status == "FINISHED"
+    params, tags, metrics = run.data.params, run.data.tags, run.data.metrics
+    assert params["model.memory_len"] == "2" and params["detector"] == "json" and params["train.epochs"] == "3"
+    assert params["data.slice_len"] == "3" and "resume" not in params
+    for key in (ms.TAG_GIT_COMMIT, ms.TAG_GIT_DIRTY, ms.TAG_DATA_HASH, ms.TAG_DETECTION_HASH, ms.TAG_DETECTOR,
+                ms.TAG_HOST, ms.TAG_HEARTBEAT, ms.TAG_PID):
+        assert key in tags, key
+    assert tags[ms.TAG_RESUMABLE] == "false" and tags[ms.TAG_END_REASON] == "finished"
+    assert tags[ms.TAG_CHECKPOINT] == str(reference)
+    for key in ("loss", "loss_track", "loss_pred", "val_loss", "assoc_acc", "mem_keep_prob", "lr"):
+        assert key in metrics, key
+    assert [m.step for m in client.get_metric_history(run.info.run_id, "loss")] == [1, 2, 3]
+    keep = [m.value for m in client.get_metric_history(run.info.run_id, "mem_keep_prob")]
+    assert keep[0] < keep[-1] == 1.0, keep  # the scheduled-sampling ramp
+    arts = {a.path for a in client.list_artifacts(run.info.run_id, "checkpoints")}
+    assert {"checkpoints/last.pt", "checkpoints/best.pt"} <= arts
+    assert client.list_artifacts(run.info.run_id, "config")
+
+
+def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    args = _overrides(root, tiny_dataroot, tiny_gt_det, "killed")
+    run_dir = root / "runs" / "killed"
+    proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
+    _wait_for_epoch(run_dir, 1, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    killed = ck.load(run_dir / ck.LAST)
+    assert killed["epoch"] == 1
+    run_id = killed["mlflow_run_id"]
+    assert _client(root).get_run(run_id).info.status == "RUNNING"  # a dead RUNNING run, told apart by its heartbeat
+    # resume by MLflow run id, from another working directory; the config comes from the checkpoint
+    res = subprocess.run([sys.executable, "-m", "streammotp.train", f"resume={run_id}", f"paths.root={root}",
+                          f"hydra.run.dir={root}/runs/killed-resume", "train.progress=false"],
+                         capture_output=True, text=True, env=_env(), timeout=240, cwd=root)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)
+    assert ck.load(run_dir / ck.LAST)["epoch"] == 3
+    client = _client(root)
+    run = client.get_run(run_id)
+    assert run.info.status == "FINISHED"
+    assert [m.step for m in client.get_metric_history(run_id, "loss")] == [1, 2, 3]
+    assert any(k.startswith("streammotp.resume.") for k in run.data.tags)
+
+
+def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    from streammotp.engine import mlflow_store as ms
+
+    args = _overrides(root, tiny_dataroot, tiny_gt_det, "term")
+    run_dir = root / "runs" / "term"
+    proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
+    _wait_for_epoch(run_dir, 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    out = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 128 + signal.SIGTERM, out[-4000:]
+    state = ck.load(run_dir / ck.LAST)
+    assert state["epoch"] == 1 and state["batch_in_epoch"] == 1, "the step in progress is finished, then checkpointed"
+    client = _client(root)
+    run = client.get_run(state["mlflow_run_id"])
+    assert run.info.status == "KILLED"
+    assert run.data.tags[ms.TAG_RESUMABLE] == "true" and run.data.tags[ms.TAG_END_REASON] == "signal:SIGTERM"
+    # resume from the run folder with an edited (harmless) setting: recorded as a change tag
+    res = _train([f"resume={run_dir}", f"paths.root={root}", f"hydra.run.dir={root}/runs/term-resume",
+                  "train.log_every=2"])
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)
+    run = client.get_run(state["mlflow_run_id"])
+    assert run.info.status == "FINISHED" and run.data.params["train.log_every"] == "1"
+    change = [v for k, v in run.data.tags.items() if k.startswith("streammotp.resume.")]
+    assert change and '"train.log_every": ["1", "2"]' in change[0]
