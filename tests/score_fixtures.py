@@ -1,0 +1,182 @@
+"""Test data for the motp-score tests: a modified copy of the real mini keyframes and submissions
+made from its GT, plus runners for the real nuscenes-devkit to compare against.
+
+The copy (in the session's temp folder, never in the repo: the data is CC BY-NC-SA) adds what the
+mini keyframes lack: annotations with 0 lidar+radar points (some with radar points only), bicycle
+racks around a bicycle, and a ``splits.json`` with custom splits.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import random
+import shutil
+import tempfile
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+from streammotp.nusc.classes import category_to_tracking_name
+
+VERSION = "v1.0-mini"
+ONE_SCENE = "scene-0103"
+CUSTOM_SPLITS = {"one": [ONE_SCENE], "two": [ONE_SCENE, "scene-0916"]}
+SUMMARY_KEYS = ("amota", "amotp", "mota", "motar", "motp", "recall", "faf", "ids", "frag", "tp", "fp", "fn", "mt", "ml")
+
+
+def build_score_root(src: Path, dst: Path) -> Path:
+    """Copy ``src`` (the mini keyframes) to ``dst`` with 0-point boxes, bike racks and splits.json."""
+    tables = dst / VERSION
+    tables.mkdir(parents=True)
+    shutil.copytree(src / "maps", dst / "maps")
+    for f in (src / VERSION).glob("*.json"):
+        shutil.copy(f, tables / f.name)
+    anns = json.loads((tables / "sample_annotation.json").read_text())
+    scenes = json.loads((tables / "scene.json").read_text())
+    samples = json.loads((tables / "sample.json").read_text())
+    instances = json.loads((tables / "instance.json").read_text())
+    cats = json.loads((tables / "category.json").read_text())
+    cat_name = {c["token"]: c["name"] for c in cats}
+    inst_cat = {i["token"]: cat_name[i["category_token"]] for i in instances}
+    scene_tok = {s["name"]: s["token"] for s in scenes}[ONE_SCENE]
+    in_scene = {s["token"] for s in samples if s["scene_token"] == scene_tok}
+    rng = random.Random(7)
+    for a in anns:
+        if a["sample_token"] in in_scene:
+            u = rng.random()
+            if u < 0.08:
+                a["num_lidar_pts"], a["num_radar_pts"] = 0, 0
+            elif u < 0.11:
+                a["num_lidar_pts"], a["num_radar_pts"] = 0, 2
+    # Bicycle racks around the first half of one bicycle's annotations.
+    bike = [a for a in anns if a["sample_token"] in in_scene and inst_cat[a["instance_token"]] == "vehicle.bicycle"]
+    rack_cat = next(c["token"] for c in cats if c["name"] == "static_object.bicycle_rack")
+    if bike:
+        first_inst = bike[0]["instance_token"]
+        track = [a for a in bike if a["instance_token"] == first_inst][: max(1, len(bike) // 4)]
+        inst_token = "rackinstance000000000000000000000"
+        new = []
+        for k, a in enumerate(track):
+            new.append({
+                "token": f"rackann{k:025d}", "sample_token": a["sample_token"], "instance_token": inst_token,
+                "visibility_token": "4", "attribute_tokens": [], "translation": list(a["translation"]),
+                "size": [2.5, 2.5, 3.0], "rotation": [0.9238795, 0.0, 0.0, 0.3826834], "prev": "", "next": "",
+                "num_lidar_pts": 5, "num_radar_pts": 0,
+            })
+        for k in range(len(new)):
+            new[k]["prev"] = new[k - 1]["token"] if k else ""
+            new[k]["next"] = new[k + 1]["token"] if k + 1 < len(new) else ""
+        anns.extend(new)
+        instances.append({"token": inst_token, "category_token": rack_cat, "nbr_annotations": len(new),
+                          "first_annotation_token": new[0]["token"], "last_annotation_token": new[-1]["token"]})
+    (tables / "sample_annotation.json").write_text(json.dumps(anns))
+    (tables / "instance.json").write_text(json.dumps(instances))
+    (tables / "splits.json").write_text(json.dumps(CUSTOM_SPLITS))
+    return dst
+
+
+class GTTables:
+    """The GT of a dataroot as submissions are made from it (tracking-class annotations, file order)."""
+
+    def __init__(self, root: Path):
+        t = {n: json.loads((root / VERSION / f"{n}.json").read_text())
+             for n in ("sample", "scene", "sample_annotation", "instance", "category")}
+        cat = {c["token"]: c["name"] for c in t["category"]}
+        inst = {i["token"]: cat[i["category_token"]] for i in t["instance"]}
+        self.scene_name = {s["token"]: s["name"] for s in t["scene"]}
+        self.samples = t["sample"]
+        self.sample_scene = {s["token"]: self.scene_name[s["scene_token"]] for s in t["sample"]}
+        self.sample_ts = {s["token"]: s["timestamp"] for s in t["sample"]}
+        self.anns = []
+        for a in t["sample_annotation"]:
+            name = category_to_tracking_name(inst[a["instance_token"]])
+            if name is not None:
+                self.anns.append((a, name))
+
+    def frame_index(self) -> dict[str, int]:
+        """Sample token -> keyframe index in its scene (by timestamp)."""
+        out: dict[str, int] = {}
+        for name in set(self.sample_scene.values()):
+            toks = sorted((t for t, n in self.sample_scene.items() if n == name), key=self.sample_ts.get)
+            out.update({t: i for i, t in enumerate(toks)})
+        return out
+
+    def split_samples(self, scene_names) -> list[str]:
+        return [s["token"] for s in self.samples if self.sample_scene[s["token"]] in scene_names]
+
+
+def make_submission(gt: GTTables, scene_names, *, seed: int = 0, noise: float = 0.0, drop: float = 0.0,
+                    switch: float = 0.0, dup: float = 0.0, far: int = 0, classes=None, score: str = "track",
+                    gap_every: int = 0) -> dict:
+    """A tracking submission made from GT: position noise (m), dropped boxes, id switches (a track gets
+    a new id from some frame on, or swaps with another), duplicates (extra ids near a box), far-away
+    boxes (beyond the class range), per-track or per-box random scores, regular gaps."""
+    rng = random.Random(seed)
+    tokens = gt.split_samples(scene_names)
+    wanted = set(tokens)
+    res: dict[str, list] = {t: [] for t in tokens}
+    renamed: dict[str, str] = {}
+    track_score: dict[str, float] = {}
+    frame_of = gt.frame_index()
+    for a, name in gt.anns:
+        tok = a["sample_token"]
+        if tok not in wanted or (classes and name not in classes):
+            continue
+        if drop and rng.random() < drop:
+            continue
+        if gap_every and frame_of[tok] % gap_every == 1:
+            continue
+        tid = a["instance_token"]
+        if switch and rng.random() < switch:
+            renamed[tid] = renamed.get(tid, tid) + "-s"
+        tid = renamed.get(tid, tid)
+        x, y, z = a["translation"]
+        if noise:
+            x, y = x + rng.gauss(0, noise), y + rng.gauss(0, noise)
+        if score == "track":
+            sc = track_score.setdefault(tid, round(rng.random(), 3))
+        elif score == "box":
+            sc = rng.random()
+        elif score == "levels":
+            sc = track_score.setdefault(tid, rng.choice((0.3, 0.6, 0.9)))
+        else:
+            sc = 0.5
+        box = {"sample_token": tok, "translation": [x, y, z], "size": a["size"], "rotation": a["rotation"],
+               "velocity": [0.0, 0.0], "tracking_id": tid, "tracking_name": name, "tracking_score": sc}
+        res[tok].append(box)
+        if dup and rng.random() < dup:
+            d = copy.deepcopy(box)
+            d["tracking_id"] = f"{tid}-dup{rng.randrange(10 ** 6)}"
+            if rng.random() < 0.5:
+                d["translation"][0] += rng.uniform(-1.5, 1.5)
+            d["tracking_score"] = rng.random()
+            res[tok].append(d)
+    for k in range(far):
+        tok = tokens[k % len(tokens)]
+        if res[tok]:
+            b = copy.deepcopy(res[tok][0])
+            b["translation"][0] += 80.0
+            b["tracking_id"] = f"far{k}"
+            res[tok].append(b)
+    return {"meta": {"use_lidar": True, "use_camera": False, "use_radar": False, "use_map": False,
+                     "use_external": False}, "results": res}
+
+
+def devkit_tracking(dataroot: Path, split: str, results: dict, version: str = VERSION) -> dict:
+    """Run the real ``TrackingEval`` (tracking_nips_2019) and return its summary with our keys."""
+    from nuscenes.eval.common.config import config_factory
+    from nuscenes.eval.tracking.evaluate import TrackingEval
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "results.json"
+        path.write_text(json.dumps(results))
+        sink = io.StringIO()
+        with redirect_stdout(sink), redirect_stderr(sink):
+            ev = TrackingEval(config_factory("tracking_nips_2019"), str(path), split, str(Path(tmp) / "out"),
+                              version, str(dataroot), verbose=False)
+            m = ev.main(render_curves=False)
+    out = {k: m[k] for k in SUMMARY_KEYS}
+    for c, v in m["label_metrics"]["amota"].items():
+        out[f"amota_{c}"] = v
+    return out
