@@ -113,6 +113,11 @@ def run_training(cfg) -> dict[str, Any]:
             used = Path(run_dir)
             saved_state = ckpt.load(used)
         log.info("resuming from %s (epoch %d, step %d)", used, saved_state["epoch"], saved_state["step"])
+        if int(saved_state.get("world_size", 1)) != ctx.world_size:
+            raise ckpt.CheckpointError(
+                f"{used} was written by a run of {saved_state.get('world_size', 1)} processes; resume it with the "
+                f"same number (torchrun --nproc_per_node={saved_state.get('world_size', 1)} or launch/ddp.sh), "
+                f"not {ctx.world_size}: each rank's sampler position is restored")
         cfg = merge_resume_config(saved_state["config"], cfg, _command_line_overrides())
     else:
         run_dir = broadcast_object(ctx, str(_run_dir_from_hydra()) if ctx.is_main else None)

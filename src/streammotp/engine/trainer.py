@@ -211,12 +211,29 @@ class Trainer:
     def save(self, best: bool = False) -> Path | None:
         """Gather per-rank sampler states; rank 0 writes last.pt (and best.pt)."""
         state = self._checkpoint_state()  # collective: every rank calls it
+        if self.ctx.distributed:
+            state["ddp_max_param_diff"] = self.rank_divergence()
         if not self.ctx.is_main:
             return None
         path = ckpt.save_last(state, self.run_dir)
         if best:
             ckpt.save_atomic(state, self.run_dir / ckpt.BEST)
         return path
+
+    def rank_divergence(self) -> float:
+        """Largest |param_rank - param_rank0| over all ranks (0.0 when DDP kept them in sync); logged as an
+        error when not zero, since it would mean the ranks trained different models."""
+        import torch.distributed as dist
+
+        worst = 0.0
+        for p in self.objective.parameters():
+            ref = p.detach().clone()
+            dist.broadcast(ref, src=0)
+            worst = max(worst, float((p.detach() - ref).abs().max()) if p.numel() else 0.0)
+        worst = all_reduce_max(self.ctx, worst)
+        if worst != 0.0 and self.ctx.is_main:
+            log.error("DDP ranks hold different parameters (max |diff| = %g)", worst)
+        return worst
 
     def load(self, state: Mapping[str, Any]) -> None:
         """Restore everything a checkpoint holds (on every rank; rank r takes sampler state r)."""
