@@ -180,3 +180,74 @@ def devkit_tracking(dataroot: Path, split: str, results: dict, version: str = VE
     for c, v in m["label_metrics"]["amota"].items():
         out[f"amota_{c}"] = v
     return out
+
+
+def make_predictions(gt: GTTables, scene_names, *, seed: int = 0, k: int = 6, horizon: int = 12,
+                     pos_noise: float = 0.3, fps: int = 10, tie_share: float = 0.2) -> dict:
+    """A prediction file (DESIGN.md format) made from GT: each tracking-class annotation gets K modes
+    = its GT future (padded with its last position where shorter) + per-mode drift + noise; some
+    entries have uniform probabilities (ties); a few far-off false positives."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    by_token = {a["token"]: a for a, _ in gt.anns}
+    tokens = gt.split_samples(scene_names)
+    wanted = set(tokens)
+    res: dict[str, list] = {t: [] for t in tokens}
+    for a, name in gt.anns:
+        if a["sample_token"] not in wanted:
+            continue
+        fut, nxt = [], a["next"]
+        while nxt and len(fut) < horizon and nxt in by_token:
+            fut.append(by_token[nxt]["translation"][:2])
+            nxt = by_token[nxt]["next"]
+        last = fut[-1] if fut else a["translation"][:2]
+        fut = np.array(fut + [last] * (horizon - len(fut)), dtype=np.float64)
+        drift = rng.normal(0, 0.4, size=(k, 1, 2)) * np.arange(1, horizon + 1)[None, :, None] / 4
+        modes = fut[None] + drift + rng.normal(0, 0.2, size=(k, horizon, 2))
+        probs = np.full(k, 1.0 / k) if rng.random() < tie_share else rng.dirichlet(np.ones(k))
+        xy = np.array(a["translation"][:2]) + rng.normal(0, pos_noise, 2)
+        res[a["sample_token"]].append({
+            "tracking_id": a["instance_token"], "tracking_name": name, "tracking_score": float(rng.random()),
+            "translation": [float(xy[0]), float(xy[1]), a["translation"][2]], "modes": modes.tolist(),
+            "probs": probs.tolist()})
+    for i in range(fps):
+        tok = tokens[(7 * i) % len(tokens)]
+        if res[tok]:
+            e = copy.deepcopy(res[tok][0])
+            e["tracking_id"] = f"fp{i}"
+            e["translation"][0] += 30.0
+            e["tracking_score"] = 0.99
+            res[tok].append(e)
+    return {"meta": {"dt": 0.5, "horizon": horizon, "k": k}, "results": res}
+
+
+def devkit_prediction_metrics(dataroot: Path, entries: list[dict], seconds: int, version: str = VERSION) -> dict:
+    """The devkit's MinADEK / MinFDEK / MissRateTopK (k = 1, 6, RowMean) over challenge-format entries,
+    with GT from ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``."""
+    import numpy as np
+    from nuscenes import NuScenes
+    from nuscenes.eval.prediction.data_classes import Prediction
+    from nuscenes.eval.prediction.metrics import MinADEK, MinFDEK, MissRateTopK, RowMean
+    from nuscenes.prediction import PredictHelper
+
+    sink = io.StringIO()
+    with redirect_stdout(sink):
+        helper = PredictHelper(NuScenes(version, dataroot=str(dataroot), verbose=False))
+    metrics = {"minade": MinADEK([1, 6], [RowMean()]), "minfde": MinFDEK([1, 6], [RowMean()]),
+               "mr": MissRateTopK([1, 6], [RowMean()], tolerance=2.0)}
+    rows = {name: [] for name in metrics}
+    lengths = []
+    for e in entries:
+        p = Prediction.deserialize(e)
+        future = helper.get_future_for_agent(p.instance, p.sample, seconds, in_agent_frame=False)
+        lengths.append(len(future))
+        for name, metric in metrics.items():
+            rows[name].append(metric(future, p)[0])
+    out = {}
+    for name, metric in metrics.items():
+        agg = metric.aggregators[0](np.array(rows[name]))
+        for k, v in zip((1, 6), agg):
+            out[f"{name}_k{k}_{seconds}s"] = v
+    out["lengths"] = lengths
+    return out

@@ -1,0 +1,167 @@
+"""Prediction metrics of motp-score against the devkit's MinADEK / MinFDEK / MissRateTopK and
+PredictHelper futures, plus the rules the devkit has no class for (matching, skips, tp-recall, tc)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from score_fixtures import VERSION, GTTables, build_score_root, devkit_prediction_metrics, make_predictions, make_submission
+from streammotp.evaluation import SubmissionError, load_ground_truth, score
+from streammotp.evaluation.prediction import evaluate_prediction, match_entries, parse_predictions
+from streammotp.evaluation.prediction_format import to_devkit
+from streammotp.nusc.classes import TRACKING_CLASSES, VEHICLE_CLASSES
+
+pytestmark = [pytest.mark.shared, pytest.mark.xdist_group("score_devkit")]
+SCENES = ["scene-0103", "scene-0916"]
+
+
+@pytest.fixture(scope="session")
+def score_root(mini_dataroot, tmp_path_factory):
+    return build_score_root(mini_dataroot, tmp_path_factory.mktemp("score_pred") / "root")
+
+
+@pytest.fixture(scope="session")
+def tables(score_root):
+    return GTTables(score_root)
+
+
+@pytest.fixture(scope="session")
+def gt(score_root):
+    return load_ground_truth(score_root, VERSION, "two")
+
+
+@pytest.fixture(scope="session")
+def preds(tables):
+    return make_predictions(tables, SCENES, seed=0)
+
+
+@pytest.mark.slow
+def test_equals_devkit_metric_classes(score_root, gt, preds):
+    pf = parse_predictions(preds, gt)
+    ours, _ = evaluate_prediction(pf, gt)
+    matched, _ = match_entries(pf, gt, TRACKING_CLASSES)
+    n_matched = sum(1 for _, a in matched if a is not None)
+    for h in (3, 6):
+        entries = to_devkit(pf, gt, h)
+        assert len(entries) == ours[f"pred_pairs_{h}s"] > 50
+        dk = devkit_prediction_metrics(score_root, entries, h)
+        assert all(n == 2 * h for n in dk.pop("lengths"))
+        for key, v in dk.items():
+            assert ours[key] == pytest.approx(v, abs=1e-9), key
+        assert ours[f"pred_pairs_{h}s"] + ours[f"pred_short_future_{h}s"] == n_matched
+    assert ours["pred_short_future_6s"] > ours["pred_short_future_3s"] > 0
+
+
+def test_short_futures_are_the_devkits(score_root, gt, preds):
+    """Every matched pair we skip at 6 s has a devkit future shorter than 12 steps."""
+    pf = parse_predictions(preds, gt)
+    matched, _ = match_entries(pf, gt, TRACKING_CLASSES)
+    skipped = [(e, a) for e, a in matched if a is not None and len(gt.future_xy(a, 6)) < 12]
+    entries = [{"instance": gt.ann_instance[a], "sample": e.sample, "prediction": e.modes.tolist(),
+                "probabilities": e.probs.tolist()} for e, a in skipped[:40]]
+    from nuscenes import NuScenes
+    from nuscenes.prediction import PredictHelper
+
+    helper = PredictHelper(NuScenes(VERSION, dataroot=str(score_root), verbose=False))
+    for e in entries:
+        fut = helper.get_future_for_agent(e["instance"], e["sample"], 6, in_agent_frame=False)
+        assert len(fut) < 12
+        np.testing.assert_array_equal(np.asarray(fut).reshape(-1, 2), gt.future_xy(next(a for x, a in skipped if x.sample == e["sample"]
+                                                             and gt.ann_instance[a] == e["instance"]), 6))
+
+
+def test_uniform_probabilities_rank_last_mode_first(gt):
+    """The devkit's ranking flips argsort: with equal probabilities top-1 is the last mode."""
+    s = gt.scenes[0].samples[0]
+    ann = next(a for a in s.ann if len(gt.future_xy(a, 3)) == 6)
+    fut = gt.future_xy(ann, 3)
+    i = s.ann.index(ann)
+    modes = np.stack([fut + 5.0, fut + 5.0, fut])  # only the last mode is right
+    entry = {"tracking_id": "x", "tracking_name": TRACKING_CLASSES[int(s.cls[i])], "tracking_score": 1.0,
+             "translation": s.xyz[i].tolist(), "modes": modes.tolist(), "probs": [1 / 3] * 3}
+    res = {t: [] for t in gt.sample_tokens}
+    res[s.token] = [entry]
+    m, _ = evaluate_prediction(parse_predictions({"meta": {"dt": 0.5, "horizon": 6, "k": 3}, "results": res}, gt), gt,
+                               horizons_s=(3,), ks=(1, 3))
+    assert m["minade_k1_3s"] == pytest.approx(0.0) and m["mr_k1_3s"] == 0.0
+    assert math.isnan(m["tc_3s"])
+
+
+def test_temporal_consistency(gt):
+    """Two consecutive frames of one track whose top modes are 1 m apart on the overlap: tc = 1."""
+    sc = gt.scenes[0]
+    s0, s1 = sc.samples[0], sc.samples[1]
+    base = np.cumsum(np.ones((12, 2)), axis=0)
+    res = {t: [] for t in gt.sample_tokens}
+    for s, shift, off in ((s0, 0, 0.0), (s1, 1, 1.0)):
+        top = base[shift:shift + 6] + np.array([off, 0.0])
+        modes = np.stack([top + 100, top])
+        res[s.token] = [{"tracking_id": 7, "tracking_name": "car", "tracking_score": 0.5,
+                         "translation": [1e4, 1e4, 0], "modes": modes.tolist(), "probs": [0.2, 0.8]}]
+    m, _ = evaluate_prediction(parse_predictions({"meta": {"dt": 0.5, "horizon": 6, "k": 2}, "results": res}, gt),
+                               gt, horizons_s=(3,))
+    assert m["tc_3s"] == pytest.approx(1.0) and m["tc_pairs_3s"] == 1
+    assert m["pred_pairs_3s"] == 0  # far from any GT: nothing matched
+
+
+def test_miss_rate_uses_max_error_mrfde_final_error(gt):
+    """MR: a mode misses when its largest pointwise error is >= 2 m; MRFDE looks at the final error only."""
+    s = gt.scenes[0].samples[0]
+    ann = next(a for a in s.ann if len(gt.future_xy(a, 3)) == 6)
+    fut = gt.future_xy(ann, 3)
+    i = s.ann.index(ann)
+    spike = fut.copy()
+    spike[2, 0] += 3.0
+    res = {t: [] for t in gt.sample_tokens}
+    res[s.token] = [{"tracking_id": "x", "tracking_name": TRACKING_CLASSES[int(s.cls[i])], "tracking_score": 1.0,
+                     "translation": s.xyz[i].tolist(), "modes": [spike.tolist()], "probs": [1.0]}]
+    m, _ = evaluate_prediction(parse_predictions({"meta": {"dt": 0.5, "horizon": 6, "k": 1}, "results": res}, gt), gt,
+                               horizons_s=(3,), ks=(1,))
+    assert m["mr_k1_3s"] == 1.0 and m["mrfde_k1_3s"] == 0.0 and m["minfde_k1_3s"] == pytest.approx(0.0)
+    assert m["minade_k1_3s"] == pytest.approx(0.5)
+
+
+def test_vehicle_filter_and_tp_recall(gt, preds):
+    pf = parse_predictions(preds, gt)
+    full, _ = evaluate_prediction(pf, gt)
+    veh, pairs = evaluate_prediction(pf, gt, classes=VEHICLE_CLASSES)
+    assert all(TRACKING_CLASSES[e.cls] != "pedestrian" for e, _ in pairs[3])
+    assert veh["pred_pairs_3s"] < full["pred_pairs_3s"]
+    tp, pairs_tp = evaluate_prediction(pf, gt, tp_recall=0.6)
+    thr = tp["pred_score_threshold"]
+    assert all(e.score >= thr for e, _ in pairs_tp[3])
+    matched, n_gt = match_entries(pf, gt, TRACKING_CLASSES)
+    kept = [a for e, a in matched if e.score >= thr and a is not None]
+    below = [a for e, a in matched if e.score > thr and a is not None]
+    assert len(kept) / n_gt >= 0.6 > len(below) / n_gt
+    assert tp["pred_pairs_3s"] < full["pred_pairs_3s"]
+
+
+def test_score_api_with_predictions(score_root, tables, preds):
+    sub = make_submission(tables, SCENES, seed=1, noise=0.2, score="const")
+    m = score(score_root, VERSION, "two", sub, preds, tp_recall=0.6, classes=VEHICLE_CLASSES)
+    for key in ("amota", "minade_k1_3s", "minade_k6_6s", "minfde_k6_3s", "mr_k6_6s", "mrfde_k1_6s", "tc_3s", "tc_6s",
+                "pred_short_future_6s", "amota_car"):
+        assert key in m
+    assert m["minade_k6_3s"] <= m["minade_k1_3s"]
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda r, t: r[t][0].pop("modes"), "entry 0: missing field 'modes'"),
+    (lambda r, t: r[t][0].__setitem__("tracking_name", "barrier"), "unknown tracking_name 'barrier'"),
+    (lambda r, t: r[t][0]["modes"][0][0].__setitem__(0, float("nan")), "modes has NaN"),
+    (lambda r, t: r[t][0].__setitem__("probs", [1.0]), "probs must have k=6"),
+    (lambda r, t: r.__setitem__("nosuchtoken", []), "unknown sample token 'nosuchtoken'"),
+    (lambda r, t: r.pop(t), "is missing"),
+])
+def test_bad_prediction_files_name_the_entry(gt, preds, mutate, message):
+    import copy
+
+    data = copy.deepcopy(preds)
+    token = next(t for t, v in data["results"].items() if v)
+    mutate(data["results"], token)
+    with pytest.raises(SubmissionError, match=message.replace("(", r"\(").replace("[", r"\[")):
+        parse_predictions(data, gt)
