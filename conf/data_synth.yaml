@@ -5,3 +5,4 @@ defaults:
 
 out: ???          # the dataroot to write
 progress: true    # tqdm bar over scenes
+workers: 1        # processes simulating scenes in parallel (the output does not depend on it)

@@ -14,7 +14,7 @@ keyframes:
   sweep_s: 0.05           # lidar sweep period (20 Hz)
   jitter_std_s: 0.004     # microsecond-level timestamp noise on top
 sim:
-  dt: 0.1                 # simulation step (keyframes are interpolated between steps)
+  dt: 0.2                 # simulation step (keyframes are interpolated between steps)
   warmup_s: 8.0          # traffic settles before the first keyframe
 
 town:
@@ -24,7 +24,7 @@ town:
   two_lane_prob: 0.55      # probability that a road has two lanes per direction (else one)
   sidewalk_width_m: 3.0
   building_setback_m: 2.0  # gap between sidewalk and building footprint
-  signal_prob: 0.8         # probability that an intersection has traffic lights
+  signal_prob: 0.6         # probability that an intersection has traffic lights
   signal_green_s: [18.0, 32.0]
   signal_amber_s: 3.0
   spawn_margin_m: 90.0     # agents are spawned within this distance of the ego's route
@@ -47,8 +47,8 @@ idm:
   lookahead_m: 60.0
 
 route:
-  straight_prob: 0.55
-  left_prob: 0.2           # the rest turn right
+  straight_prob: 0.7
+  left_prob: 0.12          # the rest turn right
   lane_change_prob: 0.25   # per straight stretch of a two-lane road
   lane_change_len_m: 40.0
   right_turn_radius_m: [6.0, 10.0]
@@ -57,7 +57,7 @@ route:
   bus_stop_s: [6.0, 15.0]
 
 pedestrian:
-  standing_prob: 0.3       # pedestrians who wait in place the whole scene
+  standing_prob: 0.25      # pedestrians who wait in place the whole scene
   speed_mean: 1.3
   speed_std: 0.25
   pause_rate_per_s: 0.02   # walkers stop now and then ...
@@ -65,12 +65,12 @@ pedestrian:
   cross_prob: 0.5          # at an intersection: cross the road (else turn the corner)
   jaywalk_prob: 0.1        # per walker: one mid-block crossing
   speed_noise_std: 0.15
-  heading_noise_std: 0.15  # standing pedestrians turn in place
+  heading_noise_std: 0.03  # standing pedestrians turn in place (rad per keyframe)
 
 annotation_noise:
-  pos_std_m: 0.04
-  yaw_std_rad: 0.012
-  pedestrian_yaw_std_rad: 0.12
+  pos_std_m: 0.02          # moving objects only: static ones keep one box, as annotators do
+  yaw_std_rad: 0.004
+  pedestrian_yaw_std_rad: 0.03
   size_std_frac: 0.0       # annotators keep one size per instance
 
 lidar:
@@ -92,24 +92,24 @@ classes:
     categories: {vehicle.car: 0.96, vehicle.emergency.police: 0.04}
     size_mean: [1.95, 4.62, 1.73]
     size_std: [0.12, 0.35, 0.15]
-    moving_per_km: 9.0
-    parked_per_km: 22.0
-    v0: [9.0, 15.0]
-    a_max: 1.8
+    moving_per_km: 24.0
+    parked_per_km: 24.0
+    v0: [11.0, 17.0]
+    a_max: 2.0
   truck:
     categories: {vehicle.truck: 1.0}
     size_mean: [2.5, 6.9, 2.8]
     size_std: [0.25, 1.6, 0.4]
-    moving_per_km: 0.9
-    parked_per_km: 1.6
+    moving_per_km: 3.0
+    parked_per_km: 2.5
     v0: [7.0, 12.0]
     a_max: 1.0
   bus:
     categories: {vehicle.bus.rigid: 0.85, vehicle.bus.bendy: 0.15}
     size_mean: [2.95, 11.2, 3.45]
     size_std: [0.1, 1.2, 0.2]
-    moving_per_km: 0.7
-    parked_per_km: 0.3
+    moving_per_km: 2.0
+    parked_per_km: 0.5
     v0: [7.0, 11.0]
     a_max: 0.9
   trailer:
@@ -117,23 +117,23 @@ classes:
     size_mean: [2.9, 10.0, 3.6]
     size_std: [0.2, 2.0, 0.4]
     moving_per_km: 0.0      # moving trailers are towed by trucks (tow_prob)
-    parked_per_km: 0.6
-    tow_prob: 0.15           # probability that a moving truck tows a trailer
+    parked_per_km: 3.0
+    tow_prob: 0.05           # probability that a moving truck tows a trailer
     v0: [0.0, 0.0]
     a_max: 0.0
   motorcycle:
     categories: {vehicle.motorcycle: 1.0}
     size_mean: [0.8, 2.1, 1.45]
     size_std: [0.1, 0.2, 0.1]
-    moving_per_km: 0.6
-    parked_per_km: 2.5
+    moving_per_km: 2.0
+    parked_per_km: 2.0
     v0: [9.0, 15.0]
     a_max: 2.5
   bicycle:
     categories: {vehicle.bicycle: 1.0}
     size_mean: [0.6, 1.7, 1.3]
     size_std: [0.06, 0.1, 0.1]
-    moving_per_km: 0.6
+    moving_per_km: 2.0
     parked_per_km: 1.5
     v0: [3.5, 6.0]
     a_max: 1.0
@@ -142,7 +142,7 @@ classes:
                  human.pedestrian.construction_worker: 0.03, human.pedestrian.police_officer: 0.01}
     size_mean: [0.67, 0.73, 1.75]
     size_std: [0.1, 0.12, 0.12]
-    moving_per_km: 30.0
+    moving_per_km: 40.0
     parked_per_km: 0.0
     v0: [0.0, 0.0]
     a_max: 0.0

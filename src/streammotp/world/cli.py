@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     profiles = load_profiles(synth.detectors)
     out = Path(str(cfg.out)).expanduser().resolve()
     t0 = time.perf_counter()
-    summary = synthesize(synth, profiles, out, progress=bool(cfg.progress))
+    summary = synthesize(synth, profiles, out, progress=bool(cfg.progress), workers=int(cfg.workers))
     dets = ", ".join(f"{k}: {v}" for k, v in summary.detections.items())
     print(f"wrote {out} ({synth.version}): {summary.scenes} scenes, {summary.samples} samples, "
           f"{summary.annotations} annotations; detections {dets} [{time.perf_counter() - t0:.1f} s]")

@@ -24,7 +24,7 @@ class KeyframeConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    dt: float = 0.1
+    dt: float = 0.2
     warmup_s: float = 8.0
 
 
@@ -36,7 +36,7 @@ class TownConfig:
     two_lane_prob: float = 0.55
     sidewalk_width_m: float = 3.0
     building_setback_m: float = 2.0
-    signal_prob: float = 0.8
+    signal_prob: float = 0.6
     signal_green_s: tuple[float, float] = (18.0, 32.0)
     signal_amber_s: float = 3.0
     spawn_margin_m: float = 90.0
@@ -65,8 +65,8 @@ class IdmConfig:
 
 @dataclass(frozen=True)
 class RouteConfig:
-    straight_prob: float = 0.55
-    left_prob: float = 0.2
+    straight_prob: float = 0.7
+    left_prob: float = 0.12
     lane_change_prob: float = 0.25
     lane_change_len_m: float = 40.0
     right_turn_radius_m: tuple[float, float] = (6.0, 10.0)
@@ -77,7 +77,7 @@ class RouteConfig:
 
 @dataclass(frozen=True)
 class PedestrianConfig:
-    standing_prob: float = 0.3
+    standing_prob: float = 0.25
     speed_mean: float = 1.3
     speed_std: float = 0.25
     pause_rate_per_s: float = 0.02
@@ -85,14 +85,14 @@ class PedestrianConfig:
     cross_prob: float = 0.5
     jaywalk_prob: float = 0.1
     speed_noise_std: float = 0.15
-    heading_noise_std: float = 0.15
+    heading_noise_std: float = 0.03
 
 
 @dataclass(frozen=True)
 class AnnotationNoiseConfig:
-    pos_std_m: float = 0.04
-    yaw_std_rad: float = 0.012
-    pedestrian_yaw_std_rad: float = 0.12
+    pos_std_m: float = 0.02
+    yaw_std_rad: float = 0.004
+    pedestrian_yaw_std_rad: float = 0.03
     size_std_frac: float = 0.0
 
 

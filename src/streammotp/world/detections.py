@@ -34,6 +34,15 @@ _CONFUSION = {
     "pedestrian": ("bicycle", "traffic_cone"), "motorcycle": ("bicycle",), "bicycle": ("motorcycle", "pedestrian"),
     "traffic_cone": ("pedestrian", "barrier"), "barrier": ("traffic_cone",),
 }
+CATEGORY_TO_DETECTION: dict[str, str] = {
+    "movable_object.barrier": "barrier", "vehicle.bicycle": "bicycle", "vehicle.bus.bendy": "bus",
+    "vehicle.bus.rigid": "bus", "vehicle.car": "car", "vehicle.construction": "construction_vehicle",
+    "vehicle.motorcycle": "motorcycle", "human.pedestrian.adult": "pedestrian", "human.pedestrian.child": "pedestrian",
+    "human.pedestrian.construction_worker": "pedestrian", "human.pedestrian.police_officer": "pedestrian",
+    "movable_object.trafficcone": "traffic_cone", "vehicle.trailer": "trailer", "vehicle.truck": "truck",
+}
+"""The devkit's ``category_to_detection_name`` mapping (kept here so synthesis never imports the devkit,
+whose import takes seconds; a test checks it against the devkit)."""
 _VEHICLE = frozenset({"car", "truck", "bus", "trailer", "construction_vehicle"})
 _CYCLE = frozenset({"motorcycle", "bicycle"})
 
@@ -99,9 +108,7 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 def detect_scene(prof: DetectorProfile, scene: SceneData, sensed: Sensed, written: WrittenScene,
                  class_sizes: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, list[dict]]:
     """Detection boxes of every sample of one scene: ``{sample_token: [box, ...]}``."""
-    from nuscenes.eval.detection.utils import category_to_detection_name
-
-    det_name = np.asarray([category_to_detection_name(c) or "" for c in scene.category], dtype=object)
+    det_name = np.asarray([CATEGORY_TO_DETECTION.get(c, "") for c in scene.category], dtype=object)
     N, T = sensed.annotated.shape
     out: dict[str, list[dict]] = {}
     for t in range(T):
@@ -171,19 +178,14 @@ def detect_scene(prof: DetectorProfile, scene: SceneData, sensed: Sensed, writte
             vel = np.concatenate([vel, fp_vel])
             score = np.concatenate([score, fp_score])
         order = np.argsort(-score, kind="stable")[: prof.max_boxes]
-        quat = yaw_to_quaternion(wrap_angle(yaw))
-        boxes = []
-        for q in order:
-            boxes.append({
-                "sample_token": sample,
-                "translation": [float(xy[q, 0]), float(xy[q, 1]), float(z[q])],
-                "size": [float(v) for v in size[q]],
-                "rotation": [float(v) for v in quat[q]],
-                "velocity": [float(vel[q, 0]), float(vel[q, 1])],
-                "detection_name": str(names[q]),
-                "detection_score": float(score[q]),
-                "attribute_name": _attribute(str(names[q]), float(np.hypot(*vel[q]))),
-            })
+        quat = yaw_to_quaternion(wrap_angle(yaw[order])).tolist()
+        trans = np.column_stack([xy[order], z[order]]).tolist()
+        sz, vv = size[order].tolist(), vel[order].tolist()
+        sc, nm = score[order].tolist(), [str(names[q]) for q in order]
+        speed = np.hypot(vel[order, 0], vel[order, 1]).tolist()
+        boxes = [{"sample_token": sample, "translation": trans[q], "size": sz[q], "rotation": quat[q],
+                  "velocity": vv[q], "detection_name": nm[q], "detection_score": sc[q],
+                  "attribute_name": _attribute(nm[q], speed[q])} for q in range(len(order))]
         out[sample] = boxes
     return out
 
@@ -199,5 +201,5 @@ def write_detections(path: Path, results: dict[str, list[dict]]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     with open(tmp, "w") as f:
-        json.dump({"meta": meta, "results": results}, f, separators=(",", ":"))
+        f.write(json.dumps({"meta": meta, "results": results}, separators=(",", ":")))
     os.replace(tmp, path)

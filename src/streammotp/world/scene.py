@@ -291,10 +291,11 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
 
     # --- annotation noise (human labels jitter a little from frame to frame)
     an = cfg.annotation_noise
-    xy = xy + an.pos_std_m * rng.standard_normal(xy.shape)
+    still = (speed.max(axis=1) < 0.05)[:, None, None] if N else np.zeros((0, 1, 1), bool)
+    xy = xy + np.where(still, 0.0, an.pos_std_m) * rng.standard_normal(xy.shape)
     is_ped = np.asarray([c.startswith("human.") for c in category], bool)
     yaw_std = np.where(is_ped, an.pedestrian_yaw_std_rad, an.yaw_std_rad)[:, None]
-    yaw = yaw + yaw_std * rng.standard_normal(yaw.shape)
+    yaw = yaw + np.where(still[..., 0], 0.0, yaw_std) * rng.standard_normal(yaw.shape)
     if an.size_std_frac > 0:
         size = size * (1 + an.size_std_frac * rng.standard_normal(size.shape))
 

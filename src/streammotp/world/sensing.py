@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from streammotp.nusc.geometry import wrap_angle
 from streammotp.world.config import EgoConfig, LidarConfig
 from streammotp.world.scene import SceneData
 
@@ -86,8 +87,18 @@ def sense(scene: SceneData, lidar: LidarConfig, ego: EgoConfig, annotation_range
         pts = np.stack([cen[:, :1] + lx * c - ly * s, cen[:, 1:] + lx * s + ly * c], axis=-1)  # [A, 9, 2]
         rays_end = pts.reshape(-1, 2)
         rays_start = np.broadcast_to(sensor, rays_end.shape)
-        hit = _segments_hit_boxes(rays_start, rays_end, cen, yaw, hh)         # [A*9, A]
         A = len(idx)
+        # objects occlude as angular sectors beyond their nearest footprint point (cheap, and objects
+        # are small next to their range); buildings below are tested exactly.
+        rel = pts - sensor                                                     # [A, 9, 2]
+        rng_pts = np.hypot(rel[..., 0], rel[..., 1])
+        ang = np.arctan2(rel[..., 1], rel[..., 0])
+        centre_ang = ang[:, 0]
+        delta = wrap_angle(ang - centre_ang[:, None])
+        lo, hi = delta.min(axis=1), delta.max(axis=1)
+        near = rng_pts.min(axis=1)
+        d_ray = wrap_angle(ang.reshape(-1)[:, None] - centre_ang[None, :])      # [A*9, A]
+        hit = (d_ray > lo[None]) & (d_ray < hi[None]) & (rng_pts.reshape(-1)[:, None] > near[None] + 0.3)
         hit = hit.reshape(A, 9, A)
         mask = occl_ok[np.ix_(idx, idx)].copy()
         np.fill_diagonal(mask, False)

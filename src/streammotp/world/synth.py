@@ -1,10 +1,15 @@
-"""Synthesize a whole dataroot: simulate each scene, sense it, write the tables, the splits, the
-prediction agent set and one detection JSON per detector profile."""
+"""Synthesize a whole dataroot: simulate each scene, sense it, run the detector profiles on it, then
+write the tables, the splits, the prediction agent set and one detection JSON per profile.
+
+Scenes are independent (each has its own random stream from (seed, scene index)), so they can be
+simulated in worker processes without changing a byte of the output.
+"""
 
 from __future__ import annotations
 
 import zlib
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,9 +17,10 @@ import numpy as np
 
 from streammotp.world.config import SynthConfig
 from streammotp.world.detections import DetectorProfile, detect_scene, write_detections
-from streammotp.world.scene import simulate_scene
-from streammotp.world.sensing import sense
-from streammotp.world.writer import DatarootWriter, official_scene_names
+from streammotp.world.scene import SceneData, simulate_scene
+from streammotp.world.sensing import Sensed, sense
+from streammotp.world.writer import (DatarootWriter, WrittenScene, annotation_velocity, official_scene_names,
+                                     sample_tokens)
 
 
 @dataclass(frozen=True)
@@ -39,35 +45,56 @@ def detection_class_sizes(cfg: SynthConfig) -> dict[str, np.ndarray]:
     return sizes
 
 
+def make_scene(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], index: int, name: str
+               ) -> tuple[SceneData, Sensed, dict[str, dict[str, list]]]:
+    """Simulate, sense and detect scene ``index`` (named ``name``)."""
+    w = cfg.world
+    scene = simulate_scene(w, scene_rng(cfg.seed, index, "world"))
+    sensed = sense(scene, w.lidar, w.ego, w.town.annotation_range_m, scene_rng(cfg.seed, index, "sensing"))
+    written = WrittenScene(name=name, sample_tokens=sample_tokens(cfg.seed, name, len(scene.timestamps_us)),
+                           velocity=annotation_velocity(scene.xy, sensed.annotated, scene.timestamps_us / 1e6))
+    sizes = detection_class_sizes(cfg)
+    dets = {p: detect_scene(prof, scene, sensed, written, sizes, scene_rng(cfg.seed, index, f"detector/{p}"))
+            for p, prof in profiles.items()}
+    return scene, sensed, dets
+
+
+def _make_scene_job(args: tuple) -> tuple:
+    return make_scene(*args)
+
+
 def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: Path,
-               progress: bool = False) -> SynthSummary:
+               progress: bool = False, workers: int = 1) -> SynthSummary:
     out = Path(out)
     train, val = official_scene_names(cfg.num_train_scenes, cfg.num_val_scenes)
     jobs = [(n, "train") for n in train] + [(n, "val") for n in val]
     w = cfg.world
     writer = DatarootWriter(out, cfg.version, cfg.seed, w.ego.lidar_forward_m, w.ego.lidar_height_m)
     results: dict[str, dict[str, list]] = {name: {} for name in profiles}
-    sizes = detection_class_sizes(cfg)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(jobs), desc="synth scenes", unit="scene")
+    args = [(cfg, dict(profiles), i, name) for i, (name, _) in enumerate(jobs)]
+    pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 and len(jobs) > 1 else None
+    made = pool.map(_make_scene_job, args) if pool else map(_make_scene_job, args)
     n_ann = 0
-    for i, (name, split) in enumerate(jobs):
-        scene = simulate_scene(w, scene_rng(cfg.seed, i, "world"))
-        sensed = sense(scene, w.lidar, w.ego, w.town.annotation_range_m, scene_rng(cfg.seed, i, "sensing"))
-        written = writer.add_scene(i, name, split, scene, sensed, cfg.prediction.classes,
-                                   cfg.prediction.past_s, cfg.prediction.future_s)
-        n_ann += int(sensed.annotated.sum())
-        for pname, prof in profiles.items():
-            results[pname].update(detect_scene(prof, scene, sensed, written, sizes,
-                                               scene_rng(cfg.seed, i, f"detector/{pname}")))
+    try:
+        for i, ((name, split), (scene, sensed, dets)) in enumerate(zip(jobs, made)):
+            writer.add_scene(i, name, split, scene, sensed, cfg.prediction.classes,
+                             cfg.prediction.past_s, cfg.prediction.future_s)
+            n_ann += int(sensed.annotated.sum())
+            for p, res in dets.items():
+                results[p].update(res)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if pool is not None:
+            pool.shutdown()
         if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+            bar.close()
     writer.finish()
-    for pname, res in results.items():
-        write_detections(out / "detections" / f"{pname}.json", res)
+    for p, res in results.items():
+        write_detections(out / "detections" / f"{p}.json", res)
     return SynthSummary(out=out, scenes=len(jobs), samples=len(writer.tables["sample"]), annotations=n_ann,
                         detections={p: sum(len(b) for b in r.values()) for p, r in results.items()})

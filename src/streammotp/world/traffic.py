@@ -121,6 +121,9 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         corridor = np.abs(lat) < half_w[:, None] + ext_lat + idm.lateral_margin_m
         ahead = (lon > 0) & corridor & (gap < idm.lookahead_m)
         ahead[rows, rows] = False
+        # two vehicles that block each other (crossing paths, left turners): the lower index goes first
+        mutual = ahead[:, :V] & ahead[:, :V].T
+        ahead[:, :V] &= ~(mutual & (rows[:, None] > rows[None, :]))
         # a trailer never blocks its own tractor
         for wi, lead in enumerate(towed.leader):
             ahead[lead, V + wi] = False

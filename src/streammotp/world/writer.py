@@ -9,7 +9,10 @@ take ``val`` in order.
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
+import importlib.util
 import json
 import os
 import struct
@@ -72,16 +75,45 @@ def token(*parts: object) -> str:
     return hashlib.md5("/".join(str(p) for p in parts).encode()).hexdigest()
 
 
-def official_scene_names(num_train: int, num_val: int) -> tuple[list[str], list[str]]:
-    from nuscenes.utils.splits import create_splits_scenes
-    from nuscenes.eval.prediction.splits import NUM_IN_TRAIN_VAL
+def sample_tokens(seed: int, name: str, num_frames: int) -> list[str]:
+    """Tokens of a scene's samples (deterministic, so detectors can run before the tables are written)."""
+    return [token("sample", seed, name, t) for t in range(num_frames)]
 
-    s = create_splits_scenes()
-    train = s["train"][NUM_IN_TRAIN_VAL:] + s["train"][:NUM_IN_TRAIN_VAL]
-    if num_train > len(train) or num_val > len(s["val"]):
-        raise ValueError(f"at most {len(train)} train and {len(s['val'])} val scenes (official scene names); "
+
+def _module_literals(module: str, names: tuple[str, ...]) -> dict[str, object]:
+    """Top-level literal assignments of a devkit module, read from its source without importing the
+    devkit (importing ``nuscenes`` takes seconds: it pulls in scikit-learn and matplotlib)."""
+    spec = importlib.util.find_spec("nuscenes")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("nuscenes-devkit is not installed")
+    path = Path(list(spec.submodule_search_locations)[0], *module.split(".")[1:]).with_suffix(".py")
+    found: dict[str, object] = {}
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            if node.targets[0].id in names:
+                found[node.targets[0].id] = ast.literal_eval(node.value)
+    missing = set(names) - set(found)
+    if missing:
+        raise ImportError(f"{path}: no literal {sorted(missing)}")
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def official_splits() -> tuple[list[str], list[str], int]:
+    """The devkit's official train and val scene names and the prediction challenge's train_val size."""
+    s = _module_literals("nuscenes.utils.splits", ("train_detect", "train_track", "val"))
+    p = _module_literals("nuscenes.eval.prediction.splits", ("NUM_IN_TRAIN_VAL",))
+    train = sorted(set(s["train_detect"]) | set(s["train_track"]))  # as splits.py defines `train`
+    return train, list(s["val"]), int(p["NUM_IN_TRAIN_VAL"])
+
+
+def official_scene_names(num_train: int, num_val: int) -> tuple[list[str], list[str]]:
+    official_train, official_val, n_tv = official_splits()
+    train = official_train[n_tv:] + official_train[:n_tv]
+    if num_train > len(train) or num_val > len(official_val):
+        raise ValueError(f"at most {len(train)} train and {len(official_val)} val scenes (official scene names); "
                          f"asked for {num_train} and {num_val}")
-    return train[:num_train], s["val"][:num_val]
+    return train[:num_train], official_val[:num_val]
 
 
 def attribute_name(category: str, parked: bool, speed: float) -> str | None:
@@ -109,12 +141,10 @@ def annotation_velocity(xy: np.ndarray, annotated: np.ndarray, t_s: np.ndarray) 
 
 @dataclass
 class WrittenScene:
-    """What the detection writer needs to know about a scene after it was written."""
+    """What the detection writer needs to know about a scene: its sample tokens and GT velocities."""
 
     name: str
-    split: str
     sample_tokens: list[str]
-    ann_tokens: np.ndarray     # [N, T] object dtype ('' where not annotated)
     velocity: np.ndarray       # [N, T, 2] devkit-style GT velocity
 
 
@@ -155,7 +185,7 @@ class DatarootWriter:
         scene_tok, log_tok, cs_tok = token("scene", *key), token("log", *key), token("calib", *key)
         t0 = 1_530_000_000_000_000 + (self.seed % 1000) * 86_400_000_000 + scene_idx * 3_600_000_000
         ts = t0 + scene.timestamps_us
-        samples = [token("sample", *key, t) for t in range(T)]
+        samples = sample_tokens(self.seed, name, T)
         sds = [token("sample_data", *key, t) for t in range(T)]
         poses = [token("ego_pose", *key, t) for t in range(T)]
         tb = self.tables
@@ -180,7 +210,6 @@ class DatarootWriter:
                 "is_key_frame": True, "height": 0, "width": 0,
                 "filename": f"samples/LIDAR_TOP/{name}__LIDAR_TOP__{int(ts[t])}.pcd.bin",
                 "prev": sds[t - 1] if t else "", "next": sds[t + 1] if t < T - 1 else ""})
-        ann = np.full((N, T), "", dtype=object)
         rot = yaw_to_quaternion(scene.yaw)
         t_s = scene.timestamps_us / 1e6
         pred_tokens: list[str] = []
@@ -192,7 +221,6 @@ class DatarootWriter:
                 continue
             inst = token("instance", *key, n)
             toks = [token("ann", *key, n, t) for t in frames]
-            ann[n, frames] = toks
             cat = scene.category[n]
             tb["instance"].append({"token": inst, "category_token": self.cat_tokens[cat], "nbr_annotations": len(frames),
                                    "first_annotation_token": toks[0], "last_annotation_token": toks[-1]})
@@ -216,7 +244,7 @@ class DatarootWriter:
                     pred_tokens.append(f"{inst}_{samples[t]}")
         self.prediction[name] = pred_tokens
         self.splits["synth_train" if split == "train" else "synth_val"].append(name)
-        return WrittenScene(name=name, split=split, sample_tokens=samples, ann_tokens=ann,
+        return WrittenScene(name=name, sample_tokens=samples,
                             velocity=annotation_velocity(scene.xy, sensed.annotated, t_s))
 
     def finish(self) -> None:
@@ -236,5 +264,5 @@ class DatarootWriter:
 def _dump(path: Path, obj: object) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     with open(tmp, "w") as f:
-        json.dump(obj, f, separators=(",", ":"))
+        f.write(json.dumps(obj, separators=(",", ":")))  # dumps uses the C encoder; dump does not
     os.replace(tmp, path)

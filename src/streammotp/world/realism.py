@@ -1,0 +1,167 @@
+"""Measure how real a dataroot's motion looks: per tracking class, speed, acceleration and yaw rate
+(from consecutive keyframe annotations), objects per keyframe inside the evaluation range (50 m for
+vehicles, 40 m for pedestrians and cycles), and track lengths; for two dataroots side by side.
+
+    python -m streammotp.world.realism --synth DIR --real /work/shared/data/nuscenes-mini-keyframes
+
+Reads the JSON tables directly (no devkit load), so it works on any nuScenes-format dataroot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES, category_to_tracking_name
+from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
+
+MAX_GAP_S = 1.5
+"""Consecutive annotations further apart than this are not differenced."""
+
+
+def find_version(dataroot: Path) -> str:
+    found = sorted(p.name for p in Path(dataroot).iterdir() if p.is_dir() and p.name.startswith("v1.0-"))
+    if len(found) != 1:
+        raise ValueError(f"{dataroot}: expected exactly one v1.0-* table folder, found {found}; pass the version")
+    return found[0]
+
+
+def _load(dataroot: Path, version: str, table: str) -> list[dict]:
+    path = Path(dataroot) / version / f"{table}.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: table {table!r} is missing")
+    return json.loads(path.read_text())
+
+
+def _pct(x: list[float] | np.ndarray) -> dict[str, float]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.size == 0:
+        return {"n": 0, "mean": float("nan"), "p50": float("nan"), "p90": float("nan"), "p99": float("nan")}
+    return {"n": int(a.size), "mean": float(a.mean()), "p50": float(np.percentile(a, 50)),
+            "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99))}
+
+
+def measure(dataroot: Path, version: str | None = None) -> dict[str, dict]:
+    """Per-class statistics of one dataroot: ``{class: {speed, accel, yaw_rate, moving_frac,
+    per_frame, per_frame_visible, track_len}}``."""
+    dataroot = Path(dataroot)
+    version = version or find_version(dataroot)
+    cats = {c["token"]: c["name"] for c in _load(dataroot, version, "category")}
+    inst_cls = {i["token"]: category_to_tracking_name(cats[i["category_token"]]) for i in _load(dataroot, version, "instance")}
+    samples = {s["token"]: s for s in _load(dataroot, version, "sample")}
+    poses = {p["token"]: p for p in _load(dataroot, version, "ego_pose")}
+    ego = {}
+    for sd in _load(dataroot, version, "sample_data"):
+        if sd["is_key_frame"] and sd["sample_token"] in samples and sd["filename"].split("/")[1:2] in (["LIDAR_TOP"], []):
+            ego[sd["sample_token"]] = poses[sd["ego_pose_token"]]["translation"][:2]
+    tracks: dict[str, list] = defaultdict(list)
+    in_range = {c: defaultdict(int) for c in TRACKING_CLASSES}
+    visible = {c: defaultdict(int) for c in TRACKING_CLASSES}
+    for a in _load(dataroot, version, "sample_annotation"):
+        cls = inst_cls.get(a["instance_token"])
+        if cls is None:
+            continue
+        st = a["sample_token"]
+        t = samples[st]["timestamp"] / 1e6
+        x, y = a["translation"][:2]
+        yaw = float(quaternion_to_yaw(np.asarray(a["rotation"])))
+        tracks[a["instance_token"]].append((t, x, y, yaw))
+        if st in ego and np.hypot(x - ego[st][0], y - ego[st][1]) < TRACKING_CLASS_RANGE_M[cls]:
+            in_range[cls][st] += 1
+            if a["num_lidar_pts"] + a["num_radar_pts"] > 0:
+                visible[cls][st] += 1
+    out: dict[str, dict] = {}
+    per = {c: {"speed": [], "accel": [], "yaw_rate": [], "track_len": []} for c in TRACKING_CLASSES}
+    for inst, rows in tracks.items():
+        cls = inst_cls[inst]
+        r = np.asarray(sorted(rows))
+        per[cls]["track_len"].append(len(r))
+        if len(r) < 2:
+            continue
+        dt = np.diff(r[:, 0])
+        ok = (dt > 0) & (dt <= MAX_GAP_S)
+        v = np.hypot(np.diff(r[:, 1]), np.diff(r[:, 2])) / np.where(dt > 0, dt, np.nan)
+        w = np.abs(wrap_angle(np.diff(r[:, 3]))) / np.where(dt > 0, dt, np.nan)
+        per[cls]["speed"].extend(v[ok])
+        moving = ok & (v > 0.5)
+        per[cls]["yaw_rate"].extend(w[moving])
+        if len(r) >= 3:
+            tm = 0.5 * (r[1:, 0] + r[:-1, 0])
+            dtm = np.diff(tm)
+            okm = ok[1:] & ok[:-1]
+            acc = np.abs(np.diff(v)) / np.where(dtm > 0, dtm, np.nan)
+            per[cls]["accel"].extend(acc[okm])
+    n_frames = len(samples)
+    for c in TRACKING_CLASSES:
+        counts = np.asarray([in_range[c].get(s, 0) for s in samples], dtype=np.float64)
+        vis = np.asarray([visible[c].get(s, 0) for s in samples], dtype=np.float64)
+        sp = np.asarray(per[c]["speed"])
+        out[c] = {
+            "speed": _pct(sp), "accel": _pct(per[c]["accel"]), "yaw_rate": _pct(per[c]["yaw_rate"]),
+            "moving_frac": float((sp > 0.5).mean()) if sp.size else float("nan"),
+            "per_frame": float(counts.mean()) if n_frames else 0.0,
+            "per_frame_visible": float(vis.mean()) if n_frames else 0.0,
+            "track_len": _pct(per[c]["track_len"]),
+        }
+    out["_meta"] = {"dataroot": str(dataroot), "version": version, "samples": n_frames,
+                    "scenes": len(_load(dataroot, version, "scene"))}
+    return out
+
+
+COLUMNS = (
+    ("moving %", lambda s: 100 * s["moving_frac"], "{:.0f}"),
+    ("speed mean", lambda s: s["speed"]["mean"], "{:.2f}"),
+    ("speed p90", lambda s: s["speed"]["p90"], "{:.2f}"),
+    ("accel p50", lambda s: s["accel"]["p50"], "{:.2f}"),
+    ("accel p90", lambda s: s["accel"]["p90"], "{:.2f}"),
+    ("yaw rate p50", lambda s: s["yaw_rate"]["p50"], "{:.3f}"),
+    ("yaw rate p90", lambda s: s["yaw_rate"]["p90"], "{:.3f}"),
+    ("per frame", lambda s: s["per_frame"], "{:.2f}"),
+    ("visible/frame", lambda s: s["per_frame_visible"], "{:.2f}"),
+    ("track len", lambda s: s["track_len"]["mean"], "{:.1f}"),
+)
+
+
+def table(stats: dict[str, dict[str, dict]]) -> str:
+    """A Markdown table: one row per (class, dataroot)."""
+    names = list(stats)
+    head = "| class | data | " + " | ".join(c[0] for c in COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
+    for c in TRACKING_CLASSES:
+        for n in names:
+            s = stats[n][c]
+            cells = []
+            for _, get, fmt in COLUMNS:
+                v = get(s)
+                cells.append("-" if v != v else fmt.format(v))
+            lines.append(f"| {c} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m streammotp.world.realism", description=__doc__.split("\n\n")[0])
+    p.add_argument("--synth", type=Path, required=True, help="synthetic dataroot")
+    p.add_argument("--real", type=Path, required=True, help="real nuScenes-format dataroot")
+    p.add_argument("--synth-version", default=None)
+    p.add_argument("--real-version", default=None)
+    p.add_argument("--json", type=Path, default=None, help="also write the statistics here")
+    a = p.parse_args(argv)
+    stats = {"synth": measure(a.synth, a.synth_version), "real": measure(a.real, a.real_version)}
+    for n, s in stats.items():
+        m = s["_meta"]
+        print(f"{n}: {m['dataroot']} ({m['version']}): {m['scenes']} scenes, {m['samples']} keyframes")
+    print("speed m/s, |accel| m/s^2, |yaw rate| rad/s (moving objects), objects per keyframe within the "
+          "class evaluation range (visible = lidar+radar points > 0), track length in keyframes\n")
+    print(table(stats))
+    if a.json:
+        a.json.write_text(json.dumps(stats, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
