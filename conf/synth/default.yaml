@@ -149,7 +149,8 @@ classes:
 
 # Non-tracking objects: construction zones of cones / barriers (with a parked construction vehicle).
 statics:
-  zones_per_scene: 1.5      # expected zones beside the ego's route
+  zones_per_scene: 1.5      # expected zones beside the ego's route ...
+  min_zones_per_scene: 1    # ... but at least this many
   cones_per_zone: [4, 10]
   barriers_per_zone: [2, 6]
   construction_vehicle_prob: 0.4

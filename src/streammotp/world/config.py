@@ -126,6 +126,7 @@ class ClassConfig:
 @dataclass(frozen=True)
 class StaticsConfig:
     zones_per_scene: float = 1.5
+    min_zones_per_scene: int = 1
     cones_per_zone: tuple[int, int] = (4, 10)
     barriers_per_zone: tuple[int, int] = (2, 6)
     construction_vehicle_prob: float = 0.4

@@ -373,13 +373,16 @@ def _spawn_static(cfg: WorldConfig, town: Town, rng: np.random.Generator, roads,
             yaws.append(yaw)
     st = cfg.statics
     reach = ego_route.points[int(ego_route.start_s / STEP_M): int((ego_route.start_s + ego_len) / STEP_M) + 1]
-    for _ in range(rng.poisson(st.zones_per_scene)):
+    for _ in range(max(st.min_zones_per_scene, rng.poisson(st.zones_per_scene))):
         # a zone beside the road the ego drives on, somewhere along its route
-        p0 = reach[int(rng.integers(len(reach)))]
-        dh, dv = np.abs(town.ys - p0[1]), np.abs(town.xs - p0[0])
-        ax, kk = ("h", int(np.argmin(dh))) if dh.min() < dv.min() else ("v", int(np.argmin(dv)))
-        al = (p0[0] if ax == "h" else p0[1]) + rng.uniform(-20.0, 40.0)
-        if not _clear_of_intersections(town, ax, al, 5.0):
+        for _try in range(20):
+            p0 = reach[int(rng.integers(len(reach)))]
+            dh, dv = np.abs(town.ys - p0[1]), np.abs(town.xs - p0[0])
+            ax, kk = ("h", int(np.argmin(dh))) if dh.min() < dv.min() else ("v", int(np.argmin(dv)))
+            al = (p0[0] if ax == "h" else p0[1]) + rng.uniform(-20.0, 40.0)
+            if _clear_of_intersections(town, ax, al, 5.0) and _clear_of_intersections(town, ax, al + 30.0, 5.0):
+                break
+        else:
             continue
         side = int(rng.choice([-1, 1]))
         n_c = int(rng.integers(st.cones_per_zone[0], st.cones_per_zone[1] + 1))
