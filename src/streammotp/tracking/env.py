@@ -101,3 +101,43 @@ def _has_expand() -> bool:
     import inspect
 
     return "expand_specs" in inspect.signature(TensorDictPrimer.__init__).parameters
+
+
+class TrackerPolicy:
+    """The online tracker (model step + track management) as a rollout policy.
+
+    Reads the frame, ``is_init`` and the carried ``bank/*`` + ``state/*``; writes ``out/*``,
+    ``("det", "id")`` (the action) and ``("next", "bank")``, ``("next", "state")``. ``state_spec()``
+    is what ``make_env`` needs as primers.
+    """
+
+    def __init__(self, tracker, num_slots: int):
+        from streammotp.tracking.online import OnlineTracker
+
+        if not isinstance(tracker, OnlineTracker):
+            raise TypeError("TrackerPolicy wraps a streammotp.tracking.online.OnlineTracker")
+        self.tracker = tracker
+        self.num_slots = num_slots
+
+    def state_spec(self) -> Composite:
+        from streammotp.model.memory import empty_state
+
+        bank = self.tracker.new_bank()
+        model_cfg = getattr(self.tracker.model.commit, "cfg", None)
+        if model_cfg is None:
+            raise TypeError("the tracker's model step has no cfg (needed to size state/*)")
+        state = empty_state(1, self.num_slots, model_cfg)[0]
+        return spec_of(TensorDict({"bank": bank, "state": state}, batch_size=[]))
+
+    @torch.no_grad()
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        init = bool(td["is_init"].reshape(-1)[0])
+        bank = self.tracker.new_bank() if init else td["bank"]
+        state = None if init else td["state"]
+        frame = td.exclude("bank", "state", "next")
+        new_bank, out, boxes = self.tracker.step(frame, bank, state)
+        td.set(("det", "id"), out["det", "id"])
+        td.set("out", out["out"])
+        td.set(("next", "bank"), new_bank)
+        td.set(("next", "state"), out["next", "state"])
+        return td

@@ -140,7 +140,10 @@ class _AgentFilter:
 def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tuple[ResultsCollector, RunStats, dict]:
     """Run ``tracker`` over every scene of ``split``; returns the filled collector, timings, counters."""
     num_modes = _num_modes(tracker)
-    collector = ResultsCollector(cfg.horizon_steps, num_modes, cfg.dt, cfg.max_boxes, method=method)
+    steps = cfg.horizon_steps
+    if isinstance(tracker, ModelSceneTracker):
+        steps = min(steps, tracker.tracker.model.future_len)  # a model trained for a shorter future
+    collector = ResultsCollector(steps, num_modes, cfg.dt, cfg.max_boxes, method=method)
     keep = None
     extra: dict[str, float] = {}
     if cfg.setting == "one_step":

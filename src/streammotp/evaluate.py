@@ -1,0 +1,173 @@
+"""``motp-eval``: online tracking + prediction over whole scenes of a split (Hydra app on conf/config.yaml).
+
+    motp-eval ckpt=<mlflow run id | run folder | checkpoint file> [eval.setting=one_step|multi_step] [...]
+    motp-eval baseline=kalman [detector=...] [...]
+
+Writes ``tracking_results.json``, ``predictions.json`` (and ``predictions_devkit.json``) into
+``eval.out_dir`` (default: this run's Hydra folder), scores them with ``streammotp.evaluation`` and
+logs an MLflow eval run (tag ``streammotp.train_run_id`` = the training run evaluated) with the
+metrics and the files as artifacts. With ``ckpt=``, data and detector default to the training run's
+(command-line overrides win); ``eval.*`` is always this command's.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+REPO_DIR = CONF_DIR.parent
+log = logging.getLogger("streammotp.evaluate")
+
+SUMMARY_KEYS = ("amota", "amotp", "mota", "ids", "recall", "minade_k6_3s", "minfde_k6_3s", "mr_k6_3s",
+                "minade_k6_6s", "minfde_k6_6s", "mr_k6_6s", "tc_3s", "ms_per_frame")
+
+
+def _hydra_overrides() -> list[str]:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return list(HydraConfig.get().overrides.task)
+    except Exception:  # noqa: BLE001 - called as a library
+        return []
+
+
+def _hydra_run_dir() -> Path:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001
+        return Path.cwd()
+
+
+def load_checkpoint_model(path: Path):
+    """(model in eval mode, saved state) from a checkpoint file."""
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.model import build_model
+
+    state = ckpt.load(path)
+    model = build_model(state["config"]["model"])
+    model.load_state_dict(state["model"])
+    return model.eval(), state
+
+
+def _resolve_ckpt(ref: str, client) -> Path:
+    from streammotp.engine import checkpoint as ckpt
+
+    try:
+        return ckpt.resolve_checkpoint(ref, which="best", client=client)
+    except ckpt.CheckpointError:
+        return ckpt.resolve_checkpoint(ref, which="last", client=client)
+
+
+def run_eval(cfg) -> dict[str, Any]:
+    """Evaluate ``cfg.ckpt`` or ``cfg.baseline`` on ``cfg.eval.split``; returns metrics + file paths + run id."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from streammotp.data import load_frames_from_cfg
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker
+
+    if bool(cfg.ckpt) == bool(cfg.baseline):
+        raise ValueError("motp-eval needs exactly one of ckpt=<run id | run folder | checkpoint> or baseline=kalman")
+    if cfg.baseline and cfg.baseline != "kalman":
+        raise ValueError(f"baseline={cfg.baseline!r}: the only baseline is 'kalman'")
+    torch.set_num_threads(max(1, int(OmegaConf.select(cfg, "train.threads", default=1) or 1)))
+
+    client = store = None
+    if cfg.logger.enabled:
+        store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
+        client = ms.connect(store, timeout_s=float(cfg.logger.connect_timeout_s))
+
+    model = saved = None
+    train_run_id = None
+    ckpt_path = None
+    if cfg.ckpt:
+        from streammotp.train import merge_resume_config
+
+        ckpt_path = _resolve_ckpt(str(cfg.ckpt), client)
+        model, saved = load_checkpoint_model(ckpt_path)
+        train_run_id = saved.get("mlflow_run_id")
+        merged = merge_resume_config(saved["config"], cfg, _hydra_overrides())
+        merged.eval = cfg.eval
+        merged.paths = cfg.paths
+        merged.logger = cfg.logger
+        merged.ckpt = str(cfg.ckpt)
+        cfg = merged
+    eval_cfg = EvalConfig.from_mapping(OmegaConf.to_container(cfg.eval, resolve=True))
+    split = eval_cfg.split or str(cfg.data.val_split)
+    detector = str(OmegaConf.select(cfg, "detector.name", default="json"))
+    if eval_cfg.setting == "one_step" and detector != "gt":
+        raise ValueError(f"eval.setting=one_step (paper Setting 1) uses GT detections: add detector=gt "
+                         f"(got detector={detector})")
+
+    frames = load_frames_from_cfg(cfg, splits=[split])
+    out_dir = Path(eval_cfg.out_dir) if eval_cfg.out_dir else _hydra_run_dir()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if model is not None:
+        tracker, method = make_model_tracker(model, frames, eval_cfg), "streammotp"
+    else:
+        tracker, method = make_kalman_tracker(eval_cfg), "kalman"
+    log.info("%s on split %s (%d scenes, setting %s) -> %s", method, split, len(frames.split_scene_ids(split)),
+             eval_cfg.setting, out_dir)
+
+    run = ms.NullRunLogger()
+    if client is not None:
+        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.key, detection_hash=frames.index.get("detections_sha256"),
+                                detector=detector, sweep=cfg.logger.sweep, kind="eval")
+        tags["streammotp.method"] = method
+        tags["streammotp.eval_setting"] = eval_cfg.setting
+        tags["streammotp.eval_split"] = split
+        if train_run_id:
+            tags[ms.TAG_TRAIN_RUN] = train_run_id
+        if ckpt_path:
+            tags[ms.TAG_CHECKPOINT] = str(ckpt_path)
+        exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
+        name = cfg.logger.run_name or f"eval-{method}-{eval_cfg.setting}"
+        run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(cfg.logger.heartbeat_s))
+        config_dict = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
+        run.log_params(ms.flatten_config(config_dict))
+        run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
+    status = "FAILED"
+    try:
+        metrics, files = evaluate_tracker(tracker, frames, split, eval_cfg, out_dir, method=method)
+        run.log_metrics(metrics, step=0)
+        for path in files.values():
+            run.log_artifact(path, "results")
+        status = "FINISHED"
+    finally:
+        run.close(status)
+    (out_dir / "metrics.json").write_text(json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v)
+                                                      for k, v in metrics.items()}, indent=1))
+    return {"metrics": metrics, "files": {k: str(v) for k, v in files.items()}, "run_id": run.run_id,
+            "train_run_id": train_run_id, "method": method, "split": split, "out_dir": str(out_dir)}
+
+
+def format_summary(result: dict[str, Any]) -> str:
+    m = result["metrics"]
+    rows = [f"{k:>14s}  {m[k]:.4f}" for k in SUMMARY_KEYS if k in m and not math.isnan(float(m[k]))]
+    head = f"{result['method']} on {result['split']}  (files in {result['out_dir']})"
+    tail = f"MLflow eval run {result['run_id']}" + (f", training run {result['train_run_id']}" if result["train_run_id"] else "")
+    return "\n".join([head, *rows, tail if result["run_id"] else "MLflow off (logger=none)"])
+
+
+def main() -> None:
+    import hydra
+
+    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+    def _app(cfg):
+        logging.getLogger("streammotp").setLevel(logging.INFO)
+        result = run_eval(cfg)
+        print(format_summary(result), flush=True)
+        return result["metrics"].get("amota")
+
+    _app()
+
+
+if __name__ == "__main__":
+    main()
