@@ -20,7 +20,7 @@ infer_assoc: hard     # association used by the dual stream in eval mode: hard (
 sinkhorn_iters: 20
 uncertainty_bound: 6.0  # |U| <= bound (soft tanh bound); null = unbounded
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
-track_loss_weight: 1.0  # lambda of Eq. 12
+track_loss_weight: 10.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~10-100x L_track)
 track_loss_norm: all  # N_m = all ones of A_g (matches + dustbin entries) | matches (real pairs only)
 pos_scale: 10.0       # metres per unit of relative positions fed to MLPs
 abs_pos_scale: 100.0  # metres per unit of absolute positions (stpe=false only)

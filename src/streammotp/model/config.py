@@ -28,7 +28,7 @@ class ModelConfig:
     sinkhorn_iters: int = 20
     uncertainty_bound: float | None = 6.0
     pred_loss: str = "wta"
-    track_loss_weight: float = 1.0
+    track_loss_weight: float = 10.0
     track_loss_norm: str = "all"
     pos_scale: float = 10.0
     abs_pos_scale: float = 100.0

@@ -35,7 +35,9 @@ def tracking_loss(log_plan: Tensor, unc: Tensor, a_g: Tensor, norm: str = "all")
     only. N_m = 0 gives a zero loss, not NaN.
     """
     sel = a_g > 0
-    lp = torch.where(sel, log_plan, torch.zeros_like(log_plan))
+    # A_opt is a log-probability: after finitely many Sinkhorn iterations a row can sum to more than
+    # one, and an entry above 0 would make -A e^-U unbounded below; clamp it to 0.
+    lp = torch.where(sel, log_plan.clamp(max=0.0), torch.zeros_like(log_plan))
     u = torch.where(sel, unc, torch.zeros_like(unc))
     term = (-lp * torch.exp(-u) + u) * a_g
     n_m = a_g.sum((1, 2)) if norm == "all" else a_g[:, :-1, :-1].sum((1, 2))

@@ -1,0 +1,118 @@
+"""Model speed: one online streaming step (forward, eval mode) and forward + backward of a k=10 window,
+at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 CPU threads, with peak
+memory. Target: online step <= 50 ms at 200 objects on one core.
+
+``python -m bench bench_model [--quick]``; writes bench/results/model.json.
+"""
+
+import json
+import resource
+import statistics
+import sys
+import time
+import multiprocessing
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from model_fixtures import make_window  # noqa: E402
+
+from streammotp.model import ModelConfig, build_model, rollout, window_loss  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results" / "model.json"
+
+
+def _window(n: int, k: int):
+    return make_window(batch=1, k=k, n_inst=int(n * 0.9), n_slots=n, n_fp=n - int(n * 0.9) - 0, seed=0,
+                       spread=max(30.0, 4.0 * n ** 0.5), p_det=1.0)
+
+
+def _time(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def _child_peak(n: int, online: bool) -> tuple[float, float]:
+    """In a fresh process: (RSS after building model and data, peak RSS after the run), MB."""
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig())
+    win = _window(n, 10)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if online:
+        model.eval()
+        with torch.no_grad():
+            rollout(model, win[:, 1:2])
+    else:
+        losses, _ = window_loss(model, win)
+        losses["loss"].backward()
+    return base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _peak_mb(n: int, online: bool) -> float:
+    """Peak resident memory added by one run (torch's allocator is invisible to tracemalloc)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        base, peak = pool.apply(_child_peak, (n, online))
+    return peak - base
+
+
+def main(argv: list[str]) -> int:
+    quick = "--quick" in argv
+    sizes = [50, 100] if quick else [50, 100, 200, 400]
+    threads = [1] if quick else [1, 2]
+    torch.manual_seed(0)
+    cfg = ModelConfig()
+    model = build_model(cfg)
+    rows = []
+    for n in sizes:
+        win = _window(n, 10)
+        frame = win[:, 1:2]
+        for th in threads:
+            torch.set_num_threads(th)
+            model.eval()
+
+            def online():
+                with torch.no_grad():
+                    rollout(model, frame)
+
+            model.train()
+
+            def train_window():
+                losses, _ = window_loss(model, win)
+                losses["loss"].backward()
+                model.zero_grad(set_to_none=True)
+
+            model.eval()
+            t_step = _time(online, 3 if quick else 7)
+            model.train()
+            t_win = _time(train_window, 1 if quick else 2)
+            mem_step = _peak_mb(n, True) if th == 1 else float("nan")
+            mem_win = _peak_mb(n, False) if th == 1 else float("nan")
+            rows.append({"objects": n, "threads": th, "step_ms": 1e3 * t_step, "step_peak_mb": mem_step,
+                         "window10_fwd_bwd_s": t_win, "window10_peak_mb": mem_win})
+            print(f"N={n:4d} threads={th}  step {1e3 * t_step:7.1f} ms  (+{mem_step:6.1f} MB)   "
+                  f"k=10 fwd+bwd {t_win:6.2f} s  (+{mem_win:7.1f} MB)", flush=True)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\n{'objects':>7} {'threads':>7} {'step ms':>9} {'step +MB':>9} {'k10 fwd+bwd s':>14} {'k10 +MB':>9}")
+    for r in rows:
+        print(f"{r['objects']:>7} {r['threads']:>7} {r['step_ms']:>9.1f} {r['step_peak_mb']:>9.1f} "
+              f"{r['window10_fwd_bwd_s']:>14.2f} {r['window10_peak_mb']:>9.1f}")
+    target = [r for r in rows if r["objects"] == 200 and r["threads"] == 1]
+    if target:
+        print(f"online step at 200 objects, 1 thread: {target[0]['step_ms']:.1f} ms (target <= 50 ms)")
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps({"config": "conf/model/streammotp.yaml defaults", "params": model.num_parameters,
+                                   "max_rss_mb": rss, "rows": rows,
+                                   "note": "+MB = peak RSS added by one run, measured in a fresh process (1 thread)"},
+                                  indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
