@@ -70,3 +70,10 @@ def test_motp_data_synth_dispatches_to_the_world():
     r = subprocess.run([sys.executable, "-m", "streammotp.data.cli", "synth"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and "motp-data synth: give the output dataroot" in r.stderr
+
+
+def test_detector_json_without_path_is_a_clear_error(tmp_path):
+    from streammotp.data import DataError
+
+    with pytest.raises(DataError, match="detector.path is not set"):
+        load_frames_from_cfg(root_cfg(tmp_path, tmp_path, "detector=json"))

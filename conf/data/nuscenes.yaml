@@ -9,4 +9,4 @@ max_objects: null          # real detectors emit up to 500 boxes per sample: set
 history_len: 4
 future_len: 12
 min_score: null
-num_workers: 0
+num_workers: 0             # see conf/data/synth.yaml

@@ -9,4 +9,4 @@ max_objects: null          # N detection slots per frame; null = derived (max ke
 history_len: 4             # Th keyframes of tracklet history (2 s)
 future_len: 12             # Tf keyframes (6 s); futures are stored with Tf + 1 steps
 min_score: null            # drop detections below this score before padding (null = keep all)
-num_workers: 0             # replay-buffer prefetch (batches sampled ahead in threads; 0 = none)
+num_workers: 0             # make_window_buffer(prefetch=...): batches sampled ahead in threads; 0 = none (with >0 the sampler state runs ahead of the consumed batches, so resume is exact only with 0)

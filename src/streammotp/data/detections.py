@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -88,7 +87,10 @@ def _numbers(path: Path, where: str, box: dict, key: str, n: int) -> list[float]
 def read_detections(
     path: str | Path, sample_tokens: list[str], min_score: float | None = None
 ) -> tuple[dict[str, FrameDetections], DetectionCounters]:
-    """Parse and validate; returns sample token -> kept boxes (every token of ``sample_tokens``)."""
+    """Parse and validate; returns sample token -> kept boxes (every token of ``sample_tokens``).
+
+    Boxes are gathered into flat arrays and validated vectorized; on any malformed entry the slow
+    per-box check runs to name it."""
     path = Path(path)
     try:
         with open(path, encoding="utf-8") as f:
@@ -99,73 +101,108 @@ def read_detections(
         raise DataError(f"{path}: not valid JSON ({e})") from None
     if not isinstance(data, dict) or not isinstance(data.get("results"), dict):
         raise DataError(f"{path}: expected an object with a 'results' object (nuScenes submission format)")
-    known = set(sample_tokens)
-    counters = DetectionCounters()
-    out: dict[str, FrameDetections] = {}
-    for token, boxes in data["results"].items():
+    results = data["results"]
+    known = {t: i for i, t in enumerate(sample_tokens)}
+    for token, boxes in results.items():
         if token not in known:
             raise DataError(f"{path}: results[{token!r}]: unknown sample token (not a keyframe of the dataroot)")
         if not isinstance(boxes, list):
             raise DataError(f"{path}: results[{token!r}] must be a list of boxes")
-        rows: list[tuple] = []
-        for i, box in enumerate(boxes):
-            where = f"results[{token!r}][{i}]"
-            if not isinstance(box, dict):
-                raise DataError(f"{path}: {where} is not an object")
-            counters.boxes += 1
-            if box.get("sample_token", token) != token:
-                raise DataError(f"{path}: {where} field 'sample_token' is {box['sample_token']!r}, "
-                                f"not the results key {token!r}")
-            name_key = "detection_name" if "detection_name" in box else "tracking_name"
-            score_key = "detection_score" if "detection_score" in box else "tracking_score"
-            if name_key not in box:
-                raise DataError(f"{path}: {where} is missing field 'detection_name'")
-            name = box[name_key]
-            if name not in DETECTION_CLASSES:
-                raise DataError(f"{path}: {where} field {name_key!r}: unknown class {name!r}; "
-                                f"expected one of the 10 detection classes {DETECTION_CLASSES}")
-            t = _numbers(path, where, box, "translation", 3)
-            s = _numbers(path, where, box, "size", 3)
-            r = _numbers(path, where, box, "rotation", 4)
-            v = _numbers(path, where, box, "velocity", 2)
-            if score_key not in box:
-                raise DataError(f"{path}: {where} is missing field 'detection_score'")
-            try:
-                score = float(box[score_key])
-            except (TypeError, ValueError):
-                raise DataError(f"{path}: {where} field {score_key!r} is not a number: {box[score_key]!r}") from None
-            if name in NON_TRACKING_DETECTION_CLASSES:
-                counters.non_tracking += 1
-                continue
-            if not all(math.isfinite(x) for x in (*t, *s, *r, score)):
-                counters.non_finite += 1
-                continue
-            if not all(math.isfinite(x) for x in v):
-                counters.non_finite_velocity += 1
-                v = [0.0, 0.0]
-            if min_score is not None and score < min_score:
-                counters.below_min_score += 1
-                continue
-            rows.append((t, s, r, v, TRACKING_CLASSES.index(name), score))
-        if rows:
-            out[token] = _frame(rows)
-    for token in sample_tokens:
-        if token not in out:
+    try:
+        arrays = _gather(results, known)
+    except (KeyError, TypeError, ValueError, AttributeError):
+        for token, boxes in results.items():
+            for i, box in enumerate(boxes):
+                _check_box(path, f"results[{token!r}][{i}]", token, box)
+        raise
+    sample, names, t, s, r, v, score = arrays
+    bad_name = ~np.isin(names, DETECTION_CLASSES) | (sample < 0)
+    if bad_name.any():  # an unknown class or a sample_token field that disagrees with its key
+        for token, boxes in results.items():
+            for i, box in enumerate(boxes):
+                _check_box(path, f"results[{token!r}][{i}]", token, box)
+    counters = DetectionCounters(boxes=len(names))
+    non_tracking = np.isin(names, sorted(NON_TRACKING_DETECTION_CLASSES))
+    finite = np.isfinite(t).all(1) & np.isfinite(s).all(1) & np.isfinite(r).all(1) & np.isfinite(score)
+    vel_ok = np.isfinite(v).all(1)
+    counters.non_tracking = int(non_tracking.sum())
+    counters.non_finite = int((~non_tracking & ~finite).sum())
+    keep = ~non_tracking & finite
+    counters.non_finite_velocity = int((keep & ~vel_ok).sum())
+    v = np.where(vel_ok[:, None], v, 0.0)
+    if min_score is not None:
+        low = keep & (score < min_score)
+        counters.below_min_score = int(low.sum())
+        keep &= ~low
+    idx = np.flatnonzero(keep)
+    cls_of = {c: i for i, c in enumerate(TRACKING_CLASSES)}
+    cls = np.array([cls_of[n] for n in names[idx]], dtype=np.int64)
+    sample, t, s, r, v, score = sample[idx], t[idx], s[idx], r[idx], v[idx], score[idx].astype(np.float32)
+    order = np.lexsort((-score, sample))  # by sample, then descending score (stable for ties)
+    sample, t, s, r, v, score, cls = (a[order] for a in (sample, t, s, r, v, score, cls))
+    yaw = quaternion_to_yaw(r)
+    bounds = np.searchsorted(sample, np.arange(len(sample_tokens) + 1))
+    out: dict[str, FrameDetections] = {}
+    for i, token in enumerate(sample_tokens):
+        a, b = bounds[i], bounds[i + 1]
+        if a == b:
             counters.empty_samples += 1
             out[token] = FrameDetections.empty()
-    counters.kept = sum(len(d) for d in out.values())
+        else:
+            out[token] = FrameDetections(t[a:b], s[a:b].astype(np.float32), yaw[a:b], v[a:b].astype(np.float32),
+                                         cls[a:b], score[a:b])
+    counters.kept = int(len(idx))
     return out, counters
 
 
-def _frame(rows: list[tuple[Any, ...]]) -> FrameDetections:
-    t, s, r, v, c, sc = zip(*rows)
-    score = np.asarray(sc, dtype=np.float32)
-    order = np.argsort(-score, kind="stable")
-    return FrameDetections(
-        xyz=np.asarray(t, dtype=np.float64)[order],
-        wlh=np.asarray(s, dtype=np.float32)[order],
-        yaw=quaternion_to_yaw(np.asarray(r, dtype=np.float64))[order],
-        vel=np.asarray(v, dtype=np.float32)[order],
-        cls=np.asarray(c, dtype=np.int64)[order],
-        score=score[order],
-    )
+def _gather(results: dict, known: dict[str, int]):
+    """Flat arrays over every box: sample index (-1 if the box's sample_token disagrees), names, fields."""
+    sample, names, t, s, r, v, sc = [], [], [], [], [], [], []
+    for token, boxes in results.items():
+        si = known[token]
+        for box in boxes:
+            sample.append(si if box.get("sample_token", token) == token else -1)
+            if "detection_name" in box:
+                names.append(box["detection_name"])
+                sc.append(box["detection_score"])
+            else:
+                names.append(box["tracking_name"])
+                sc.append(box["tracking_score"])
+            t.append(box["translation"])
+            s.append(box["size"])
+            r.append(box["rotation"])
+            v.append(box["velocity"])
+    n = len(names)
+    arrays = (np.asarray(sample, dtype=np.int64), np.asarray(names, dtype=object),
+              np.asarray(t, dtype=np.float64).reshape(n, -1), np.asarray(s, dtype=np.float64).reshape(n, -1),
+              np.asarray(r, dtype=np.float64).reshape(n, -1), np.asarray(v, dtype=np.float64).reshape(n, -1),
+              np.asarray(sc, dtype=np.float64).reshape(n))
+    if n and [a.shape[1] for a in arrays[2:6]] != [3, 3, 4, 2]:
+        raise ValueError("wrong vector length")
+    if n == 0:
+        arrays = arrays[:2] + (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 2)), np.zeros(0))
+    return arrays
+
+
+def _check_box(path: Path, where: str, token: str, box: Any) -> None:
+    """The per-box validation that names what is wrong (run only when the fast path failed)."""
+    if not isinstance(box, dict):
+        raise DataError(f"{path}: {where} is not an object")
+    if box.get("sample_token", token) != token:
+        raise DataError(f"{path}: {where} field 'sample_token' is {box['sample_token']!r}, "
+                        f"not the results key {token!r}")
+    name_key = "detection_name" if "detection_name" in box else "tracking_name"
+    score_key = "detection_score" if "detection_score" in box else "tracking_score"
+    if name_key not in box:
+        raise DataError(f"{path}: {where} is missing field 'detection_name'")
+    if box[name_key] not in DETECTION_CLASSES:
+        raise DataError(f"{path}: {where} field {name_key!r}: unknown class {box[name_key]!r}; "
+                        f"expected one of the 10 detection classes {DETECTION_CLASSES}")
+    for key, n in (("translation", 3), ("size", 3), ("rotation", 4), ("velocity", 2)):
+        _numbers(path, where, box, key, n)
+    if score_key not in box:
+        raise DataError(f"{path}: {where} is missing field 'detection_score'")
+    try:
+        float(box[score_key])
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: {where} field {score_key!r} is not a number: {box[score_key]!r}") from None

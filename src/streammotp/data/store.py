@@ -49,7 +49,8 @@ class SceneInfo:
 
 class FrameStore:
     """Frame records of some scenes: ``frames`` is a TensorDict ``[num_frames]`` (scenes contiguous,
-    keyframes in temporal order); ``index`` the parsed ``index.json``."""
+    keyframes in temporal order; memory-mapped when cached: treat it as read-only, since views of it
+    write through to the cache); ``index`` the parsed ``index.json``."""
 
     def __init__(self, frames: TensorDict, index: dict[str, Any], path: Path | None = None):
         self.frames = frames
@@ -77,9 +78,12 @@ class FrameStore:
         return int(scene)
 
     def scene_frames(self, scene: int | str) -> TensorDict:
-        """Every keyframe of one scene in temporal order, ``[T]``; ``is_init`` is true at frame 0 only."""
+        """Every keyframe of one scene in temporal order, ``[T]``; ``is_init`` is true at frame 0 only.
+
+        An in-memory copy: slicing the memmap directly would give views through which an in-place
+        edit writes into the cache on disk."""
         s = self.scenes[self.scene_id(scene)]
-        return self.frames[s.start:s.stop]
+        return self.frames[s.start:s.stop].clone()
 
     def split_scene_ids(self, split: str) -> list[int]:
         if split not in self.index["splits"]:
@@ -136,7 +140,7 @@ def load_frames(
     root.mkdir(parents=True, exist_ok=True)
     final = root / key
     with filelock.FileLock(str(root / f"{key}.lock")):
-        if rebuild and final.exists():
+        if final.exists() and (rebuild or not (final / "index.json").is_file()):
             shutil.rmtree(final)
         if not (final / "index.json").is_file():
             frames, index = _build(cfg, det_path, split_lists, ident, key)

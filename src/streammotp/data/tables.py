@@ -142,6 +142,21 @@ def _vec(path: Path, token: str, field_name: str, value: Any, n: int) -> list[fl
     return value
 
 
+def _vectors(path: Path, records: list[dict], key: str, n: int) -> np.ndarray:
+    """float64 [len(records), n]; on a malformed value, the record is named."""
+    try:
+        out = np.asarray([r[key] for r in records], dtype=np.float64)
+        if out.shape == (len(records), n):
+            return out
+    except (TypeError, ValueError):
+        pass
+    for r in records:
+        v = _vec(path, r["token"], key, r[key], n)
+        if not all(isinstance(x, (int, float)) for x in v):
+            raise DataError(f"{path}: record {r['token']!r} field {key!r} must be a list of {n} numbers, got {v!r}")
+    return np.zeros((0, n))
+
+
 def read_dataroot(dataroot: str | Path, version: str) -> Dataroot:
     """Read and validate ``<dataroot>/<version>/*.json``; scenes in ``scene.json`` order."""
     root = Path(dataroot)
@@ -299,14 +314,15 @@ def _fill_annotations(path: Path, scene: SceneGT, anns: list[dict], where, cls_o
     scene.instance_tokens = inst_tokens
     scene.instance_cls = np.array([cls_of_instance[t] for t in inst_tokens], dtype=np.int64)
     n = len(anns)
-    scene.ann_xyz = np.array([_vec(path, a["token"], "translation", a["translation"], 3) for a in anns],
-                             dtype=np.float64).reshape(n, 3)
-    scene.ann_wlh = np.array([_vec(path, a["token"], "size", a["size"], 3) for a in anns],
-                             dtype=np.float32).reshape(n, 3)
-    quats = np.array([_vec(path, a["token"], "rotation", a["rotation"], 4) for a in anns],
-                     dtype=np.float64).reshape(n, 4)
-    scene.ann_yaw = quaternion_to_yaw(quats)
-    scene.ann_pts = np.array([int(a["num_lidar_pts"]) + int(a["num_radar_pts"]) for a in anns], dtype=np.int64)
+    scene.ann_xyz = _vectors(path, anns, "translation", 3)
+    scene.ann_wlh = _vectors(path, anns, "size", 3).astype(np.float32)
+    scene.ann_yaw = quaternion_to_yaw(_vectors(path, anns, "rotation", 4))
+    try:
+        scene.ann_pts = (np.asarray([a["num_lidar_pts"] for a in anns], dtype=np.int64).reshape(n)
+                         + np.asarray([a["num_radar_pts"] for a in anns], dtype=np.int64).reshape(n))
+    except (TypeError, ValueError):
+        bad = next(a for a in anns if not all(isinstance(a[k], int) for k in ("num_lidar_pts", "num_radar_pts")))
+        raise DataError(f"{path}: record {bad['token']!r}: num_lidar_pts / num_radar_pts must be integers") from None
     scene.ann_tokens = [a["token"] for a in anns]
     if n and not (np.isfinite(scene.ann_xyz).all() and np.isfinite(scene.ann_yaw).all()):
         bad = int(np.argmax(~(np.isfinite(scene.ann_xyz).all(1) & np.isfinite(scene.ann_yaw))))
