@@ -79,8 +79,8 @@ def build_score_root(src: Path, dst: Path) -> Path:
 class GTTables:
     """The GT of a dataroot as submissions are made from it (tracking-class annotations, file order)."""
 
-    def __init__(self, root: Path):
-        t = {n: json.loads((root / VERSION / f"{n}.json").read_text())
+    def __init__(self, root: Path, version: str = VERSION):
+        t = {n: json.loads((root / version / f"{n}.json").read_text())
              for n in ("sample", "scene", "sample_annotation", "instance", "category")}
         cat = {c["token"]: c["name"] for c in t["category"]}
         inst = {i["token"]: cat[i["category_token"]] for i in t["instance"]}

@@ -30,6 +30,7 @@ class FrameData:
     pr_scores: list[float]  # [m] track-averaged scores
     dist: np.ndarray | None  # [n, m] centre distances, NaN where >= threshold; None if n*m == 0
     nbr: list[dict[int, float]]  # [n] admissible partners of each object: column -> distance
+    pos: dict[int, int]  # hypothesis id -> column
 
 
 def pairwise_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,14 +49,14 @@ def make_frame(gt_ids: list[int], gt_xy: np.ndarray, pr_ids: list[int], pr_xy: n
                pr_scores: list[float], dist_th: float) -> FrameData:
     n, m = len(gt_ids), len(pr_ids)
     if n == 0 or m == 0:
-        return FrameData(gt_ids, pr_ids, pr_scores, None, [{} for _ in range(n)])
+        return FrameData(gt_ids, pr_ids, pr_scores, None, [{} for _ in range(n)], {h: j for j, h in enumerate(pr_ids)})
     d = pairwise_distances(gt_xy, pr_xy)
     d[d >= dist_th] = np.nan
     nbr: list[dict[int, float]] = [{} for _ in range(n)]
     ii, jj = np.nonzero(np.isfinite(d))
     for i, j, v in zip(ii.tolist(), jj.tolist(), d[ii, jj].tolist()):
         nbr[i][j] = v
-    return FrameData(gt_ids, pr_ids, pr_scores, d, nbr)
+    return FrameData(gt_ids, pr_ids, pr_scores, d, nbr, {h: j for j, h in enumerate(pr_ids)})
 
 
 @lru_cache(maxsize=1)
@@ -109,96 +110,109 @@ class PassCounts:
     false_positives: int = 0
     misses: int = 0
     dist_sum: float = 0.0
-    present: dict[int, int] = field(default_factory=dict)  # object -> frames present
-    tracked: dict[int, int] = field(default_factory=dict)  # object -> frames matched or switched
+    present: list[int] = field(default_factory=list)  # per object: frames present
+    tracked: list[int] = field(default_factory=list)  # per object: frames matched or switched
     fragmentations: int = 0
     match_scores: list[float] = field(default_factory=list)  # scores of MATCHed hypotheses (first pass)
 
 
-def run_pass(scenes: list[list[FrameData]], threshold: float | None, collect_scores: bool = False) -> PassCounts:
-    """Accumulate events for one class at one score threshold (None = keep every prediction)."""
+def run_pass(scenes: list[list[FrameData]], threshold: float | None, num_objects: int,
+             collect_scores: bool = False) -> PassCounts:
+    """Accumulate events for one class at one score threshold (None = keep every prediction).
+
+    Objects are ``0 .. num_objects-1``."""
     out = PassCounts()
-    present, tracked = out.present, out.tracked
-    last_tracked: dict[int, bool] = {}
-    pending: dict[int, bool] = {}
+    present = [0] * num_objects
+    tracked = [0] * num_objects
+    last_tracked = [False] * num_objects
+    pending = [False] * num_objects
+    matches = switches = fps = misses = frag = n_frames = 0
+    dist_sum = 0.0
+    scores_out = out.match_scores
     for frames in scenes:
         pairing: dict[int, int] = {}  # object -> hypothesis of its last match (motmetrics' `m`)
         for fr in frames:
+            scores = fr.pr_scores
             if threshold is None:
-                act = list(range(len(fr.pr_ids)))
+                taken = [False] * len(scores)
+                n_act = len(scores)
             else:
-                act = [j for j, s in enumerate(fr.pr_scores) if s >= threshold]
+                taken = [s < threshold for s in scores]  # True = not available (inactive or claimed)
+                n_act = taken.count(False)
             gt_ids = fr.gt_ids
-            if not gt_ids and not act:
-                continue
-            out.num_frames += 1
             n = len(gt_ids)
-            omask = [False] * n
-            hmask = {j: False for j in act}
-            status = [False] * n  # tracked in this frame
-            matched_h: list[int] = []  # columns matched with type MATCH
-            if n and act:
-                pos = {fr.pr_ids[j]: j for j in act}
+            if not n and not n_act:
+                continue
+            n_frames += 1
+            status = [False] * n
+            claimed = 0
+            if n and n_act:
+                pos = fr.pos
                 nbr = fr.nbr
                 # 1. keep previous pairings that are still admissible
-                for i, o in enumerate(gt_ids):
-                    h = pairing.get(o)
-                    if h is None:
-                        continue
-                    j = pos.get(h)
-                    if j is None or hmask[j]:
-                        continue
-                    d = nbr[i].get(j)
-                    if d is not None:
-                        omask[i] = True
-                        hmask[j] = True
-                        status[i] = True
-                        out.matches += 1
-                        out.dist_sum += d
-                        matched_h.append(j)
+                if pairing:
+                    for i, o in enumerate(gt_ids):
+                        h = pairing.get(o)
+                        if h is None:
+                            continue
+                        j = pos.get(h)
+                        if j is None or taken[j]:
+                            continue
+                        d = nbr[i].get(j)
+                        if d is not None:
+                            taken[j] = True
+                            status[i] = True
+                            claimed += 1
+                            matches += 1
+                            dist_sum += d
+                            if collect_scores:
+                                scores_out.append(scores[j])
                 # 2. minimum-distance assignment of the rest
-                edges = [(i, j, d) for i in range(n) if not omask[i]
-                         for j, d in nbr[i].items() if j in hmask and not hmask[j]]
+                edges = [(i, j, d) for i in range(n) if not status[i]
+                         for j, d in nbr[i].items() if not taken[j]]
                 if edges:
-                    rows = [e[0] for e in edges]
-                    cols = [e[1] for e in edges]
-                    if len(set(rows)) == len(rows) and len(set(cols)) == len(cols):
+                    rows = {e[0] for e in edges}
+                    cols = {e[1] for e in edges}
+                    if len(rows) == len(edges) and len(cols) == len(edges):
                         assigned = edges
                     else:
+                        act = [j for j, s in enumerate(scores) if threshold is None or s >= threshold]
                         sub = fr.dist[:, act].copy()
-                        col_of = {j: k for k, j in enumerate(act)}
-                        sub[[i for i in range(n) if omask[i]], :] = np.nan
-                        sub[:, [col_of[j] for j in act if hmask[j]]] = np.nan
+                        sub[[i for i in range(n) if status[i]], :] = np.nan
+                        sub[:, [k for k, j in enumerate(act) if taken[j]]] = np.nan
                         assigned = [(i, act[k], float(sub[i, k])) for i, k in _lsa_like_motmetrics(sub)]
+                    pr_ids = fr.pr_ids
                     for i, j, d in assigned:
                         o = gt_ids[i]
-                        h = fr.pr_ids[j]
+                        h = pr_ids[j]
                         prev = pairing.get(o)
                         if prev is not None and prev != h:
-                            out.switches += 1
+                            switches += 1
                         else:
-                            out.matches += 1
-                            matched_h.append(j)
-                        out.dist_sum += d
+                            matches += 1
+                            if collect_scores:
+                                scores_out.append(scores[j])
+                        dist_sum += d
                         pairing[o] = h
-                        omask[i] = True
-                        hmask[j] = True
+                        taken[j] = True
                         status[i] = True
+                        claimed += 1
             # 3./4. misses and false positives; per-object bookkeeping for MT/ML/FRAG
-            out.false_positives += sum(1 for j in act if not hmask[j])
+            fps += n_act - claimed
             for i, o in enumerate(gt_ids):
-                present[o] = present.get(o, 0) + 1
+                present[o] += 1
                 if status[i]:
-                    tracked[o] = tracked.get(o, 0) + 1
-                    if pending.get(o):
-                        out.fragmentations += 1
+                    tracked[o] += 1
+                    if pending[o]:
+                        frag += 1
                         pending[o] = False
                     last_tracked[o] = True
                 else:
-                    out.misses += 1
-                    if last_tracked.get(o):
+                    misses += 1
+                    if last_tracked[o]:
                         pending[o] = True
                     last_tracked[o] = False
-            if collect_scores:
-                out.match_scores.extend(fr.pr_scores[j] for j in matched_h)
+    out.num_frames, out.matches, out.switches = n_frames, matches, switches
+    out.false_positives, out.misses, out.dist_sum, out.fragmentations = fps, misses, dist_sum, frag
+    out.present, out.tracked = present, tracked
     return out

@@ -8,13 +8,13 @@ filtered as nuscenes-devkit 1.2.0's ``filter_eval_boxes`` does (class range, poi
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
+from streammotp.evaluation.jsonio import read_json
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
 from streammotp.nusc.classes import (
     BICYCLE_RACK_CATEGORY,
@@ -177,8 +177,7 @@ def _read_tables(folder: Path) -> dict[str, list[dict]]:
         path = folder / f"{name}.json"
         if not path.is_file():
             raise DatarootError(f"missing table {path}")
-        with open(path) as f:
-            out[name] = json.load(f)
+        out[name] = read_json(path)
     return out
 
 

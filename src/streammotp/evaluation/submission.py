@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from streammotp.evaluation.gt import GroundTruth
+from streammotp.evaluation.jsonio import read_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 
 MAX_BOXES_PER_SAMPLE = 500
@@ -56,9 +57,8 @@ def load_json(path: str | Path) -> dict:
     if not path.is_file():
         raise SubmissionError(f"{path}: no such file")
     try:
-        with open(path) as f:
-            return json.load(f)
-    except json.JSONDecodeError as e:
+        return read_json(path)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SubmissionError(f"{path}: not valid JSON ({e})") from None
 
 
@@ -99,49 +99,71 @@ def parse_tracking(data: Any, gt: GroundTruth, source: str = "results") -> dict[
     return out
 
 
+_REQUIRED = frozenset(("sample_token", "translation", "size", "rotation", "velocity", "tracking_id", "tracking_name"))
+
+
 def _parse_boxes(boxes: list, token: str, source: str) -> SampleBoxes:
-    xyz, cls, score, ids, npts = [], [], [], [], []
-    seen: set = set()
-    for i, box in enumerate(boxes):
-        where = f"{source}: sample {token!r} box {i}"
-        if not isinstance(box, dict):
-            raise SubmissionError(f"{where}: a box must be an object")
-        if "sample_token" not in box:
-            raise SubmissionError(f"{where}: missing field 'sample_token'")
-        if box["sample_token"] != token:
-            raise SubmissionError(f"{where}: sample_token {box['sample_token']!r} differs from its results key")
-        xyz.append(_vector(box, "translation", 3, where))
-        _vector(box, "size", 3, where)
-        _vector(box, "rotation", 4, where)
-        _vector(box, "velocity", 2, where, allow_nan=True)
-        for key in ("tracking_id", "tracking_name"):
-            if key not in box:
-                raise SubmissionError(f"{where}: missing field {key!r}")
-        tid = box["tracking_id"]
-        if isinstance(tid, bool) or not isinstance(tid, (str, int)):
-            raise SubmissionError(f"{where}: tracking_id must be a string or an integer, got {tid!r}")
-        if tid in seen:
-            raise SubmissionError(f"{where}: tracking_id {tid!r} appears twice in this sample (ids must be "
-                                  "unique per object; the devkit asserts or silently miscounts on this)")
-        seen.add(tid)
-        name = box["tracking_name"]
-        if name not in _CLASS_INDEX:
-            raise SubmissionError(f"{where}: unknown tracking_name {name!r}; expected one of {TRACKING_CLASSES}")
-        s = box.get("tracking_score", -1.0)
-        try:
-            s = float(s)
-        except (TypeError, ValueError):
-            raise SubmissionError(f"{where}: tracking_score must be a number, got {s!r}") from None
-        if math.isnan(s):
-            raise SubmissionError(f"{where}: tracking_score is NaN")
-        n = box.get("num_pts", -1)
-        if isinstance(n, bool) or not isinstance(n, (int, float)) or n != int(n):
-            raise SubmissionError(f"{where}: num_pts must be an integer, got {n!r}")
-        cls.append(_CLASS_INDEX[name])
-        score.append(s)
-        ids.append(tid)
-        npts.append(int(n))
-    return SampleBoxes(
-        xyz=np.array(xyz, dtype=np.float64).reshape(-1, 3), cls=np.array(cls, dtype=np.int64), score=score,
-        track_id=ids, num_pts=np.array(npts, dtype=np.int64),
-    )
+    """Vectorised checks first; a failure re-scans box by box (:func:`_check_box`) to name the culprit."""
+    try:
+        if not all(type(b) is dict and _REQUIRED <= b.keys() for b in boxes):
+            raise ValueError
+        xyz = np.array([b["translation"] for b in boxes], dtype=np.float64).reshape(len(boxes), 3)
+        size = np.array([b["size"] for b in boxes], dtype=np.float64).reshape(len(boxes), 3)
+        rot = np.array([b["rotation"] for b in boxes], dtype=np.float64).reshape(len(boxes), 4)
+        np.array([b["velocity"] for b in boxes], dtype=np.float64).reshape(len(boxes), 2)
+        if np.isnan(xyz).any() or np.isnan(size).any() or np.isnan(rot).any():
+            raise ValueError
+        ids = [b["tracking_id"] for b in boxes]
+        if len(set(ids)) != len(ids) or not all(type(t) in (str, int) for t in ids):
+            raise ValueError
+        cls = [_CLASS_INDEX[b["tracking_name"]] for b in boxes]
+        score = [float(b.get("tracking_score", -1.0)) for b in boxes]
+        npts = [b.get("num_pts", -1) for b in boxes]
+        if any(math.isnan(x) for x in score) or not all(type(n) is int for n in npts):
+            raise ValueError
+        if any(b["sample_token"] != token for b in boxes):
+            raise ValueError
+    except (ValueError, TypeError, KeyError, AttributeError):
+        seen: set = set()
+        for i, box in enumerate(boxes):
+            _check_box(box, f"{source}: sample {token!r} box {i}", token, seen)
+        raise SubmissionError(f"{source}: sample {token!r}: malformed boxes") from None
+    return SampleBoxes(xyz=xyz, cls=np.array(cls, dtype=np.int64).reshape(-1), score=score, track_id=ids,
+                       num_pts=np.array(npts, dtype=np.int64).reshape(-1))
+
+
+def _check_box(box: Any, where: str, token: str, seen: set) -> None:
+    """Raise a SubmissionError naming the problem of one box (the devkit's refusals, readable)."""
+    if not isinstance(box, dict):
+        raise SubmissionError(f"{where}: a box must be an object")
+    if "sample_token" not in box:
+        raise SubmissionError(f"{where}: missing field 'sample_token'")
+    if box["sample_token"] != token:
+        raise SubmissionError(f"{where}: sample_token {box['sample_token']!r} differs from its results key")
+    _vector(box, "translation", 3, where)
+    _vector(box, "size", 3, where)
+    _vector(box, "rotation", 4, where)
+    _vector(box, "velocity", 2, where, allow_nan=True)
+    for key in ("tracking_id", "tracking_name"):
+        if key not in box:
+            raise SubmissionError(f"{where}: missing field {key!r}")
+    tid = box["tracking_id"]
+    if isinstance(tid, bool) or not isinstance(tid, (str, int)):
+        raise SubmissionError(f"{where}: tracking_id must be a string or an integer, got {tid!r}")
+    if tid in seen:
+        raise SubmissionError(f"{where}: tracking_id {tid!r} appears twice in this sample (ids must be "
+                              "unique per object; the devkit asserts or silently miscounts on this)")
+    seen.add(tid)
+    name = box["tracking_name"]
+    if name not in _CLASS_INDEX:
+        raise SubmissionError(f"{where}: unknown tracking_name {name!r}; expected one of {TRACKING_CLASSES}")
+    s = box.get("tracking_score", -1.0)
+    try:
+        s = float(s)
+    except (TypeError, ValueError):
+        raise SubmissionError(f"{where}: tracking_score must be a number, got {s!r}") from None
+    if math.isnan(s):
+        raise SubmissionError(f"{where}: tracking_score is NaN")
+    n = box.get("num_pts", -1)
+    if isinstance(n, bool) or not isinstance(n, int):
+        raise SubmissionError(f"{where}: num_pts must be an integer, got {n!r}")

@@ -120,7 +120,7 @@ def pass_metrics(c: PassCounts, num_objects: int) -> dict[str, float]:
     den = rec_m * num_objects
     motar = nan if den == 0 else max(0.0, 1 - (errors - (1 - rec_m) * num_objects) / den)
     det = tp + ids
-    ratios = [c.tracked.get(o, 0) / n for o, n in c.present.items()]
+    ratios = [t / n for t, n in zip(c.tracked, c.present) if n]
     return {
         "mota": max(0.0, 1.0 - errors / num_objects),
         "motar": motar,
@@ -150,7 +150,7 @@ def evaluate_class(frames: list[list[FrameData]], gt_boxes: int, gt_tracks_n: in
     nan = float("nan")
     if gt_boxes == 0:
         return ClassResult(name, 0, [nan] * cfg.num_thresholds, {}, {k: nan for k in PER_THRESHOLD + ("amota", "amotp")})
-    first = run_pass(frames, None, collect_scores=True)
+    first = run_pass(frames, None, gt_tracks_n, collect_scores=True)
     thresholds = compute_thresholds(first.match_scores, gt_boxes, cfg)
     valid = [t for t in thresholds if not np.isnan(t)]
     curves: dict[str, list[float]] = {k: [] for k in PER_THRESHOLD}
@@ -165,7 +165,7 @@ def evaluate_class(frames: list[list[FrameData]], gt_boxes: int, gt_tracks_n: in
         done: dict[float, dict[str, float]] = {}
         for t in valid:
             if t not in done:
-                done[t] = pass_metrics(run_pass(frames, t), gt_boxes)
+                done[t] = pass_metrics(run_pass(frames, t, gt_tracks_n), gt_boxes)
             for k in PER_THRESHOLD:
                 curves[k].append(done[t][k])
     mota = np.array(curves["mota"])
