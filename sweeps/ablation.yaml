@@ -2,7 +2,7 @@
 # product: five experiment= choices from conf/experiment/ablation/), Setting 2 (multi_step),
 # CenterPoint detections, 3 s prediction metrics on true positives at recall 0.6 (eval.tp_recall=0.6).
 #   make sweep SWEEP=ablation ARGS="sweep.seeds=[0,1,2]"
-#   make sweep SWEEP=ablation ARGS="sweep.scale=paper data.dataroot=/data/nuscenes detector.path=/data/centerpoint_val.json"
+#   make sweep SWEEP=ablation ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"
 name: ablation
 table: "Table II: ablation (memory bank, STPE, dual-stream), CenterPoint, Setting 2, 3 s TP metrics at recall 0.6"
 rows: [model.memory_len, model.stpe, model.dual_stream]
@@ -15,6 +15,6 @@ scales:
     seeds: [0]
     overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
   paper:
-    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs), slices of 10; needs data.dataroot and the CenterPoint results file (detector=json detector.path=...); one GPU per cell"
+    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs), slices of 10; needs data.dataroot, with the CenterPoint results at <dataroot>/detections/centerpoint.json (the detector config's default path); one GPU per cell"
     seeds: [0, 1, 2]
     overrides: [data=nuscenes, train=paper]

@@ -1,7 +1,7 @@
 # Table V: the full model with Megvii vs CenterPoint detections, Setting 2, 3 s TP metrics at recall
 # 0.6 (the CenterPoint row is Table II's last).
 #   make sweep SWEEP=detectors
-#   make sweep SWEEP=detectors ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"  (detector=json runs, see below)
+#   make sweep SWEEP=detectors ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"
 name: detectors
 table: "Table V: detectors, Setting 2, 3 s TP metrics at recall 0.6"
 rows: [detector]
@@ -15,7 +15,7 @@ scales:
     seeds: [0]
     overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
   paper:
-    description: "real nuScenes trainval, paper model + schedule; on real data each detector is a results file: run it as two sweeps with detector=json detector.path=<megvii|centerpoint val results> sweep.new=true, or give the detector configs their paths; one GPU per cell"
+    description: "real nuScenes trainval, paper model + schedule; needs data.dataroot with both results files at <dataroot>/detections/{megvii,centerpoint}.json (the detector configs' default paths); one GPU per cell"
     seeds: [0, 1, 2]
     overrides: [data=nuscenes, train=paper]
 plot:

@@ -14,7 +14,7 @@ scales:
     seeds: [0]
     overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
   paper:
-    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot and the CenterPoint results file; one GPU per cell"
+    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot, with the CenterPoint results at <dataroot>/detections/centerpoint.json; one GPU per cell"
     seeds: [0, 1, 2]
     overrides: [data=nuscenes, train=paper]
 plot:

@@ -1,25 +1,24 @@
 # Table I: StreamMOTP vs the Kalman baseline, Setting 1 (one-step MOTP: GT past + GT detections,
 # 3 s) and Setting 2 (multi-step MOTP: tracked histories, 6 s, vehicle classes), Megvii detections.
 #   make sweep SWEEP=overall                          # small: CPU, minutes
-#   make sweep SWEEP=overall ARGS="sweep.scale=paper data.dataroot=/data/nuscenes detector.path=/data/megvii_val.json"
+#   make sweep SWEEP=overall ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"
 name: overall
 table: "Table I: comparison, Megvii detections, Setting 1 and Setting 2"
-rows: [experiment, eval.setting]
+# Setting 1 evaluates on GT detections (its AMOTA is not Table I's MOT column: read AMOTA/MOTA from the
+# Setting 2 rows, which track Megvii detections). baseline = None is StreamMOTP.
+rows: [baseline, eval.setting, detector]
 metrics: [amota, amotp, mota, minade_k6_3s, minfde_k6_3s, minade_k6_6s, minfde_k6_6s, mr_k6_6s]
-cells: [streammotp, kalman]
-grid:
-  eval.setting: [one_step, multi_step]
-overrides: [detector=megvii]
+cells: [overall/streammotp_setting1, overall/streammotp_setting2, overall/kalman_setting1, overall/kalman_setting2]
 scales:
   small:
     description: "synthetic town (data=synth), tiny model (dim 32, 1 layer), 2 epochs capped at 4 min per cell; ~2 CPU min per trained cell"
     seeds: [0]
     overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
   paper:
-    description: "real nuScenes trainval, the paper's model and schedule (180 epochs, train=paper), slice 10; needs data.dataroot and the Megvii results file (detector=json detector.path=...); one GPU per cell"
+    description: "real nuScenes trainval, the paper's model and schedule (180 epochs, train=paper), slice 10; needs data.dataroot, with the Megvii results at <dataroot>/detections/megvii.json and GT boxes as detections at detections/gt.json (the detector configs' default paths); one GPU per cell"
     seeds: [0, 1, 2]
     overrides: [data=nuscenes, train=paper, data.slice_len=10]
 plot:
   x: eval.setting
-  y: [amota, minade_k6_3s, minade_k6_6s]
-  hue: experiment
+  y: [minade_k6_3s, minade_k6_6s]
+  hue: baseline

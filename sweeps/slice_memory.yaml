@@ -1,7 +1,7 @@
 # Table III: training slice length 3 / 5 / 10 x memory bank off / memory length 2, CenterPoint,
 # Setting 2, 3 s TP metrics at recall 0.6 (the ablation's protocol: Table III's last row is Table II's).
 #   make sweep SWEEP=slice_memory
-#   make sweep SWEEP=slice_memory ARGS="sweep.scale=paper data.dataroot=/data/nuscenes detector.path=/data/centerpoint_val.json"
+#   make sweep SWEEP=slice_memory ARGS="sweep.scale=paper data.dataroot=/data/nuscenes"
 name: slice_memory
 table: "Table III: slice length x memory bank, CenterPoint, Setting 2, 3 s TP metrics at recall 0.6"
 rows: [data.slice_len, model.memory_len]
@@ -16,7 +16,7 @@ scales:
     seeds: [0]
     overrides: [data=synth, train.epochs=2, train.max_minutes=4, model.dim=32, model.heads=4, model.num_layers=1]
   paper:
-    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot and the CenterPoint results file; one GPU per cell"
+    description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot, with the CenterPoint results at <dataroot>/detections/centerpoint.json; one GPU per cell"
     seeds: [0, 1, 2]
     overrides: [data=nuscenes, train=paper]
 plot:

@@ -38,6 +38,7 @@ ENV_SWEEP = "STREAMMOTP_SWEEP"
 ENV_SWEEP_RUN = "STREAMMOTP_SWEEP_RUN"
 ENV_NPROC = "STREAMMOTP_SWEEP_NPROC"
 ENV_OBJECTIVE = "STREAMMOTP_SWEEP_OBJECTIVE"
+ENV_KEYS = "STREAMMOTP_SWEEP_KEYS"
 
 
 class CellInterrupted(RuntimeError):
@@ -50,11 +51,22 @@ class SweepContext:
     parent_run_id: str | None
     nproc: int
     objective: str | None
+    keys: tuple[str, ...] = ()
 
     @staticmethod
     def from_env() -> "SweepContext":
+        import json
+
         return SweepContext(os.environ.get(ENV_SWEEP) or None, os.environ.get(ENV_SWEEP_RUN) or None,
-                            int(os.environ.get(ENV_NPROC, "1") or 1), os.environ.get(ENV_OBJECTIVE) or None)
+                            int(os.environ.get(ENV_NPROC, "1") or 1), os.environ.get(ENV_OBJECTIVE) or None,
+                            tuple(json.loads(os.environ.get(ENV_KEYS) or "[]")))
+
+    def label(self, overrides: list[str]) -> str:
+        """The cell's swept settings (``key=value`` of the sweep's dimensions), for names and logs."""
+        from streammotp.experiments.spec import override_key
+
+        picked = [o for o in overrides if not o.startswith("hydra") and (not self.keys or override_key(o) in self.keys)]
+        return " ".join(picked)[:200] or "(defaults)"
 
 
 def _hydra_job() -> tuple[list[str], Path, str | None]:
@@ -107,8 +119,9 @@ def _evaluate(cfg) -> tuple[dict[str, float], str | None]:
     """Run ``motp-eval`` in this process; returns (DESIGN.md metrics, eval run id)."""
     from streammotp import evaluate
 
-    out = evaluate.run_evaluation(cfg)
-    metrics = {k: float(v) for k, v in out.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    out = evaluate.run_eval(cfg)
+    metrics = {k: float(v) for k, v in out["metrics"].items()
+               if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))}
     return metrics, out.get("run_id")
 
 
@@ -125,7 +138,7 @@ def run_cell(cfg) -> float | None:
     store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
     client = ms.connect(store, timeout_s=float(cfg.logger.connect_timeout_s))
     exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
-    label = " ".join(o for o in overrides if not o.startswith("hydra")) or "(defaults)"
+    label = ctx.label(overrides)
 
     prior = find_cells(client, exp, h, ctx.parent_run_id)
     done = [r for r in prior if r.info.status == "FINISHED"]
@@ -140,7 +153,7 @@ def run_cell(cfg) -> float | None:
         cell = ms.RunLogger(client, run_id=prior[0].info.run_id, tags=cell_tags)
         log.info("cell %s [%s]: resuming interrupted cell run %s", h, label, cell.run_id)
     else:
-        cell = ms.RunLogger(client, exp, run_name=f"{ctx.name or 'cell'}:{label}"[:250], tags=cell_tags,
+        cell = ms.RunLogger(client, exp, run_name=f"{ctx.name or 'cell'}:{label}", tags=cell_tags,
                             parent_run_id=ctx.parent_run_id)
         params = ms.flatten_config(config)
         params["experiment"] = choice or "none"
@@ -164,6 +177,7 @@ def run_cell(cfg) -> float | None:
         if eval_id:
             client.set_tag(eval_id, tags.PARENT, cell.run_id)
             cell.set_tags({tags.EVAL_RUN: eval_id})
+            _log_figures(client, eval_id, cfg, out_dir / "eval")
         cell.log_metrics(metrics, step=0)
         cell.set_tags({tags.STAGE: "done"})
         cell.close("FINISHED")
@@ -190,6 +204,20 @@ def _has_checkpoint(run) -> bool:
 
     folder = run.data.tags.get(tags.TAG_CHECKPOINT)
     return bool(folder) and any((Path(folder) / n).exists() for n in (ckpt.LAST, ckpt.PREVIOUS))
+
+
+def _log_figures(client, run_id: str, cfg, eval_dir: Path) -> None:
+    """A few BEV figures of the evaluated scenes on the eval run (``figures/``); never fails the cell."""
+    results, preds = eval_dir / "tracking_results.json", eval_dir / "predictions.json"
+    if not results.exists():
+        return
+    try:
+        from streammotp.viz.scene_figures import log_figures
+
+        log_figures(client, run_id, str(cfg.data.dataroot), str(cfg.data.version), results,
+                    predictions=preds if preds.exists() else None, scenes=1, frames_per_scene=3)
+    except Exception as err:  # noqa: BLE001 - pictures are a convenience, the metrics are the result
+        log.warning("could not log figures to eval run %s: %s", run_id, err)
 
 
 def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: Path, ctx: SweepContext) -> str:

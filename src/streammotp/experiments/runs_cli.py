@@ -109,7 +109,10 @@ def render_list(runs: list[history.RunRecord], metrics: list[str], fmt: str, dig
         for m in metrics:
             v = r.metrics.get(m)
             vals.append("-" if v is None else (f"{v:.{digits}f}" if r.is_result else f"({v:.{digits}f})"))
-        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), r.name or "-", r.status,
+        name = r.name or "-"
+        if fmt == "text" and len(name) > 48:
+            name = name[:45] + "..."
+        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), name, r.status,
                      _fmt_time(r.start_time), r.tags.get(tags.TAG_SWEEP, "-"), *vals])
     if fmt == "csv":
         import csv

@@ -7,7 +7,7 @@ grid; one child run per cell), and prints/saves its paper-style table and plot.
 Arguments: ``sweep.scale=small|paper`` (default small), ``sweep.seeds=[0,1,2]`` (default: the
 scale's), ``sweep.nproc=N`` (DDP processes per cell, via torchrun), ``sweep.new=true`` (a fresh
 sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
-command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=joblib``,
+command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``,
 ``train.epochs=3``.
 
 Re-running a sweep continues its parent run: finished cells (same config hash) are skipped,
@@ -27,10 +27,10 @@ from pathlib import Path
 
 from streammotp.experiments import spec as spec_mod
 from streammotp.experiments import tags
-from streammotp.experiments.cell import ENV_NPROC, ENV_OBJECTIVE, ENV_SWEEP, ENV_SWEEP_RUN
+from streammotp.experiments.cell import ENV_KEYS, ENV_NPROC, ENV_OBJECTIVE, ENV_SWEEP, ENV_SWEEP_RUN
 
-PARALLEL_LAUNCHERS = ("joblib", "submitit_local")
-CLUSTER_LAUNCHERS = ("submitit_slurm",)
+PARALLEL_LAUNCHERS = ("parallel", "joblib", "local_jobs", "submitit_local")
+CLUSTER_LAUNCHERS = ("slurm", "submitit_slurm")
 
 
 @dataclass
@@ -130,6 +130,37 @@ def _kill_parent_on_exit():
         pass
 
 
+def _is_sweep_value(override: str) -> bool:
+    value = override.split("=", 1)[1] if "=" in override else ""
+    return "," in value.replace("\\,", "") and not value.startswith("[") or value.startswith(
+        ("choice(", "range(", "interval(", "tag(", "glob("))
+
+
+def ensure_data(root: Path, overrides: list[str]) -> None:
+    """Compose one cell's config: its dataroot must exist. The embedded synthetic default
+    (``<root>/data/synth``) is synthesized on first use; any other missing dataroot is an error."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from streammotp.experiments.cell import CONF_DIR
+
+    fixed = [o for o in overrides if not spec_mod.override_key(o).startswith("hydra") and not _is_sweep_value(o)]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=fixed)
+    if OmegaConf.is_missing(cfg.data, "dataroot"):
+        raise ValueError("data.dataroot is required at this scale (e.g. data.dataroot=/data/nuscenes)")
+    dataroot = Path(str(cfg.data.dataroot))
+    if (dataroot / str(cfg.data.version)).is_dir():
+        return
+    if dataroot.resolve() == (root / "data" / "synth").resolve():
+        print(f"  the synthetic dataset {dataroot} is absent: synthesizing it (motp-data synth out={dataroot})")
+        rc = subprocess.run([sys.executable, "-m", "streammotp.data.cli", "synth", f"out={dataroot}"]).returncode
+        if rc != 0:
+            raise ValueError(f"motp-data synth out={dataroot} failed with exit code {rc}")
+        return
+    raise ValueError(f"data.dataroot={dataroot} has no {cfg.data.version}/ table folder")
+
+
 def run(argv: list[str]) -> int:
     from streammotp.engine import mlflow_store as ms
     from streammotp.experiments import plots, runs_cli, tables
@@ -144,6 +175,9 @@ def run(argv: list[str]) -> int:
     sweep_dir = root / "multirun" / "sweeps" / spec.name / f"{args.scale}_{stamp}"
     cmd = cell_command(spec, args, seeds, sweep_dir)
     n = spec.n_cells(seeds)
+    for o in cmd:
+        if spec.search and o.startswith("hydra.sweeper.n_trials="):
+            n = int(o.split("=", 1)[1])
     print(f"sweep {spec.name} ({spec.table or spec.description}) at scale {args.scale!r}: {n} cells "
           f"({len(seeds)} seed(s)), launcher {args.launcher}")
     if scale.description:
@@ -151,6 +185,8 @@ def run(argv: list[str]) -> int:
     if args.dry_run:
         print(" ".join(cmd))
         return 0
+    os.environ["STREAMMOTP_HOME"] = str(root)  # every cell and launcher agrees on the project folder
+    ensure_data(root, cmd[cmd.index("-m", 2) + 1:])
 
     store = ms.resolve_store(root, args.override("logger.tracking_uri"))
     client = ms.connect(store)
@@ -181,7 +217,8 @@ def run(argv: list[str]) -> int:
     else:
         parent = ms.RunLogger(client, exp, run_name=f"sweep:{spec.name}:{args.scale}", tags=parent_tags)
         print(f"  sweep run {parent.run_id}")
-    env.update({ENV_SWEEP: spec.name, ENV_SWEEP_RUN: parent.run_id, ENV_NPROC: str(args.nproc)})
+    swept = (["experiment"] if spec.cells else []) + list(spec.grid) + list(spec.search.params if spec.search else []) + ["seed"]
+    env.update({ENV_SWEEP: spec.name, ENV_SWEEP_RUN: parent.run_id, ENV_NPROC: str(args.nproc), ENV_KEYS: json.dumps(swept)})
     if spec.search:
         env[ENV_OBJECTIVE] = spec.search.objective
     sweep_dir.mkdir(parents=True, exist_ok=True)

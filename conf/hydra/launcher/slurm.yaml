@@ -1,4 +1,4 @@
-# SLURM (hydra-submitit-launcher 1.2.0): one job per sweep cell; DDP inside the job across its GPUs
+# SLURM through hydra-submitit-launcher 1.2.0 (`submitit_slurm`), extended: one job per sweep cell; DDP inside the job
 # (the cell runs `torchrun --standalone --nproc_per_node=<gpus_per_node>` for training when
 # sweep.nproc > 1). Preemption/timeout: submitit sends SIGUSR2/SIGTERM `signal_delay_s` before the end,
 # the trainer checkpoints and ends its MLflow run resumable, and the requeued job (max_num_timeout
@@ -6,8 +6,10 @@
 # hash of their resolved config). Compute nodes cannot reach a 127.0.0.1 server: set
 # MLFLOW_TRACKING_URI to a shared `mlflow server` before sweeping.
 #   MLFLOW_TRACKING_URI=http://mlflow-host:5000 make sweep SWEEP=ablation \
-#     ARGS="sweep.scale=paper sweep.nproc=4 hydra/launcher=submitit_slurm hydra.launcher.partition=gpu"
-_target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher
+#     ARGS="sweep.scale=paper sweep.nproc=4 hydra/launcher=slurm hydra.launcher.partition=gpu"
+defaults:
+  - submitit_slurm   # the plugin's structured config (schema: typos fail)
+  - _self_
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
 timeout_min: 1440
 cpus_per_task: 8

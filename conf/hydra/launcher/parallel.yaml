@@ -1,9 +1,11 @@
-# Parallel local processes (hydra-joblib-launcher 1.2.0, loky backend): n_jobs cells at once.
+# Parallel local processes: hydra-joblib-launcher 1.2.0 (loky backend), extended. n_jobs cells at once.
 # The sweep command starts an `mlflow server` on 127.0.0.1 for the sweep (unless MLFLOW_TRACKING_URI
 # is set) so that the processes never write one sqlite file at once.
-#   make sweep SWEEP=slice_memory ARGS="hydra/launcher=joblib hydra.launcher.n_jobs=2"
+#   make sweep SWEEP=slice_memory ARGS="hydra/launcher=parallel hydra.launcher.n_jobs=2"
 # Each cell trains with torch threads = OMP_NUM_THREADS (set it to cores / n_jobs).
-_target_: hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher
+defaults:
+  - joblib   # the plugin's structured config (schema: typos fail)
+  - _self_
 n_jobs: 2
 backend: null
 prefer: processes

@@ -1,0 +1,107 @@
+"""A tiny sweep end to end into a real local MLflow store: killed after its first cell, re-run,
+the finished cell skipped, the table read back from MLflow (real processes, real training/eval)."""
+
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from streammotp.engine import mlflow_store as ms
+from streammotp.experiments import tags
+
+TINY = [
+    "detector=gt", "eval.setting=multi_step", "train.epochs=1", "train.steps_per_epoch=2", "train.val_max_windows=1",
+    "train.online_eval=false", "train.progress=false", "model.dim=16", "model.heads=2", "model.num_layers=1",
+    "model.num_modes=2", "model.neighbours=8", "data.slice_len=2",
+]
+
+
+def _sweep_file(folder: Path, dataroot: Path) -> Path:
+    spec = {
+        "name": "tiny", "table": "test: memory bank on/off", "rows": ["model.memory_len"],
+        "metrics": ["amota", "mota", "minade_k6_3s"], "grid": {"model.memory_len": [0, 2]},
+        "overrides": [f"data.dataroot={dataroot}", *TINY],
+        "scales": {"small": {"seeds": [0], "description": "smallest"}, "paper": {"seeds": [0, 1, 2]}},
+        "plot": {"x": "model.memory_len", "y": ["amota"]},
+    }
+    path = folder / "tiny.yaml"
+    path.write_text(json.dumps(spec))  # JSON is YAML
+    return path
+
+
+def _env(home: Path) -> dict:
+    env = dict(os.environ, STREAMMOTP_HOME=str(home), OMP_NUM_THREADS="1", MLFLOW_DISABLE_TELEMETRY="true")
+    env.pop("MLFLOW_TRACKING_URI", None)
+    return env
+
+
+def _cells(client, exp_id):
+    return client.search_runs([exp_id], filter_string=f"tags.`{tags.TAG_KIND}` = '{tags.KIND_CELL}'")
+
+
+@pytest.mark.slow
+def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
+    home = tmp_path / "home"
+    home.mkdir()
+    sweep = [sys.executable, "-m", "streammotp.experiments.sweep", str(_sweep_file(tmp_path, synth_dataroot))]
+    store = ms.resolve_store(home)
+    client = ms.connect(store)  # create the store's schema before the sweep's processes open it
+    proc = subprocess.Popen(sweep, env=_env(home), cwd=home, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    exp_id = None
+    deadline = time.monotonic() + 240
+    first = None
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.5)
+            if exp_id is None:
+                exp = client.get_experiment_by_name("streammotp")
+                exp_id = exp.experiment_id if exp else None
+            if exp_id is not None:
+                done = [r for r in _cells(client, exp_id) if r.info.status == "FINISHED"]
+                if done:
+                    first = done[0]
+                    break
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out1 = proc.communicate(timeout=30)[0].decode()
+    assert first is not None, f"no cell finished before the deadline:\n{out1[-4000:]}"
+    cells = _cells(client, exp_id)
+    assert sum(r.info.status == "FINISHED" for r in cells) == 1, out1[-3000:]
+    parent_id = first.data.tags[tags.PARENT]
+    assert client.get_run(parent_id).info.status == "RUNNING"  # killed: the sweep run was never ended
+
+    proc2 = subprocess.run(sweep, env=_env(home), cwd=home, capture_output=True, text=True, timeout=300)
+    out2 = proc2.stdout + proc2.stderr
+    assert proc2.returncode == 0, out2[-4000:]
+    assert f"already finished in run {first.info.run_id}: skipped" in out2
+    assert f"continuing sweep run {parent_id}" in out2
+    cells = _cells(client, exp_id)
+    assert sorted(r.data.params["model.memory_len"] for r in cells) == ["0", "2"]
+    assert all(r.info.status == "FINISHED" and r.data.tags[tags.PARENT] == parent_id for r in cells)
+    h = first.data.tags[tags.CELL_HASH]
+    trains = client.search_runs([exp_id], filter_string=f"attributes.run_name = 'cell-{h}'")
+    assert len(trains) == 1  # the finished cell was not trained again
+    assert client.get_run(parent_id).info.status == "FINISHED"
+
+    rc = subprocess.run([sys.executable, "-m", "streammotp.experiments.runs_cli", "--sweep", "tiny", "--format", "csv"],
+                        env=_env(home), cwd=home, capture_output=True, text=True, timeout=120)
+    assert rc.returncode == 0, rc.stderr
+    rows = list(csv.DictReader(io.StringIO(rc.stdout)))
+    assert [r["model.memory_len"] for r in rows] == ["0", "2"]
+    for row in rows:
+        cell = next(c for c in cells if c.data.params["model.memory_len"] == row["model.memory_len"])
+        ev = client.get_run(cell.data.tags[tags.EVAL_RUN])  # the eval run motp-eval logged
+        assert ev.data.tags[tags.TAG_TRAIN_RUN] == cell.data.tags[tags.TAG_TRAIN_RUN]
+        for m in ("amota", "mota", "minade_k6_3s"):
+            assert float(row[f"{m}_mean"]) == pytest.approx(ev.data.metrics[m], rel=1e-9)
+        assert row["n_finished"] == "1" and row["n_not_finished"] == "0"
+    sweep_dirs = list((home / "multirun" / "sweeps" / "tiny").iterdir())
+    assert any((d / "table.md").exists() and (d / "tiny.png").exists() for d in sweep_dirs)
