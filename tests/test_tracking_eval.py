@@ -1,0 +1,127 @@
+"""The evaluation path end to end: Kalman baseline quality with GT detections (checked by the devkit),
+and `motp-eval` on a real `motp-train` checkpoint: files the devkit and `motp-score` accept, and an
+MLflow eval run linked to its training run."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline
+from tracking_fixtures import synth_store
+
+REPO = Path(__file__).resolve().parents[1]
+TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
+              "model.num_modes=3"]
+
+
+def _env() -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI", "STREAMMOTP_HOME")}
+    env.update(OMP_NUM_THREADS="1", MLFLOW_DISABLE_TELEMETRY="true", PYTHONUNBUFFERED="1")
+    return env
+
+
+def _kalman_cfg(**kw) -> EvalConfig:
+    import yaml
+
+    conf = yaml.safe_load((REPO / "conf" / "eval" / "default.yaml").read_text())
+    return EvalConfig(kalman=conf["kalman"], **kw)
+
+
+def devkit_tracking(dataroot: Path, split: str, results: Path, out: Path) -> dict:
+    from nuscenes.eval.common.config import config_factory
+    from nuscenes.eval.tracking.evaluate import TrackingEval
+
+    ev = TrackingEval(config_factory("tracking_nips_2019"), str(results), split, str(out),
+                      nusc_version="v1.0-trainval", nusc_dataroot=str(dataroot), verbose=False)
+    return ev.main()
+
+
+def test_kalman_baseline_with_gt_detections_reaches_amota_095(synth_dataroot, tmp_path):
+    store = synth_store(synth_dataroot, "gt", cache=tmp_path / "cache", splits=("synth_val",))
+    metrics = evaluate_baseline(store, "synth_val", _kalman_cfg(export_devkit=False), out_dir=tmp_path / "out")
+    official = devkit_tracking(synth_dataroot, "synth_val", tmp_path / "out" / "tracking_results.json", tmp_path / "dk")
+    assert official["amota"] >= 0.95
+    assert metrics["amota"] == pytest.approx(official["amota"], abs=1e-3)
+    assert metrics["ids"] == official["ids"]
+    pred = json.loads((tmp_path / "out" / "predictions.json").read_text())
+    assert pred["meta"] == {"dt": 0.5, "horizon": 12, "k": 6, "method": "kalman"}
+    assert np.isfinite(metrics["minade_k6_3s"]) and metrics["minade_k6_3s"] < metrics["minade_k1_3s"] + 1e-9
+
+
+def test_one_step_needs_the_challenge_agent_list_and_keeps_only_its_agents(synth_dataroot, tmp_path):
+    store = synth_store(synth_dataroot, "gt", cache=tmp_path / "cache", splits=("synth_val",))
+    evaluate_baseline(store, "synth_val", _kalman_cfg(setting="one_step", score=False, export_devkit=False),
+                      out_dir=tmp_path / "out")
+    pred = json.loads((tmp_path / "out" / "predictions.json").read_text())
+    assert pred["meta"]["horizon"] == 6
+    agents = json.loads((synth_dataroot / "maps" / "prediction" / "prediction_scenes.json").read_text())
+    allowed_samples = {e.split("_", 1)[1] for v in agents.values() for e in v}
+    with_pred = {s for s, v in pred["results"].items() if v}
+    assert with_pred and with_pred <= allowed_samples
+    tracked = json.loads((tmp_path / "out" / "tracking_results.json").read_text())["results"]
+    assert sum(map(len, tracked.values())) > sum(map(len, pred["results"].values()))
+
+
+@pytest.mark.slow
+def test_motp_eval_on_a_trained_checkpoint_end_to_end(synth_dataroot, tmp_path):
+    root = tmp_path / "home"
+    common = [f"data.dataroot={synth_dataroot}", "detector=gt", f"paths.root={root}", "logger.heartbeat_s=5"]
+    train = subprocess.run(
+        [sys.executable, "-m", "streammotp.train", *common, *TINY_MODEL, "train.epochs=1", "train.steps_per_epoch=2",
+         "train.batch_size=2", "train.progress=false", "train.threads=1", "train.online_eval=false",
+         "train.lr_schedule.warmup_steps=1", f"hydra.run.dir={root}/runs/train", "logger.run_name=train-tiny"],
+        capture_output=True, text=True, env=_env(), timeout=300)
+    assert train.returncode == 0, train.stderr[-3000:]
+
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{root / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("streammotp")
+    train_run = client.search_runs([exp.experiment_id], "tags.`streammotp.kind` = 'train'")[0]
+
+    out = tmp_path / "eval"
+    ev = subprocess.run(
+        [sys.executable, "-m", "streammotp.evaluate", *common, f"ckpt={train_run.info.run_id}",
+         f"eval.out_dir={out}", "eval.birth_score=0.1", f"hydra.run.dir={root}/runs/eval"],
+        capture_output=True, text=True, env=_env(), timeout=300)
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    for name in ("tracking_results.json", "predictions.json", "predictions_devkit.json", "metrics.json"):
+        assert (out / name).is_file(), name
+
+    # the devkit's tracking evaluation accepts the submission; motp-score agrees with it
+    official = devkit_tracking(synth_dataroot, "synth_val", out / "tracking_results.json", tmp_path / "dk")
+    score = subprocess.run(
+        [sys.executable, "-m", "streammotp.evaluation.cli", "--dataroot", str(synth_dataroot), "--version",
+         "v1.0-trainval", "--split", "synth_val", "--results", str(out / "tracking_results.json"),
+         "--predictions", str(out / "predictions.json"), "--classes", "vehicle", "--json"],
+        capture_output=True, text=True, env=_env(), timeout=120)
+    assert score.returncode == 0, score.stderr[-2000:]
+    ours = json.loads(score.stdout.strip().splitlines()[-1])
+    assert ours["amota"] == pytest.approx(official["amota"], abs=1e-3)
+    logged = json.loads((out / "metrics.json").read_text())
+    assert logged["amota"] == pytest.approx(ours["amota"], abs=1e-9)
+
+    # the devkit's prediction classes accept the challenge-format export
+    from nuscenes.eval.prediction.data_classes import Prediction
+
+    entries = json.loads((out / "predictions_devkit.json").read_text())
+    assert entries, "no scored prediction pair was exported"
+    for e in entries:
+        p = Prediction.deserialize(e)
+        assert p.prediction.shape == (3, 12, 2)
+
+    # the eval run is linked to its training run and holds metrics + both files
+    runs = client.search_runs([exp.experiment_id], "tags.`streammotp.kind` = 'eval'")
+    assert len(runs) == 1
+    run = runs[0]
+    assert run.data.tags["streammotp.train_run_id"] == train_run.info.run_id
+    assert run.data.metrics["amota"] == pytest.approx(ours["amota"], abs=1e-9)
+    arts = {a.path for a in client.list_artifacts(run.info.run_id, "results")}
+    assert {"results/tracking_results.json", "results/predictions.json"} <= arts
