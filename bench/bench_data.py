@@ -24,11 +24,13 @@ def _opt(argv: list[str], name: str, default: str) -> str:
     return default
 
 
-def _synth(out: Path, scenes: int) -> float | None:
-    """Synthesize once (seconds taken), or None when an earlier run left a complete dataroot."""
+def _synth(out: Path, scenes: int) -> tuple[float | None, bool]:
+    """Synthesize once; returns (seconds it took, reused), the time kept from the run that made it."""
     stamp = out / ".bench-complete"
-    if stamp.exists() and stamp.read_text() == str(scenes):
-        return None
+    if stamp.exists():
+        made = json.loads(stamp.read_text())
+        if made.get("scenes") == scenes:
+            return made.get("seconds"), True
     from streammotp.world.cli import main as synth_main
 
     shutil.rmtree(out, ignore_errors=True)
@@ -39,8 +41,8 @@ def _synth(out: Path, scenes: int) -> float | None:
     if rc != 0:
         raise RuntimeError(f"motp-data synth failed (exit {rc})")
     dt = time.perf_counter() - t0
-    stamp.write_text(str(scenes))
-    return dt
+    stamp.write_text(json.dumps({"scenes": scenes, "seconds": dt}))
+    return dt, False
 
 
 def main(argv: list[str]) -> int:
@@ -54,7 +56,7 @@ def main(argv: list[str]) -> int:
     detector = _opt(argv, "detector", "centerpoint")
     batch, k = int(_opt(argv, "batch", "8")), int(_opt(argv, "slice", "3"))
     root = HERE / "results" / f"synth-{scenes}"
-    synth_s = _synth(root, scenes)
+    synth_s, reused = _synth(root, scenes)
     cfg = DataConfig(dataroot=str(root), version="v1.0-trainval", train_split="synth_train",
                      val_split="synth_val", slice_len=k)
     det = root / "detections" / f"{detector}.json"
@@ -75,12 +77,12 @@ def main(argv: list[str]) -> int:
     result = {
         "machine": f"{os.cpu_count()}-core CPU, no GPU, shared", "scenes": len(store.scenes),
         "frames": len(store.frames), "detector": detector, "max_objects": store.max_objects,
-        "synth_s": synth_s, "build_frames_s": build_s, "cache_load_s": load_s, "cache_mb": cache_mb,
+        "synth_s": synth_s, "synth_reused": reused, "build_frames_s": build_s, "cache_load_s": load_s, "cache_mb": cache_mb,
         "windows": windows, "batch": batch, "slice_len": k, "windows_per_s": windows / epoch_s,
         "frames_per_s_build": len(store.frames) / build_s,
     }
     rows = [
-        ("synthesize scenes (s)", "reused" if synth_s is None else f"{synth_s:.1f}"),
+        ("synthesize scenes (s)" + (" [earlier run]" if reused else ""), "?" if synth_s is None else f"{synth_s:.1f}"),
         ("build frames from tables + detections (s)", f"{build_s:.2f}"),
         ("  frames per second", f"{result['frames_per_s_build']:.0f}"),
         ("load from memmap cache (s)", f"{load_s:.3f}"),
