@@ -6,6 +6,7 @@ memory. Target: online step <= 50 ms at 200 objects on one core.
 """
 
 import json
+import os
 import resource
 import statistics
 import sys
@@ -38,13 +39,22 @@ def _time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def _status_mb(field: str) -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return float(line.split()[1]) / 1024
+    raise RuntimeError(f"/proc/self/status has no {field}")
+
+
 def _child_peak(n: int, online: bool) -> tuple[float, float]:
-    """In a fresh process: (RSS after building model and data, peak RSS after the run), MB."""
+    """In a fresh process: (RSS after building model and data, peak RSS during the run), MB.
+    The peak (VmHWM) is reset first through /proc/self/clear_refs, so import-time peaks do not count."""
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = build_model(ModelConfig())
     win = _window(n, 10)
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    Path("/proc/self/clear_refs").write_text("5")
+    base = _status_mb("VmRSS")
     if online:
         model.eval()
         with torch.no_grad():
@@ -52,7 +62,7 @@ def _child_peak(n: int, online: bool) -> tuple[float, float]:
     else:
         losses, _ = window_loss(model, win)
         losses["loss"].backward()
-    return base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return base, _status_mb("VmHWM")
 
 
 def _peak_mb(n: int, online: bool) -> float:
@@ -62,8 +72,23 @@ def _peak_mb(n: int, online: bool) -> float:
     return peak - base
 
 
+def _calibration() -> dict:
+    """How busy the machine was: load average and single-thread matmul GFLOP/s."""
+    torch.set_num_threads(1)
+    a, b = torch.randn(1024, 1024), torch.randn(1024, 1024)
+    a @ b
+    t = time.perf_counter()
+    for _ in range(5):
+        a @ b
+    gflops = 5 * 2 * 1024**3 / (time.perf_counter() - t) / 1e9
+    return {"loadavg_1m": os.getloadavg()[0], "cpus": os.cpu_count(), "matmul_gflops_1thread": gflops}
+
+
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    calib = _calibration()
+    print(f"machine: {calib['cpus']} CPUs, load {calib['loadavg_1m']:.1f}, "
+          f"1-thread matmul {calib['matmul_gflops_1thread']:.1f} GFLOP/s")
     sizes = [50, 100] if quick else [50, 100, 200, 400]
     threads = [1] if quick else [1, 2]
     torch.manual_seed(0)
@@ -108,7 +133,7 @@ def main(argv: list[str]) -> int:
         print(f"online step at 200 objects, 1 thread: {target[0]['step_ms']:.1f} ms (target <= 50 ms)")
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"config": "conf/model/streammotp.yaml defaults", "params": model.num_parameters,
-                                   "max_rss_mb": rss, "rows": rows,
+                                   "max_rss_mb": rss, "machine": calib, "rows": rows,
                                    "note": "+MB = peak RSS added by one run, measured in a fresh process (1 thread)"},
                                   indent=2))
     return 0

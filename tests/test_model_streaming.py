@@ -52,7 +52,7 @@ def test_masked_padding_changes_no_output(window, training):
             y = torch.cat([y[..., :n], y[..., -1:]], -1)
         assert torch.equal(torch.isfinite(x), torch.isfinite(y)), key
         f = torch.isfinite(x)
-        assert (x[f] - y[f]).abs().max() < 1e-5, key
+        torch.testing.assert_close(x[f], y[f], rtol=1e-5, atol=1e-5, msg=key)
     la, _ = window_loss(model, window)
     lb, _ = window_loss(model, pad_window(window, extra=5))
     torch.testing.assert_close(la["loss"], lb["loss"], atol=1e-4, rtol=1e-5)

@@ -15,7 +15,7 @@ memory_len: 2         # F; 0 = no memory bank (ablation)
 memory_max_age_s: 3.0 # a track's memory is dropped once its newest entry is older than this
 stpe: true            # false = absolute coordinates encoded as ordinary attributes (ablation)
 dual_stream: true     # false = single-frame predictor, no tracklet branch (ablation)
-dual_tokens: step     # step: K*Tf auxiliary tokens per agent (paper); mode: K pooled tokens (cheaper)
+dual_tokens: mode     # mode: K tokens per agent, each encoding its mode's Tf steps (12x cheaper); step: K*Tf tokens, as Eq. 8 prints
 infer_assoc: hard     # association used by the dual stream in eval mode: hard (mutual argmax) | soft
 sinkhorn_iters: 20
 uncertainty_bound: 6.0  # |U| <= bound (soft tanh bound); null = unbounded

@@ -23,7 +23,7 @@ class ModelConfig:
     memory_max_age_s: float = 3.0
     stpe: bool = True
     dual_stream: bool = True
-    dual_tokens: str = "step"
+    dual_tokens: str = "mode"
     infer_assoc: str = "hard"
     sinkhorn_iters: int = 20
     uncertainty_bound: float | None = 6.0

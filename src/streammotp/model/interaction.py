@@ -12,12 +12,12 @@ from torch import Tensor, nn
 from .config import ModelConfig
 from .layers import AttentionBlock, gather, neighbours
 from .objects import Objects
-from .stpe import STPE
+from .stpe import STPE, stpe_hidden_dim
 
 
 @dataclass
 class NeighbourSet:
-    """Neighbours of each query: ``idx/valid [B, Q, k]`` and STPE ``delta [B, Q, k, D]`` (None: stpe off)."""
+    """Neighbours of each query: ``idx/valid [B, Q, k]`` and STPE hidden ``delta [B, Q, k, H]`` (None: stpe off)."""
 
     idx: Tensor
     valid: Tensor
@@ -36,13 +36,13 @@ def neighbour_set(q: Objects, k: Objects, stpe: STPE | None, cfg: ModelConfig) -
 class InteractionLayer(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
-        a = lambda: AttentionBlock(cfg.dim, cfg.heads, cfg.ffn_mult)  # noqa: E731
+        rel = stpe_hidden_dim(cfg) if cfg.stpe else None
+        a = lambda: AttentionBlock(cfg.dim, cfg.heads, cfg.ffn_mult, rel_dim=rel)  # noqa: E731
         self.det_cross, self.det_self, self.trk_cross, self.trk_self = a(), a(), a(), a()
 
     @staticmethod
     def _attend(block: AttentionBlock, x: Tensor, src: Tensor, ns: NeighbourSet) -> Tensor:
-        kv = gather(src, ns.idx)
-        return block(x.unsqueeze(-2), kv, ns.valid, ns.delta).squeeze(-2)
+        return block.forward_neighbours(x.unsqueeze(-2), src, ns.idx, ns.valid, ns.delta).squeeze(-2)
 
     def forward(self, f_det: Tensor, f_trk: Tensor, sets: dict[str, NeighbourSet]) -> tuple[Tensor, Tensor]:
         d = self._attend(self.det_cross, f_det, f_trk, sets["dt"])

@@ -32,9 +32,9 @@ def sinusoidal(x: Tensor, num_freqs: int) -> Tensor:
 def gather(x: Tensor, idx: Tensor) -> Tensor:
     """Rows of ``x [B, S, ...]`` at ``idx [B, Q, k]`` -> ``[B, Q, k, ...]`` (idx must be in range)."""
     b, q, k = idx.shape
-    flat = idx.reshape(b, q * k)
-    out = torch.gather(x, 1, flat.view(b, q * k, *([1] * (x.dim() - 2))).expand(b, q * k, *x.shape[2:]))
-    return out.view(b, q, k, *x.shape[2:])
+    s = x.shape[1]
+    flat = (idx + torch.arange(b, device=idx.device).view(b, 1, 1) * s).reshape(-1)
+    return x.reshape(b * s, *x.shape[2:]).index_select(0, flat).view(b, q, k, *x.shape[2:])
 
 
 def neighbours(
@@ -62,7 +62,8 @@ class MaskedAttention(nn.Module):
     """Multi-head attention of ``G`` queries over ``S`` per-item keys/values, with a key mask.
 
     ``q [..., G, D]``, ``kv [..., S, D]`` (already carrying any relative encoding), ``valid [..., S]``
-    -> ``[..., G, D]``. A query with no valid key gets a zero output (no NaN).
+    -> ``[..., G, D]``. A query with no valid key gets a zero output (no NaN). ``attend_projected``
+    takes keys/values already projected (``[..., S, 2D]``), for neighbour attention.
     """
 
     def __init__(self, dim: int, heads: int):
@@ -73,11 +74,14 @@ class MaskedAttention(nn.Module):
         self.out = nn.Linear(dim, dim)
 
     def forward(self, q: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
+        return self.attend_projected(q, self.kv(kv), valid)
+
+    def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
         h = self.heads
         *lead, g, d = q.shape
         s = kv.shape[-2]
         qh = self.q(q).view(*lead, g, h, d // h)
-        k, v = self.kv(kv).view(*lead, s, 2, h, d // h).unbind(-3)
+        k, v = kv.view(*lead, s, 2, h, d // h).unbind(-3)
         scores = torch.einsum("...ghc,...shc->...hgs", qh, k) / math.sqrt(d // h)
         m = valid.unsqueeze(-2).unsqueeze(-2)
         w = torch.softmax(scores.masked_fill(~m, _NEG), dim=-1) * m
@@ -86,19 +90,31 @@ class MaskedAttention(nn.Module):
 
 
 class AttentionBlock(nn.Module):
-    """Pre-norm residual attention + feed-forward: ``x [..., G, D]`` attends to ``kv [..., S, D]``."""
+    """Pre-norm residual attention (+ feed-forward unless ``ffn=False``): ``x [..., G, D]`` attends to
+    ``kv [..., S, D]``."""
 
-    def __init__(self, dim: int, heads: int, ffn_mult: int):
+    def __init__(self, dim: int, heads: int, ffn_mult: int, ffn: bool = True, rel_dim: int | None = None):
         super().__init__()
         self.norm_q = nn.LayerNorm(dim)
         self.norm_kv = nn.LayerNorm(dim)
         self.attn = MaskedAttention(dim, heads)
-        self.norm_ff = nn.LayerNorm(dim)
-        self.ff = MLP(dim, dim, hidden=ffn_mult * dim)
+        self.norm_ff = nn.LayerNorm(dim) if ffn else None
+        self.ff = MLP(dim, dim, hidden=ffn_mult * dim) if ffn else None
+        # last layer of the STPE MLP, folded into this block's key/value projection (see STPE)
+        self.rel = nn.Linear(rel_dim, 2 * dim, bias=False) if rel_dim else None
 
-    def forward(self, x: Tensor, kv: Tensor, valid: Tensor, kv_bias: Tensor | None = None) -> Tensor:
-        kv = self.norm_kv(kv)
-        if kv_bias is not None:
-            kv = kv + kv_bias
-        x = x + self.attn(self.norm_q(x), kv, valid)
-        return x + self.ff(self.norm_ff(x))
+    def _finish(self, x: Tensor, a: Tensor) -> Tensor:
+        x = x + a
+        return x + self.ff(self.norm_ff(x)) if self.ff is not None else x
+
+    def forward(self, x: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
+        return self._finish(x, self.attn(self.norm_q(x), self.norm_kv(kv), valid))
+
+    def forward_neighbours(self, x: Tensor, src: Tensor, idx: Tensor, valid: Tensor, rel: Tensor | None) -> Tensor:
+        """``x [B, Q, G, D]`` attends to rows ``idx [B, Q, k]`` of ``src [B, S, D]`` with keys/values
+        W(LN(F_j) + delta_ij): ``src`` is projected once (``S`` rows), then gathered, plus the
+        projected STPE hidden ``rel [B, Q, k, H]``; equal to projecting the ``Q * k`` gathered rows."""
+        kv = gather(self.attn.kv(self.norm_kv(src)), idx)
+        if rel is not None:
+            kv = kv + self.rel(rel)
+        return self._finish(x, self.attn.attend_projected(self.norm_q(x), kv, valid))

@@ -16,7 +16,6 @@ from .config import ModelConfig
 from .encoder import Encoder
 from .geometry import rotate
 from .interaction import Interaction
-from .layers import gather
 from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
 from .mot_head import MOTHead, hard_association
 from .objects import Objects, read_objects
@@ -109,7 +108,7 @@ class StreamMOTPCore(TensorDictModuleBase):
         aux = aux_valid = None
         if cfg.dual_stream:
             tt = sets["tt"]
-            pred_trk, logit_trk = self.trk_pred(gather(c_trk, tt.idx), tt.valid, tt.delta, self.anchors, trk.mask)
+            pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask)
             if self.training or cfg.infer_assoc == "soft":
                 assoc = torch.exp(log_plan[:, :-1, :-1])
             else:
@@ -120,7 +119,7 @@ class StreamMOTPCore(TensorDictModuleBase):
             td.set(("out", "pred_trk"), pred_trk)
             td.set(("out", "prob_trk"), _probs(logit_trk, trk.mask))
         dd = sets["dd"]
-        pred_det, logit_det = self.det_pred(gather(c_det, dd.idx), dd.valid, dd.delta, self.anchors, det.mask,
+        pred_det, logit_det = self.det_pred(c_det, dd.idx, dd.valid, dd.delta, self.anchors, det.mask,
                                             aux, aux_valid)
         td.set(("out", "affinity"), aff)
         td.set(("out", "log_plan"), log_plan)

@@ -6,7 +6,7 @@ paper: the content I + phi(A_T) is carried and updated from layer to layer (as i
 phi(x_T^{l-1}) is re-added at every layer with x_T^0 = A_T. Each decoder layer: cross-attention to
 the agent's context (its own context feature and its neighbours', with STPE: the temporal and
 social dimensions), then (dual stream, Eq. 9) cross-attention to the auxiliary tokens F_Yt, then
-self-attention among the K modes, then a GMM head per step. Everything is in the agent's frame. Each layer's means are offsets from the straight path to the
+self-attention among the K modes and one feed-forward, then a GMM head per step. Everything is in the agent's frame. Each layer's means are offsets from the straight path to the
 previous endpoint; endpoints are not detached, so every layer's head gets gradient.
 """
 
@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from .config import ModelConfig
 from .layers import MLP, AttentionBlock, sinusoidal
+from .stpe import stpe_hidden_dim
 
 GMM_DIMS = 5  # mu x, mu y, log sigma x, log sigma y, rho
 
@@ -39,8 +40,9 @@ class DecoderLayer(nn.Module):
         super().__init__()
         d = cfg.dim
         self.pos = PointEncoding(cfg)
-        self.ctx_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult)
-        self.aux_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult) if aux else None
+        rel = stpe_hidden_dim(cfg) if cfg.stpe else None
+        self.ctx_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult, ffn=False, rel_dim=rel)
+        self.aux_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult, ffn=False) if aux else None
         self.self_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult)
         self.head = MLP(d, horizon * GMM_DIMS + 1, hidden=2 * d)
         self.horizon = horizon
@@ -48,12 +50,13 @@ class DecoderLayer(nn.Module):
         self.register_buffer("path", torch.arange(1, horizon + 1, dtype=torch.float32) / cfg.future_len,
                              persistent=False)
 
-    def forward(self, h: Tensor, prev_end: Tensor, ctx: Tensor, ctx_valid: Tensor, ctx_bias: Tensor | None,
-                aux: Tensor | None, aux_valid: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
-        """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]``, ``ctx [B, A, c, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``."""
+    def forward(self, h: Tensor, prev_end: Tensor, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor,
+                ctx_rel: Tensor | None, aux: Tensor | None, aux_valid: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+        """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]``, context rows ``ctx_idx [B, A, c]`` of
+        ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``."""
         q = h + self.pos(prev_end)
         # STPE of the context tokens is per (agent, token): shared by the K queries.
-        q = self.ctx_attn(q, ctx, ctx_valid, ctx_bias)
+        q = self.ctx_attn.forward_neighbours(q, ctx, ctx_idx, ctx_valid, ctx_rel)
         if self.aux_attn is not None and aux is not None:
             q = self.aux_attn(q, aux, aux_valid)
         q = self.self_attn(q, q, torch.ones(q.shape[:-1], dtype=torch.bool, device=q.device))
@@ -77,9 +80,11 @@ class GMMPredictor(nn.Module):
         self.layers = nn.ModuleList(DecoderLayer(cfg, horizon, aux) for _ in range(cfg.pred_layers))
         self.cfg = cfg
 
-    def forward(self, ctx: Tensor, ctx_valid: Tensor, ctx_bias: Tensor | None, anchors: Tensor, agent_mask: Tensor,
-                aux: Tensor | None = None, aux_valid: Tensor | None = None) -> tuple[Tensor, Tensor]:
-        """``ctx [B, A, c, D]`` context tokens per agent, ``anchors [K, 2]`` -> gmm ``[B, A, K, T, 5]``, logits ``[B, A, K]``."""
+    def forward(self, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor, ctx_rel: Tensor | None, anchors: Tensor,
+                agent_mask: Tensor, aux: Tensor | None = None, aux_valid: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Context features ``ctx [B, A, D]``, each agent's context tokens = its neighbours ``ctx_idx
+        [B, A, c]`` (itself included) with STPE hidden ``ctx_rel``; ``anchors [K, 2]`` -> gmm
+        ``[B, A, K, T, 5]``, logits ``[B, A, K]``."""
         b, a = ctx.shape[:2]
         anchors = anchors.to(ctx.dtype)
         h = (self.intention + self.anchor_enc(anchors)).expand(b, a, -1, -1)
@@ -89,7 +94,7 @@ class GMMPredictor(nn.Module):
         ctx_valid = ctx_valid & agent_mask.unsqueeze(-1)
         gmm = logit = None
         for layer in self.layers:
-            h, gmm, logit = layer(h, end, ctx, ctx_valid, ctx_bias, aux, aux_valid)
+            h, gmm, logit = layer(h, end, ctx, ctx_idx, ctx_valid, ctx_rel, aux, aux_valid)
             end = gmm[..., -1, :2]
         m = agent_mask.to(gmm.dtype)
         return gmm * m[..., None, None, None], logit * m[..., None]

@@ -5,7 +5,6 @@ from torch import Tensor, nn
 
 from .config import ModelConfig
 from .geometry import relative_pose
-from .layers import MLP
 
 
 def relative_features(q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor, cfg: ModelConfig) -> Tensor:
@@ -20,13 +19,22 @@ def relative_features(q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor, 
                      dim=-1).float()
 
 
+def stpe_hidden_dim(cfg: ModelConfig) -> int:
+    return max(cfg.dim // 4, 8)
+
+
 class STPE(nn.Module):
-    """delta_ij = MLP([p_j - p_i, theta_j - theta_i, t_j - t_i] in i's frame) -> ``[..., D]``."""
+    """delta_ij = MLP([p_j - p_i, theta_j - theta_i, t_j - t_i] in i's frame) (Eq. 4).
+
+    Returns the MLP's hidden layer ``[..., H]`` (``H = D / 4``); its output layer is folded into each
+    attention's key/value projection (``AttentionBlock.rel``): W_kv (LN(F_j) + W_2 h_ij) =
+    W_kv LN(F_j) + (W_kv W_2) h_ij, so each of the ``Q * k`` pairs costs ``H * 2D``, not ``D * 2D``.
+    """
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        self.mlp = MLP(5, cfg.dim)
+        self.mlp = nn.Sequential(nn.Linear(5, stpe_hidden_dim(cfg)), nn.ReLU())
 
     def forward(self, q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor) -> Tensor:
         return self.mlp(relative_features(q_pose, q_t, k_pose, k_t, self.cfg))
