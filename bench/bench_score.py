@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -101,14 +102,20 @@ def _synth(out: Path, scenes: int) -> None:
     stamp.write_text(str(scenes))
 
 
-def _timed(cmd: list[str]) -> tuple[float, dict]:
+def _cpu_children() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _timed(cmd: list[str]) -> tuple[float, float, dict]:
+    """Wall and CPU seconds of one whole process, and the JSON of its last output line."""
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore")
-    t0 = time.perf_counter()
+    c0, t0 = _cpu_children(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, _cpu_children() - c0
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[:3]} failed:\n{proc.stderr[-2000:]}")
-    return dt, json.loads(proc.stdout.strip().splitlines()[-1])
+    return dt, dc, json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _same(a: dict, b: dict, keys) -> list[tuple[str, float, float]]:
@@ -161,27 +168,30 @@ def main(argv: list[str]) -> int:
         motp_score = str(Path(py).with_name("motp-score"))
         ours_cmd = [motp_score, "--dataroot", str(root), "--version", VERSION, "--split", split,
                     "--results", str(res_path), "--json"]
-        t_ours, ours = _timed(ours_cmd)
-        t_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
-        tp_ours, pours = _timed([py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)])
-        tp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
+        t_ours, c_ours, ours = _timed(ours_cmd)
+        t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
+        tp_ours, cp_ours, pours = _timed([py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)])
+        tp_dk, cp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
     bad_t = _same(ours, dk, TRACK_KEYS)
     bad_p = _same(pours, pdk, sorted(pdk))
     rows = [
-        ("tracking", t_ours, t_dk, not bad_t),
-        ("prediction", tp_ours, tp_dk, not bad_p),
+        ("tracking", t_ours, t_dk, c_ours, c_dk, not bad_t),
+        ("prediction", tp_ours, tp_dk, cp_ours, cp_dk, not bad_p),
     ]
-    print(f"dataroot: {scenes} synthetic scenes, split {split}: {n_samples} samples, {n_boxes} submitted boxes")
-    print(f"{'task':<12}{'motp-score s':>14}{'devkit s':>12}{'speed-up':>10}  identical")
-    for name, a, b, ok in rows:
-        print(f"{name:<12}{a:>14.2f}{b:>12.2f}{b / a:>9.1f}x  {ok}")
+    print(f"dataroot: {scenes} synthetic scenes, split {split}: {n_samples} samples, {n_boxes} submitted boxes; "
+          f"load average before: {os.getloadavg()[0]:.1f}")
+    print(f"{'task':<12}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}{'devkit cpu s':>13}"
+          f"{'cpu x':>8}  identical")
+    for name, a, b, ca, cb, ok in rows:
+        print(f"{name:<12}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
     if bad_t or bad_p:
         print(f"DIFFERENT VALUES: tracking {bad_t} prediction {bad_p}")
     result = {
         "scenes": scenes, "split": split, "samples": n_samples, "boxes": n_boxes, "cpu_threads": 1,
-        "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "identical": not bad_t,
-                     "amota": ours["amota"]},
-        "prediction": {"ours_s": tp_ours, "devkit_s": tp_dk, "speedup": tp_dk / tp_ours, "identical": not bad_p,
+        "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "ours_cpu_s": c_ours,
+                     "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"]},
+        "prediction": {"ours_s": tp_ours, "devkit_s": tp_dk, "speedup": tp_dk / tp_ours, "ours_cpu_s": cp_ours,
+                       "devkit_cpu_s": cp_dk, "cpu_speedup": cp_dk / cp_ours, "identical": not bad_p,
                        **n_pairs},
     }
     (HERE / "results").mkdir(exist_ok=True)

@@ -31,6 +31,8 @@ class FrameData:
     dist: np.ndarray | None  # [n, m] centre distances, NaN where >= threshold; None if n*m == 0
     nbr: list[dict[int, float]]  # [n] admissible partners of each object: column -> distance
     pos: dict[int, int]  # hypothesis id -> column
+    edges: list[tuple[int, int, float]]  # every admissible (row, column, distance), row-major
+    simple: bool  # no row and no column has two admissible partners: matching needs no solver
 
 
 def pairwise_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -49,14 +51,17 @@ def make_frame(gt_ids: list[int], gt_xy: np.ndarray, pr_ids: list[int], pr_xy: n
                pr_scores: list[float], dist_th: float) -> FrameData:
     n, m = len(gt_ids), len(pr_ids)
     if n == 0 or m == 0:
-        return FrameData(gt_ids, pr_ids, pr_scores, None, [{} for _ in range(n)], {h: j for j, h in enumerate(pr_ids)})
+        return FrameData(gt_ids, pr_ids, pr_scores, None, [{} for _ in range(n)], {h: j for j, h in enumerate(pr_ids)},
+                         [], True)
     d = pairwise_distances(gt_xy, pr_xy)
     d[d >= dist_th] = np.nan
     nbr: list[dict[int, float]] = [{} for _ in range(n)]
     ii, jj = np.nonzero(np.isfinite(d))
-    for i, j, v in zip(ii.tolist(), jj.tolist(), d[ii, jj].tolist()):
+    edges = list(zip(ii.tolist(), jj.tolist(), d[ii, jj].tolist()))
+    for i, j, v in edges:
         nbr[i][j] = v
-    return FrameData(gt_ids, pr_ids, pr_scores, d, nbr, {h: j for j, h in enumerate(pr_ids)})
+    simple = len(set(ii.tolist())) == len(edges) and len(set(jj.tolist())) == len(edges)
+    return FrameData(gt_ids, pr_ids, pr_scores, d, nbr, {h: j for j, h in enumerate(pr_ids)}, edges, simple)
 
 
 @lru_cache(maxsize=1)
@@ -146,7 +151,26 @@ def run_pass(scenes: list[list[FrameData]], threshold: float | None, num_objects
             n_frames += 1
             status = [False] * n
             claimed = 0
-            if n and n_act:
+            if n and n_act and fr.simple:
+                # Disjoint admissible pairs: steps 1 and 2 both pair each active one (unique optimum).
+                pr_ids = fr.pr_ids
+                for i, j, d in fr.edges:
+                    if taken[j]:
+                        continue
+                    o = gt_ids[i]
+                    h = pr_ids[j]
+                    prev = pairing.get(o)
+                    if prev is not None and prev != h:
+                        switches += 1
+                    else:
+                        matches += 1
+                        if collect_scores:
+                            scores_out.append(scores[j])
+                    dist_sum += d
+                    pairing[o] = h
+                    status[i] = True
+                    claimed += 1
+            elif n and n_act:
                 pos = fr.pos
                 nbr = fr.nbr
                 # 1. keep previous pairings that are still admissible
