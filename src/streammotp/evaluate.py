@@ -51,7 +51,13 @@ def load_checkpoint_model(path: Path):
 
     state = ckpt.load(path)
     model = build_model(state["config"]["model"])
-    model.load_state_dict(state["model"])
+    try:
+        model.load_state_dict(state["model"])
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[:3]
+        raise ckpt.CheckpointError(f"{path}: its weights do not fit the model this code builds from its own "
+                                   f"model config (written by another version of streammotp.model?): "
+                                   f"{' '.join(first)[:600]}") from None
     return model.eval(), state
 
 
