@@ -238,6 +238,7 @@ def evaluate_model(model, store, split: str, eval_cfg: EvalConfig | Mapping[str,
                    out_dir: str | Path | None = None) -> dict[str, float]:
     """Validation entry for the trainer: DESIGN.md metric keys (+ ``ms_per_frame``) of ``model`` on ``split``."""
     cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
+    model = getattr(model, "module", model)  # DDP / compiled wrappers hold the StreamMOTP as .module
     was_training = model.training
     model.eval()
     try:
