@@ -43,13 +43,16 @@ def _command_line_overrides() -> list[str]:
         return []
 
 
-def _run_dir_from_hydra() -> Path:
+def _run_dir(cfg) -> Path:
+    """Hydra's run folder; composed without the Hydra app (demo, library use): ``paths.runs/<time>``."""
     try:
         from hydra.core.hydra_config import HydraConfig
 
         return Path(HydraConfig.get().runtime.output_dir)
     except Exception:  # noqa: BLE001
-        return Path.cwd()
+        import time
+
+        return Path(str(cfg.paths.runs)) / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S")
 
 
 def merge_resume_config(saved: dict, cfg, overrides: list[str]):
@@ -120,7 +123,7 @@ def run_training(cfg) -> dict[str, Any]:
                 f"not {ctx.world_size}: each rank's sampler position is restored")
         cfg = merge_resume_config(saved_state["config"], cfg, _command_line_overrides())
     else:
-        run_dir = broadcast_object(ctx, str(_run_dir_from_hydra()) if ctx.is_main else None)
+        run_dir = broadcast_object(ctx, str(_run_dir(cfg)) if ctx.is_main else None)
     run_dir = Path(run_dir)
     if ctx.is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -132,7 +135,7 @@ def run_training(cfg) -> dict[str, Any]:
 
     from streammotp.engine.components import build_components
 
-    parts = build_components(cfg, train_cfg, ctx, saved_state)
+    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir)
 
     run: ms.RunLogger | ms.NullRunLogger = ms.NullRunLogger()
     if ctx.is_main and client is not None:
@@ -181,6 +184,8 @@ def run_training(cfg) -> dict[str, Any]:
                     if (run_dir / name).exists():
                         run.log_artifact(run_dir / name, "checkpoints")
             _log_curves(run, result.history, run_dir)
+            if (run_dir / "val").is_dir():
+                run.log_artifacts(run_dir / "val", "submissions/val")
             log.info("%s after epoch %d (step %d); checkpoints in %s; run %s", result.end_reason, result.state.epoch,
                      result.state.step, run_dir, run.run_id)
     except BaseException as err:

@@ -53,7 +53,8 @@ def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int,
     return points
 
 
-def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None) -> Components:
+def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None,
+                     run_dir: Path | None = None) -> Components:
     from omegaconf import OmegaConf
 
     from streammotp.data import load_frames_from_cfg, make_window_buffer
@@ -95,7 +96,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     val_buffer = make_window_buffer(store, val_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
                                     seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride, shuffle=False)
     val_batches = WindowBatches(val_buffer, train_cfg.batch_size)
-    online = _online_evaluator(cfg, train_cfg, store, ctx)
+    online = _online_evaluator(cfg, train_cfg, store, ctx, None if run_dir is None else Path(run_dir) / "val")
 
     def validate(obj: nn.Module) -> dict[str, float]:
         """Val window losses + association accuracy (summed over ranks), then the online evaluation."""
@@ -131,7 +132,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     return Components(objective, batches, validate, store, store.key, det_hash, detector, extra)
 
 
-def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext):
+def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext, out_dir: Path | None):
     """``streammotp.tracking.evaluate_model`` over whole val scenes (rank 0; metrics shared), if it exists."""
     if train_cfg.online_eval in (False, "false", "off", None):
         return None
@@ -147,7 +148,8 @@ def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext):
     def run(model: nn.Module) -> dict[str, float]:
         metrics = None
         if ctx.is_main:
-            metrics = {k: float(v) for k, v in evaluate_model(model, store, str(cfg.data.val_split), cfg.eval).items()}
+            metrics = {k: float(v) for k, v in evaluate_model(model, store, str(cfg.data.val_split), cfg.eval,
+                                                                 out_dir).items()}
         return broadcast_object(ctx, metrics) or {}
 
     return run

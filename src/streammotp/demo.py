@@ -1,0 +1,99 @@
+"""``make demo`` / ``python -m streammotp.demo [overrides]``: the whole pipeline on the default data.
+
+1. synthesize the default dataset (``data.dataroot``) when it is absent;
+2. train the small demo config (conf/demo.yaml + conf/train/demo.yaml, time-capped by
+   ``train.max_minutes``), logging to the embedded MLflow store;
+3. evaluate on val: the trained model (the trainer's final online validation over whole val scenes)
+   and the Kalman baseline through the same tracking path and metrics;
+4. print one results table (which is better, per metric) and how to open the run in MLflow.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from streammotp.train import CONF_DIR
+
+# (key, higher is better) in the order the table shows them; DESIGN.md metric names.
+TABLE = [("amota", True), ("amotp", False), ("mota", True), ("recall", True), ("ids", False), ("frag", False),
+         ("minade_k6_3s", False), ("minfde_k6_3s", False), ("mr_k6_3s", False),
+         ("minade_k6_6s", False), ("minfde_k6_6s", False), ("mr_k6_6s", False), ("tc_3s", False)]
+
+
+def _compose(extra: list[str]):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    demo = OmegaConf.load(CONF_DIR / "demo.yaml")
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="demo"):
+        cfg = compose(config_name="config", overrides=[*demo.overrides, *extra])
+    return cfg, demo
+
+
+def _ensure_dataset(cfg, workers: int) -> None:
+    root = Path(str(cfg.data.dataroot))
+    if (root / str(cfg.data.version) / "scene.json").exists() and Path(str(cfg.detector.path)).exists():
+        print(f"[demo] dataset present: {root}")
+        return
+    from streammotp.world.cli import main as synth_main
+
+    print(f"[demo] synthesizing the default dataset into {root} ...", flush=True)
+    code = synth_main(["synth", f"out={root}", f"workers={workers}"])
+    if code:
+        raise SystemExit(f"[demo] synthesis failed (exit {code})")
+
+
+def results_table(rows: dict[str, dict[str, float]]) -> str:
+    """Markdown table of the metrics every row has, with a last column naming the better row."""
+    names = list(rows)
+    keys = [(k, hi) for k, hi in TABLE if all(k in rows[n] for n in names)]
+    lines = ["| metric | " + " | ".join(names) + " | better |", "|---|" + "---|" * len(names) + "---|"]
+    for key, higher in keys:
+        vals = [rows[n][key] for n in names]
+        best = max(vals) if higher else min(vals)
+        winner = names[vals.index(best)] if vals.count(best) == 1 else "tie"
+        arrow = "higher" if higher else "lower"
+        lines.append(f"| {key} ({arrow} is better) | " + " | ".join(f"{v:.4g}" for v in vals) + f" | {winner} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    t0 = time.monotonic()
+    cfg, demo = _compose(argv)
+    _ensure_dataset(cfg, int(demo.synth_workers))
+    from streammotp.train import run_training
+
+    print(f"[demo] training (at most {cfg.train.max_minutes} min of training, then a final validation) ...", flush=True)
+    metrics = run_training(cfg)
+    rows = {"streammotp": {k: v for k, v in metrics.items() if isinstance(v, (int, float))}}
+
+    # The non-learned baseline through the same tracking path and metrics.
+    try:
+        from streammotp.data import load_frames_from_cfg
+        from streammotp.tracking.evaluate import evaluate_baseline
+    except ImportError:
+        evaluate_baseline = None
+    if evaluate_baseline is not None:
+        store = load_frames_from_cfg(cfg)
+        rows["kalman"] = evaluate_baseline(store, str(cfg.data.val_split), cfg.eval,
+                                           Path(metrics["run_dir"]) / "kalman_val")
+
+    print("\n[demo] results on the val split "
+          f"({cfg.data.val_split}, detector={cfg.detector.name}, {metrics['epoch']} epochs / {metrics['step']} steps, "
+          f"ended: {metrics['end_reason']})\n")
+    print(results_table(rows))
+    if len(rows) > 1 and "amota" in rows["kalman"] and "amota" in rows["streammotp"]:
+        better = max(rows, key=lambda n: rows[n]["amota"])
+        print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; the "
+              f"paper trains 180 epochs (conf/train/paper.yaml).")
+    print(f"\n[demo] MLflow run {metrics['run_id']}: run `make ui` and open http://127.0.0.1:5000 "
+          f"(experiment '{cfg.logger.experiment}'); checkpoints in {metrics['run_dir']}")
+    print(f"[demo] total wall time {(time.monotonic() - t0) / 60:.1f} min")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
