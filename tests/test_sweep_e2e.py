@@ -1,14 +1,17 @@
-"""A tiny sweep end to end into a real local MLflow store: killed after its first cell, re-run,
-the finished cell skipped, the table read back from MLflow (real processes, real training/eval)."""
+"""A tiny sweep end to end into a real local MLflow store: killed after its first cell, re-run in
+parallel (joblib, through the `mlflow server` the sweep command starts on 127.0.0.1), the finished
+cell skipped, the table read back from MLflow (real processes, real training and evaluation)."""
 
 import csv
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -70,7 +73,10 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
                     first = done[0]
                     break
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:  # it ended on its own (a failure: reported below)
+            pass
         out1 = proc.communicate(timeout=30)[0].decode()
     assert first is not None, f"no cell finished before the deadline:\n{out1[-4000:]}"
     cells = _cells(client, exp_id)
@@ -78,9 +84,14 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
     parent_id = first.data.tags[tags.PARENT]
     assert client.get_run(parent_id).info.status == "RUNNING"  # killed: the sweep run was never ended
 
-    proc2 = subprocess.run(sweep, env=_env(home), cwd=home, capture_output=True, text=True, timeout=300)
+    proc2 = subprocess.run([*sweep, "hydra/launcher=parallel", "hydra.launcher.n_jobs=2"], env=_env(home), cwd=home,
+                           capture_output=True, text=True, timeout=300)
     out2 = proc2.stdout + proc2.stderr
     assert proc2.returncode == 0, out2[-4000:]
+    server = re.search(r"log through mlflow server (http://127\.0\.0\.1:(\d+))", out2)
+    assert server, out2[-3000:]
+    with pytest.raises(OSError):  # stopped with the sweep
+        urllib.request.urlopen(server.group(1) + "/health", timeout=2)
     assert f"already finished in run {first.info.run_id}: skipped" in out2
     assert f"continuing sweep run {parent_id}" in out2
     cells = _cells(client, exp_id)

@@ -45,7 +45,9 @@ class LocalMlflowServer:
             cmd += ["--artifacts-destination", self.artifact_root]
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
-        env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true")
+        # Server-side job execution (GenAI scorer jobs) is not used by a sweep and adds about a minute
+        # to the start on a loaded 2-core machine.
+        env = dict(os.environ, MLFLOW_DISABLE_TELEMETRY="true", MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false")
         env.pop("MLFLOW_TRACKING_URI", None)
         self.proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         deadline = time.monotonic() + self.start_timeout_s

@@ -144,6 +144,10 @@ def checkpoint_of(client, run: history.RunRecord) -> tuple[str | None, str | Non
             ckpt = client.get_run(train_id).data.tags.get(tags.TAG_CHECKPOINT, ckpt)
         except Exception:  # noqa: BLE001 - the training run may live in another store
             pass
+    if ckpt and Path(ckpt).is_dir():
+        for name in ("best.pt", "last.pt"):
+            if (Path(ckpt) / name).exists():
+                return train_id, str(Path(ckpt) / name)
     return train_id, ckpt
 
 

@@ -1,0 +1,148 @@
+"""Sweep files, launcher/sweeper configs and the pieces of the sweep command (no training)."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from streammotp.experiments import spec as spec_mod
+from streammotp.experiments.cell import CONF_DIR
+from streammotp.experiments.cellkey import cell_hash
+from streammotp.experiments.history import effective_status
+from streammotp.experiments.sweep import _is_sweep_value, cell_command, parse_args
+
+PAPER_TABLES = ("overall", "ablation", "slice_memory", "memory_length", "detectors")
+
+
+def _compose(overrides, hydra=False):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=overrides, return_hydra_config=hydra)
+
+
+@pytest.mark.parametrize("name", [*PAPER_TABLES, "search"])
+def test_sweep_file_composes_every_cell(name, tmp_path, monkeypatch):
+    """Each file loads, states both scales, and every cell of its grid composes under Hydra."""
+    monkeypatch.setenv("STREAMMOTP_HOME", str(tmp_path))
+    s = spec_mod.load(name)
+    assert s.scale("small").description and s.scale("paper").description
+    assert s.metrics and s.rows
+    cmd = cell_command(s, parse_args([name]), s.scale("small").seeds, tmp_path / "sweep")
+    fixed = [o for o in cmd[4:] if not spec_mod.override_key(o).startswith("hydra") and not _is_sweep_value(o)]
+    from omegaconf import OmegaConf
+
+    for choice in list(s.cells) or [None]:
+        cfg = _compose(fixed + ([f"experiment={choice}"] if choice else []))
+        for key, values in s.grid.items():  # every grid value is accepted by the config
+            for v in values:
+                _compose(fixed + [f"{key}={v}"] + ([f"experiment={choice}"] if choice else []))
+        for row in s.rows:  # rows are config keys the cell runs record as params
+            if row not in s.grid and row != "baseline":
+                assert OmegaConf.select(cfg, row) is not None, f"{name}: row key {row} is not in the config"
+
+
+def test_ablation_rows_are_the_papers_five():
+    s = spec_mod.load("ablation")
+    rows = []
+    for choice in s.cells:
+        cfg = _compose([f"experiment={choice}"])
+        rows.append((cfg.model.memory_len > 0, cfg.model.stpe, cfg.model.dual_stream))
+    assert rows == [(False, False, False), (False, True, True), (True, False, True), (True, True, False), (True, True, True)]
+
+
+def test_overall_settings_use_the_right_detector():
+    for choice, det, setting, base in [("overall/streammotp_setting1", "gt", "one_step", None),
+                                       ("overall/streammotp_setting2", "megvii", "multi_step", None),
+                                       ("overall/kalman_setting2", "megvii", "multi_step", "kalman")]:
+        cfg = _compose([f"experiment={choice}"])
+        assert (cfg.detector.name, cfg.eval.setting, cfg.baseline) == (det, setting, base)
+
+
+@pytest.mark.parametrize("launcher,target,field,value", [
+    ("parallel", "JoblibLauncher", "n_jobs", 2),
+    ("local_jobs", "LocalLauncher", "tasks_per_node", 1),
+    ("slurm", "SlurmLauncher", "max_num_timeout", 3),
+])
+def test_launcher_choices_extend_the_plugins(launcher, target, field, value):
+    cfg = _compose([f"hydra/launcher={launcher}"], hydra=True)
+    assert cfg.hydra.launcher._target_.endswith(target)
+    assert cfg.hydra.launcher[field] == value
+    with pytest.raises(Exception, match="abc"):  # the plugin's typed schema is enforced
+        _compose([f"hydra/launcher={launcher}", f"hydra.launcher.{field}=abc"], hydra=True)
+
+
+def test_optuna_search_is_in_memory():
+    s = spec_mod.load("search")
+    over = [o for o in s.sweep_overrides((0,)) if not _is_sweep_value(o) or o.startswith("hydra")]
+    cfg = _compose([o for o in over if not _is_sweep_value(o)], hydra=True)
+    assert "optuna" in cfg.hydra.sweeper._target_.lower()
+    assert cfg.hydra.sweeper.storage is None and cfg.hydra.sweeper.direction == "maximize"
+    assert set(s.search.params) <= set(s.rows)
+
+
+def test_spec_errors_name_file_and_field(tmp_path):
+    base = {"name": "x", "rows": ["model.dim"], "metrics": ["amota"], "grid": {"model.dim": [8]},
+            "scales": {"small": {"seeds": [0]}, "paper": {"seeds": [0]}}}
+    for broken, msg in [({**base, "colour": 1}, "unknown field"), ({**base, "scales": {"small": {}}}, "'paper'"),
+                        ({k: v for k, v in base.items() if k != "metrics"}, "missing field 'metrics'"),
+                        ({**base, "grid": {"model.dim": []}}, "grid.model.dim is empty"),
+                        ({**base, "grid": None, "search": {"objective": "amota", "direction": "up", "params": {"a": "b"}}},
+                         "search.direction")]:
+        path = tmp_path / "x.yaml"
+        path.write_text(json.dumps(broken))
+        with pytest.raises(ValueError, match=msg) as err:
+            spec_mod.load(str(path))
+        assert str(path) in str(err.value)
+    with pytest.raises(FileNotFoundError, match="known sweeps"):
+        spec_mod.load("no_such_table")
+
+
+def test_sweep_arguments_and_override_merging():
+    a = parse_args(["ablation", "sweep.seeds=[0,1,2]", "sweep.scale=paper", "hydra/launcher=parallel", "seed=5"])
+    assert a.seeds == (0, 1, 2) and a.scale == "paper" and a.launcher == "parallel" and a.overrides[-1] == "seed=5"
+    with pytest.raises(ValueError, match="unknown sweep argument 'sweep.seed'"):
+        parse_args(["ablation", "sweep.seed=1"])
+    assert spec_mod.merge_overrides(["a=1", "b=2"], ["a=3", "+c=4"], ["c=5"]) == ["b=2", "a=3", "c=5"]
+    assert _is_sweep_value("model.dim=16,32") and not _is_sweep_value("train.betas=[0.9,0.99]")
+    assert _is_sweep_value("train.lr=interval(1e-4, 1e-3)")
+
+
+def test_cell_hash_ignores_where_and_sees_what():
+    cfg = {"model": {"memory_len": 2, "dim": 16}, "seed": 0, "logger": {"tracking_uri": "a"}, "paths": {"root": "/x"},
+           "resume": None, "eval": {"out_dir": "/o", "setting": "multi_step"}}
+    moved = json.loads(json.dumps(cfg))
+    moved["logger"]["tracking_uri"], moved["paths"]["root"], moved["eval"]["out_dir"], moved["resume"] = "b", "/y", "/p", "r"
+    reordered = {k: cfg[k] for k in reversed(list(cfg))}
+    assert cell_hash(cfg) == cell_hash(moved) == cell_hash(reordered)
+    for key, value in [("model", {"memory_len": 0, "dim": 16}), ("seed", 1), ("eval", {"out_dir": "/o", "setting": "one_step"})]:
+        assert cell_hash({**cfg, key: value}) != cell_hash(cfg)
+
+
+def test_dead_by_pid_on_this_host():
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    host = socket.gethostname()
+    now = 1000.0
+    tags = {"streammotp.heartbeat": "990", "streammotp.pid": str(proc.pid), "streammotp.host": host}
+    assert effective_status("RUNNING", tags, now=now) == "dead"  # fresh beat, but its process is gone
+    assert effective_status("RUNNING", {**tags, "streammotp.pid": str(os.getpid())}, now=now) == "running"
+    assert effective_status("RUNNING", {**tags, "streammotp.pid": str(os.getpid())}, now=now + 500) == "dead"
+    assert effective_status("KILLED", tags, now=now) == "killed"
+
+
+def test_sweep_plot(tmp_path):
+    from streammotp.experiments.history import RunRecord
+    from streammotp.experiments.plots import sweep_plot
+    from streammotp.experiments.tables import group
+
+    runs = [RunRecord(f"r{i}", "e", "", "finished", "FINISHED", None, None,
+                      params={"data.slice_len": str(k), "model.memory_len": str(m)},
+                      metrics={"minade_k6_3s": 1.0 / k + 0.1 * m + 0.01 * s})
+            for i, (k, m, s) in enumerate([(k, m, s) for k in (3, 5, 10) for m in (0, 2) for s in (0, 1)])]
+    table = group(runs, ["data.slice_len", "model.memory_len"], ["minade_k6_3s"])
+    path = sweep_plot(table, spec_mod.PlotSpec("data.slice_len", ("minade_k6_3s",), "model.memory_len"), tmp_path / "p.png")
+    assert path is not None and path.stat().st_size > 5000
+    assert sweep_plot(table, spec_mod.PlotSpec("train.lr", ("minade_k6_3s",)), tmp_path / "q.png") is None
