@@ -30,6 +30,7 @@ DT_S = 0.5
 
 @dataclass
 class PredEntry:
+    idx: int  # row in PredictionFile.modes / .probs
     sample: str
     frame: int  # keyframe index in its scene
     scene: int
@@ -47,6 +48,8 @@ class PredictionFile:
     horizon: int  # T steps
     k: int
     entries: list[PredEntry]
+    modes: np.ndarray  # [N, K, T, 2] every entry's modes (entry.modes are views of it)
+    probs: np.ndarray  # [N, K]
 
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions") -> PredictionFile:
@@ -65,16 +68,64 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
     results = data["results"]
     check_sample_tokens(results, gt, source)
     pos = {s.token: (si, fi) for si, sc in enumerate(gt.scenes) for fi, s in enumerate(sc.samples)}
-    entries: list[PredEntry] = []
+    flat: list[tuple[str, dict]] = []
     for token in gt.sample_tokens:
         items = results[token]
         if not isinstance(items, list):
             raise SubmissionError(f"{source}: results[{token!r}] must be a list")
         if len(items) > MAX_BOXES_PER_SAMPLE:
             raise SubmissionError(f"{source}: sample {token!r} has {len(items)} entries; at most {MAX_BOXES_PER_SAMPLE}")
+        flat.extend((token, e) for e in items)
+    try:
+        modes, probs, xy, cls, score, ids = _batch(flat, K, T)
+    except (ValueError, TypeError, KeyError, AttributeError):
+        _find_bad_entry(results, gt, K, T, source)
+        raise SubmissionError(f"{source}: malformed entries") from None
+    entries = []
+    for n, (token, _) in enumerate(flat):
         si, fi = pos[token]
+        entries.append(PredEntry(n, token, fi, si, ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), modes[n], probs[n]))
+    return PredictionFile(float(meta["dt"]), T, K, entries, modes, probs)
+
+
+_FIELDS = frozenset(("tracking_id", "tracking_name", "tracking_score", "translation", "modes", "probs"))
+
+
+def _batch(flat: list[tuple[str, dict]], K: int, T: int):
+    """All entries converted at once; raises ValueError on anything :func:`_find_bad_entry` would name."""
+    if not all(type(e) is dict and _FIELDS <= e.keys() for _, e in flat):
+        raise ValueError
+    n = len(flat)
+    modes = np.array([e["modes"] for _, e in flat], dtype=np.float64).reshape(n, K, T, 2)
+    probs = np.array([e["probs"] for _, e in flat], dtype=np.float64).reshape(n, K)
+    if any(len(e["translation"]) not in (2, 3) for _, e in flat):
+        raise ValueError
+    xy = np.array([e["translation"][:2] for _, e in flat], dtype=np.float64).reshape(n, 2)
+    np.array([e["translation"] for _, e in flat if len(e["translation"]) == 3], dtype=np.float64)
+    score = np.array([e["tracking_score"] for _, e in flat], dtype=np.float64).reshape(n)
+    for arr in (modes, probs, xy, score):
+        if not np.isfinite(arr).all():
+            raise ValueError
+    cls = [TRACKING_CLASSES.index(e["tracking_name"]) for _, e in flat]
+    ids = [e["tracking_id"] for _, e in flat]
+    if not all(type(t) in (str, int) for t in ids):
+        raise ValueError
+    seen: set = set()
+    for (token, _), t in zip(flat, ids):
+        if (token, t) in seen:
+            raise ValueError
+        seen.add((token, t))
+    for (_, e) in flat:  # nested lists of the right total size but wrong nesting
+        if len(e["modes"]) != K or len(e["probs"]) != K:
+            raise ValueError
+    return modes, probs, xy.tolist(), cls, score.tolist(), ids
+
+
+def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str) -> None:
+    """Entry-by-entry checks that raise a SubmissionError naming the first bad entry."""
+    for token in gt.sample_tokens:
         seen: set = set()
-        for i, e in enumerate(items):
+        for i, e in enumerate(results[token]):
             where = f"{source}: sample {token!r} entry {i}"
             if not isinstance(e, dict):
                 raise SubmissionError(f"{where}: an entry must be an object")
@@ -106,9 +157,6 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
                               ("probs", probs)):
                 if not np.all(np.isfinite(arr)):
                     raise SubmissionError(f"{where}: {name} has NaN or infinite values")
-            entries.append(PredEntry(token, fi, si, tid, TRACKING_CLASSES.index(e["tracking_name"]), score,
-                                     (float(xyz[0]), float(xyz[1])), modes, probs))
-    return PredictionFile(float(meta["dt"]), T, K, entries)
 
 
 def match_entries(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tuple[list[tuple[PredEntry, str | None]], int]:
@@ -181,19 +229,24 @@ def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: t
     return out
 
 
-def temporal_consistency(entries: list[PredEntry], steps: int) -> tuple[float, int]:
+def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: int) -> tuple[float, int]:
     """Mean ADE between the top-1 modes of one track in consecutive keyframes over their ``steps - 1``
     overlapping steps (frame t-1 predicts t..t+steps-1, frame t predicts t+1..t+steps); (value, pairs)."""
-    by_key = {(e.scene, e.frame, e.track_id): e for e in entries}
-    vals = []
+    by_key = {(e.scene, e.frame, e.track_id): e.idx for e in entries}
+    prev_idx, cur_idx = [], []
     for e in entries:
-        prev = by_key.get((e.scene, e.frame - 1, e.track_id))
-        if prev is None:
-            continue
-        a = prev.modes[int(np.flip(prev.probs.argsort())[0]), 1:steps]
-        b = e.modes[int(np.flip(e.probs.argsort())[0]), : steps - 1]
-        vals.append(float(np.mean(np.linalg.norm(a - b, axis=-1))))
-    return (float(np.mean(vals)) if vals else float("nan")), len(vals)
+        p = by_key.get((e.scene, e.frame - 1, e.track_id))
+        if p is not None:
+            prev_idx.append(p)
+            cur_idx.append(e.idx)
+    if not cur_idx:
+        return float("nan"), 0
+    top = np.flip(pf.probs.argsort(axis=-1), axis=-1)[:, 0]
+    rows = np.arange(len(top))
+    a = pf.modes[rows, top][prev_idx, 1:steps]
+    b = pf.modes[rows, top][cur_idx, : steps - 1]
+    per_pair = np.mean(np.linalg.norm(a - b, axis=-1), axis=-1)
+    return float(np.mean(per_pair)), len(cur_idx)
 
 
 def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...] = TRACKING_CLASSES,
@@ -234,8 +287,9 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
         out[f"pred_pairs_{h}s"] = float(len(pairs))
         out[f"pred_short_future_{h}s"] = float(skipped)
         if pairs:
-            modes = np.stack([e.modes[:, :steps] for e, _ in pairs])
-            probs = np.stack([e.probs for e, _ in pairs])
+            idx = [e.idx for e, _ in pairs]
+            modes = pf.modes[idx][:, :, :steps]
+            probs = pf.probs[idx]
             per_agent = topk_metrics(modes, probs, np.stack(futures), ks)
             for m in ("minade", "minfde", "mr", "mrfde"):
                 for k in ks:
@@ -243,6 +297,6 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
         else:
             for n in names:
                 out[n] = float("nan")
-        out[f"tc_{h}s"], n_tc = temporal_consistency(kept_all, steps)
+        out[f"tc_{h}s"], n_tc = temporal_consistency(pf, kept_all, steps)
         out[f"tc_pairs_{h}s"] = float(n_tc)
     return out, pairs_by_h
