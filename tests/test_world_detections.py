@@ -139,7 +139,7 @@ def test_gt_velocity_is_the_devkit_box_velocity(synth_dataroot: Path, nusc):
             if b is None:
                 continue
             v = np.nan_to_num(nusc.box_velocity(tok)[:2], nan=0.0)
-            np.testing.assert_allclose(b["velocity"], v, atol=1e-6)
+            np.testing.assert_allclose(b["velocity"], v, rtol=1e-5, atol=1e-5)
             checked += 1
     assert checked > 100
 

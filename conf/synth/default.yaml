@@ -19,26 +19,26 @@ sim:
 
 town:
   block_min_m: 70.0
-  block_max_m: 150.0
+  block_max_m: 160.0
   lane_width_m: 3.5
   two_lane_prob: 0.55      # probability that a road has two lanes per direction (else one)
   sidewalk_width_m: 3.0
   building_setback_m: 2.0  # gap between sidewalk and building footprint
-  signal_prob: 0.6         # probability that an intersection has traffic lights
-  signal_green_s: [18.0, 32.0]
+  signal_prob: 0.35        # probability that an intersection has traffic lights
+  signal_green_s: [12.0, 25.0]
   signal_amber_s: 3.0
   spawn_margin_m: 90.0     # agents are spawned within this distance of the ego's route
-  annotation_range_m: 80.0 # objects are annotated while within this xy distance of the ego
+  annotation_range_m: 65.0 # objects are annotated while within this xy distance of the ego
   global_offset_m: [300.0, 2500.0]  # town origin in the global frame (random per scene)
 
 ego:
-  v0: [6.0, 13.0]          # desired speed range
-  stationary_prob: 0.1     # ego waits (parked at the curb) for the whole scene
+  v0: [9.0, 16.0]          # desired speed range
+  stationary_prob: 0.05     # ego waits (parked at the curb) for the whole scene
   lidar_height_m: 1.84
   lidar_forward_m: 0.94
 
 idm:
-  time_headway_s: 1.3
+  time_headway_s: 1.1
   min_gap_m: 2.0
   accel_exponent: 4.0
   comfort_decel: 2.2
@@ -64,13 +64,14 @@ pedestrian:
   pause_s: [2.0, 8.0]      # ... for this long
   cross_prob: 0.5          # at an intersection: cross the road (else turn the corner)
   jaywalk_prob: 0.1        # per walker: one mid-block crossing
-  speed_noise_std: 0.15
+  speed_noise_std: 0.12
   heading_noise_std: 0.03  # standing pedestrians turn in place (rad per keyframe)
+  walk_heading_std: 0.08   # walkers' body heading wanders around their path direction (rad)
 
 annotation_noise:
-  pos_std_m: 0.02          # moving objects only: static ones keep one box, as annotators do
-  yaw_std_rad: 0.004
-  pedestrian_yaw_std_rad: 0.03
+  pos_std_m: 0.01          # moving objects only: static ones keep one box, as annotators do
+  yaw_std_rad: 0.002
+  pedestrian_yaw_std_rad: 0.01
   size_std_frac: 0.0       # annotators keep one size per instance
 
 lidar:
@@ -92,8 +93,8 @@ classes:
     categories: {vehicle.car: 0.96, vehicle.emergency.police: 0.04}
     size_mean: [1.95, 4.62, 1.73]
     size_std: [0.12, 0.35, 0.15]
-    moving_per_km: 24.0
-    parked_per_km: 24.0
+    moving_per_km: 30.0
+    parked_per_km: 42.0
     v0: [11.0, 17.0]
     a_max: 2.0
   truck:
@@ -108,8 +109,8 @@ classes:
     categories: {vehicle.bus.rigid: 0.85, vehicle.bus.bendy: 0.15}
     size_mean: [2.95, 11.2, 3.45]
     size_std: [0.1, 1.2, 0.2]
-    moving_per_km: 2.0
-    parked_per_km: 0.5
+    moving_per_km: 4.0
+    parked_per_km: 0.6
     v0: [7.0, 11.0]
     a_max: 0.9
   trailer:
@@ -117,8 +118,8 @@ classes:
     size_mean: [2.9, 10.0, 3.6]
     size_std: [0.2, 2.0, 0.4]
     moving_per_km: 0.0      # moving trailers are towed by trucks (tow_prob)
-    parked_per_km: 3.0
-    tow_prob: 0.05           # probability that a moving truck tows a trailer
+    parked_per_km: 1.2
+    tow_prob: 0.03           # probability that a moving truck tows a trailer
     v0: [0.0, 0.0]
     a_max: 0.0
   motorcycle:
@@ -126,15 +127,15 @@ classes:
     size_mean: [0.8, 2.1, 1.45]
     size_std: [0.1, 0.2, 0.1]
     moving_per_km: 2.0
-    parked_per_km: 2.0
+    parked_per_km: 2.5
     v0: [9.0, 15.0]
     a_max: 2.5
   bicycle:
     categories: {vehicle.bicycle: 1.0}
     size_mean: [0.6, 1.7, 1.3]
     size_std: [0.06, 0.1, 0.1]
-    moving_per_km: 2.0
-    parked_per_km: 1.5
+    moving_per_km: 0.8
+    parked_per_km: 1.2
     v0: [3.5, 6.0]
     a_max: 1.0
   pedestrian:

@@ -1,4 +1,5 @@
-"""Typed configuration of the synthetic world (filled from ``conf/synth/default.yaml``).
+"""Typed configuration of the synthetic world, filled from ``conf/synth/default.yaml`` (the only place
+the values live: these classes have no defaults).
 
 Every field mirrors a key of that file; ``from_mapping`` rejects unknown or missing keys by name so
 that a typo in an override fails loudly instead of being ignored.
@@ -10,105 +11,106 @@ import dataclasses
 import types
 import typing
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 
 @dataclass(frozen=True)
 class KeyframeConfig:
-    interval_s: float = 0.5
-    offgrid_prob: float = 0.15
-    sweep_s: float = 0.05
-    jitter_std_s: float = 0.004
+    interval_s: float
+    offgrid_prob: float
+    sweep_s: float
+    jitter_std_s: float
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    dt: float = 0.2
-    warmup_s: float = 8.0
+    dt: float
+    warmup_s: float
 
 
 @dataclass(frozen=True)
 class TownConfig:
-    block_min_m: float = 70.0
-    block_max_m: float = 150.0
-    lane_width_m: float = 3.5
-    two_lane_prob: float = 0.55
-    sidewalk_width_m: float = 3.0
-    building_setback_m: float = 2.0
-    signal_prob: float = 0.6
-    signal_green_s: tuple[float, float] = (18.0, 32.0)
-    signal_amber_s: float = 3.0
-    spawn_margin_m: float = 90.0
-    annotation_range_m: float = 80.0
-    global_offset_m: tuple[float, float] = (300.0, 2500.0)
+    block_min_m: float
+    block_max_m: float
+    lane_width_m: float
+    two_lane_prob: float
+    sidewalk_width_m: float
+    building_setback_m: float
+    signal_prob: float
+    signal_green_s: tuple[float, float]
+    signal_amber_s: float
+    spawn_margin_m: float
+    annotation_range_m: float
+    global_offset_m: tuple[float, float]
 
 
 @dataclass(frozen=True)
 class EgoConfig:
-    v0: tuple[float, float] = (6.0, 13.0)
-    stationary_prob: float = 0.1
-    lidar_height_m: float = 1.84
-    lidar_forward_m: float = 0.94
+    v0: tuple[float, float]
+    stationary_prob: float
+    lidar_height_m: float
+    lidar_forward_m: float
 
 
 @dataclass(frozen=True)
 class IdmConfig:
-    time_headway_s: float = 1.3
-    min_gap_m: float = 2.0
-    accel_exponent: float = 4.0
-    comfort_decel: float = 2.2
-    max_decel: float = 8.0
-    lateral_margin_m: float = 0.4
-    lookahead_m: float = 60.0
+    time_headway_s: float
+    min_gap_m: float
+    accel_exponent: float
+    comfort_decel: float
+    max_decel: float
+    lateral_margin_m: float
+    lookahead_m: float
 
 
 @dataclass(frozen=True)
 class RouteConfig:
-    straight_prob: float = 0.7
-    left_prob: float = 0.12
-    lane_change_prob: float = 0.25
-    lane_change_len_m: float = 40.0
-    right_turn_radius_m: tuple[float, float] = (6.0, 10.0)
-    left_turn_radius_m: tuple[float, float] = (11.0, 17.0)
-    bus_stop_prob: float = 0.4
-    bus_stop_s: tuple[float, float] = (6.0, 15.0)
+    straight_prob: float
+    left_prob: float
+    lane_change_prob: float
+    lane_change_len_m: float
+    right_turn_radius_m: tuple[float, float]
+    left_turn_radius_m: tuple[float, float]
+    bus_stop_prob: float
+    bus_stop_s: tuple[float, float]
 
 
 @dataclass(frozen=True)
 class PedestrianConfig:
-    standing_prob: float = 0.25
-    speed_mean: float = 1.3
-    speed_std: float = 0.25
-    pause_rate_per_s: float = 0.02
-    pause_s: tuple[float, float] = (2.0, 8.0)
-    cross_prob: float = 0.5
-    jaywalk_prob: float = 0.1
-    speed_noise_std: float = 0.15
-    heading_noise_std: float = 0.03
+    standing_prob: float
+    speed_mean: float
+    speed_std: float
+    pause_rate_per_s: float
+    pause_s: tuple[float, float]
+    cross_prob: float
+    jaywalk_prob: float
+    speed_noise_std: float
+    heading_noise_std: float
+    walk_heading_std: float
 
 
 @dataclass(frozen=True)
 class AnnotationNoiseConfig:
-    pos_std_m: float = 0.02
-    yaw_std_rad: float = 0.004
-    pedestrian_yaw_std_rad: float = 0.03
-    size_std_frac: float = 0.0
+    pos_std_m: float
+    yaw_std_rad: float
+    pedestrian_yaw_std_rad: float
+    size_std_frac: float
 
 
 @dataclass(frozen=True)
 class LidarConfig:
-    points_per_m2_at_10m: float = 130.0
-    radar_points_vehicle: float = 5.0
-    radar_range_m: float = 70.0
-    occluder_height_frac: float = 0.7
+    points_per_m2_at_10m: float
+    radar_points_vehicle: float
+    radar_range_m: float
+    occluder_height_frac: float
 
 
 @dataclass(frozen=True)
 class PredictionConfig:
-    classes: tuple[str, ...] = ("car", "truck", "bus", "trailer", "motorcycle", "bicycle")
-    past_s: float = 2.0
-    future_s: float = 6.0
+    classes: tuple[str, ...]
+    past_s: float
+    future_s: float
 
 
 @dataclass(frozen=True)
@@ -125,32 +127,32 @@ class ClassConfig:
 
 @dataclass(frozen=True)
 class StaticsConfig:
-    zones_per_scene: float = 1.5
-    min_zones_per_scene: int = 1
-    cones_per_zone: tuple[int, int] = (4, 10)
-    barriers_per_zone: tuple[int, int] = (2, 6)
-    construction_vehicle_prob: float = 0.4
-    cone_size: tuple[float, float, float] = (0.41, 0.41, 1.07)
-    barrier_size: tuple[float, float, float] = (2.4, 0.5, 0.98)
-    construction_size: tuple[float, float, float] = (2.8, 6.5, 3.2)
+    zones_per_scene: float
+    min_zones_per_scene: int
+    cones_per_zone: tuple[int, int]
+    barriers_per_zone: tuple[int, int]
+    construction_vehicle_prob: float
+    cone_size: tuple[float, float, float]
+    barrier_size: tuple[float, float, float]
+    construction_size: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything that shapes one simulated scene (not the dataset size or the writer)."""
 
-    frames_per_scene: int = 40
-    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
-    sim: SimConfig = field(default_factory=SimConfig)
-    town: TownConfig = field(default_factory=TownConfig)
-    ego: EgoConfig = field(default_factory=EgoConfig)
-    idm: IdmConfig = field(default_factory=IdmConfig)
-    route: RouteConfig = field(default_factory=RouteConfig)
-    pedestrian: PedestrianConfig = field(default_factory=PedestrianConfig)
-    annotation_noise: AnnotationNoiseConfig = field(default_factory=AnnotationNoiseConfig)
-    lidar: LidarConfig = field(default_factory=LidarConfig)
-    classes: dict[str, ClassConfig] = field(default_factory=dict)
-    statics: StaticsConfig = field(default_factory=StaticsConfig)
+    frames_per_scene: int
+    keyframes: KeyframeConfig
+    sim: SimConfig
+    town: TownConfig
+    ego: EgoConfig
+    idm: IdmConfig
+    route: RouteConfig
+    pedestrian: PedestrianConfig
+    annotation_noise: AnnotationNoiseConfig
+    lidar: LidarConfig
+    classes: dict[str, ClassConfig]
+    statics: StaticsConfig
 
 
 @dataclass(frozen=True)

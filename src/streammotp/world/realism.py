@@ -62,14 +62,13 @@ def measure(dataroot: Path, version: str | None = None) -> dict[str, dict]:
     tracks: dict[str, list] = defaultdict(list)
     in_range = {c: defaultdict(int) for c in TRACKING_CLASSES}
     visible = {c: defaultdict(int) for c in TRACKING_CLASSES}
-    for a in _load(dataroot, version, "sample_annotation"):
-        cls = inst_cls.get(a["instance_token"])
-        if cls is None:
-            continue
+    anns = [a for a in _load(dataroot, version, "sample_annotation") if inst_cls.get(a["instance_token"])]
+    yaws = quaternion_to_yaw(np.asarray([a["rotation"] for a in anns], dtype=np.float64).reshape(-1, 4)).tolist()
+    for a, yaw in zip(anns, yaws):
+        cls = inst_cls[a["instance_token"]]
         st = a["sample_token"]
         t = samples[st]["timestamp"] / 1e6
         x, y = a["translation"][:2]
-        yaw = float(quaternion_to_yaw(np.asarray(a["rotation"])))
         tracks[a["instance_token"]].append((t, x, y, yaw))
         if st in ego and np.hypot(x - ego[st][0], y - ego[st][1]) < TRACKING_CLASS_RANGE_M[cls]:
             in_range[cls][st] += 1
@@ -108,6 +107,23 @@ def measure(dataroot: Path, version: str | None = None) -> dict[str, dict]:
             "per_frame_visible": float(vis.mean()) if n_frames else 0.0,
             "track_len": _pct(per[c]["track_len"]),
         }
+    ego_v, ego_acc = [], []
+    by_scene: dict[str, list] = defaultdict(list)
+    for s in samples.values():
+        if s["token"] in ego:
+            by_scene[s["scene_token"]].append((s["timestamp"] / 1e6, *ego[s["token"]]))
+    for rows in by_scene.values():
+        r = np.asarray(sorted(rows))
+        if len(r) < 3:
+            continue
+        dt = np.diff(r[:, 0])
+        v = np.hypot(np.diff(r[:, 1]), np.diff(r[:, 2])) / dt
+        ego_v.extend(v)
+        ego_acc.extend(np.abs(np.diff(v)) / np.diff(0.5 * (r[1:, 0] + r[:-1, 0])))
+    ego_v = np.asarray(ego_v)
+    out["ego"] = {"speed": _pct(ego_v), "accel": _pct(ego_acc), "yaw_rate": _pct([]),
+                  "moving_frac": float((ego_v > 0.5).mean()) if ego_v.size else float("nan"),
+                  "per_frame": float("nan"), "per_frame_visible": float("nan"), "track_len": _pct([])}
     out["_meta"] = {"dataroot": str(dataroot), "version": version, "samples": n_frames,
                     "scenes": len(_load(dataroot, version, "scene"))}
     return out
@@ -132,7 +148,7 @@ def table(stats: dict[str, dict[str, dict]]) -> str:
     names = list(stats)
     head = "| class | data | " + " | ".join(c[0] for c in COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
-    for c in TRACKING_CLASSES:
+    for c in (*TRACKING_CLASSES, "ego"):
         for n in names:
             s = stats[n][c]
             cells = []

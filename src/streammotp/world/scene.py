@@ -107,7 +107,7 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
     coords = town.road_coord(axis)
     k = int(np.argmin(np.abs(coords)))
     d = int(rng.choice([-1, 1]))
-    ego_lane = int(rng.integers(0, town.lanes(axis, k)))
+    ego_lane = 0  # the inner lane: away from parked cars, buses and cyclists
     ego_v0 = rng.uniform(*cfg.ego.v0)
     along = rng.uniform(-40.0, 40.0)
     for _ in range(20):
@@ -271,6 +271,9 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
         p_xy = np.stack([sample_path(ped_paths[a], ps_kf[a])[0] for a in range(len(ped_routes))])
         p_yaw = np.stack([sample_path(ped_paths[a], ps_kf[a])[1] for a in range(len(ped_routes))])
         standing = np.asarray(ped_standing)
+        wander = np.stack([_ou(rng, T, float(np.mean(np.diff(t_kf))) if T > 1 else 0.5, tau=2.0)
+                           for _ in range(len(ped_routes))])
+        p_yaw = p_yaw + pcfg.walk_heading_std * wander
         if standing.any():
             walk = np.cumsum(pcfg.heading_noise_std * rng.standard_normal((int(standing.sum()), T)), axis=1)
             p_yaw[standing] = np.asarray(ped_yaw0)[standing][:, None] + walk

@@ -17,6 +17,8 @@ from streammotp.world.paths import STEP_M
 from streammotp.world.town import Town
 
 _FAR = 1e6
+PATIENCE_S = 3.0
+"""Seconds a driver waits behind crossing traffic before edging through it."""
 
 
 @dataclass
@@ -64,9 +66,11 @@ def curve_speed_cap(paths: np.ndarray, lat_acc: float, decel: float) -> np.ndarr
 
 
 def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, ped_on_road: np.ndarray,
-                   idm: IdmConfig, dt: float, steps: int, frozen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   idm: IdmConfig, dt: float, steps: int, frozen: np.ndarray,
+                   trace: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Run ``steps`` IDM steps. ``ped_xy`` [Np, steps + 1, 2] and ``ped_on_road`` [Np, steps + 1] are the
-    pedestrians (obstacles only while on the carriageway). Returns s and v histories [V, steps + 1]."""
+    pedestrians (obstacles only while on the carriageway). Returns s and v histories [V, steps + 1].
+    ``trace``, if given, receives per step what limits each agent (for debugging traffic)."""
     V, P = fleet.paths.shape[:2]
     rows = np.arange(V)
     s, v = fleet.s.astype(np.float64).copy(), fleet.v.astype(np.float64).copy()
@@ -77,6 +81,7 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
     dwell = fleet.bus_stop_t.copy()
     sqrt_ab = np.sqrt(np.maximum(fleet.a_max, 0.3) * idm.comfort_decel)
     half_l, half_w = fleet.length / 2, fleet.width / 2
+    held_t, bold_until = np.zeros(V), np.full(V, -1.0)
     tw_half_l, tw_half_w = towed.length / 2, towed.width / 2
     for n in range(steps + 1):
         s_hist[:, n], v_hist[:, n] = s, v
@@ -120,6 +125,16 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         gap = lon - half_l[:, None] - ext_lon
         corridor = np.abs(lat) < half_w[:, None] + ext_lat + idm.lateral_margin_m
         ahead = (lon > 0) & corridor & (gap < idm.lookahead_m)
+        # crossing paths: only the agent farther from the conflict point yields (no gridlock)
+        sin_dh = np.sin(dh)
+        crossing = (np.abs(sin_dh) > 0.3) & ~is_ped[None]
+        safe = np.where(np.abs(sin_dh) > 1e-6, sin_dh, 1e-6)
+        ohx, ohy = np.cos(o_hdg)[None], np.sin(o_hdg)[None]
+        dist_self = (rel[..., 0] * ohy - rel[..., 1] * ohx) / safe     # along our heading to the crossing
+        dist_other = (rel[..., 0] * sn - rel[..., 1] * c) / safe        # along theirs
+        ahead &= ~crossing | (dist_other < dist_self)
+        # a driver blocked by crossing traffic for too long edges through (breaks yield cycles)
+        ahead &= ~(crossing & (n * dt < bold_until)[:, None])
         ahead[rows, rows] = False
         # two vehicles that block each other (crossing paths, left turners): the lower index goes first
         mutual = ahead[:, :V] & ahead[:, :V].T
@@ -132,6 +147,11 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         g = gap[rows, lead]
         lv = np.maximum(o_v[lead] * np.cos(o_hdg[lead] - hdg), 0.0)
         lv = np.where(g < _FAR, lv, v)
+        held = (g < _FAR) & crossing[rows, lead] & (v < 0.2)
+        held_t = np.where(held, held_t + dt, 0.0)
+        bold = held_t > PATIENCE_S
+        bold_until = np.where(bold, n * dt + 4.0, bold_until)
+        held_t[bold] = 0.0
         # red lights: the next stop line ahead acts as a standing leader if we can still stop for it
         ahead_stop = fleet.stop_s > s[:, None] + half_l[:, None] - 0.5
         k = np.argmax(ahead_stop, axis=1)
@@ -157,6 +177,10 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         inter = np.where(g < _FAR, (s_star / np.maximum(g, 0.05)) ** 2, 0.0)
         acc = fleet.a_max * (1.0 - (v / vdes) ** idm.accel_exponent - inter)
         acc = np.clip(acc, -idm.max_decel, fleet.a_max)
+        if trace is not None:
+            trace.append({"v": v.copy(), "gap": g.copy(), "lead": np.where(gap[rows, lead] < _FAR, lead, -1),
+                          "red": use_stop.copy(), "bus": use_bus.copy(), "vdes": vdes.copy(), "pos": pos.copy(),
+                          "hdg": hdg.copy()})
         v_new = np.maximum(v + acc * dt, 0.0)
         v_new[frozen] = 0.0
         s = s + 0.5 * (v + v_new) * dt
