@@ -2,7 +2,8 @@
 at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 CPU threads, with peak
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
-``python -m bench bench_model [--quick]``; writes bench/results/model.json.
+``python -m bench bench_model [--quick] [--dim=64 --heads=4]``; writes bench/results/model.json
+(``model_dim64.json`` for another width).
 """
 
 import json
@@ -46,12 +47,12 @@ def _status_mb(field: str) -> float:
     raise RuntimeError(f"/proc/self/status has no {field}")
 
 
-def _child_peak(n: int, online: bool) -> tuple[float, float]:
+def _child_peak(n: int, online: bool, cfg: ModelConfig) -> tuple[float, float]:
     """In a fresh process: (RSS after building model and data, peak RSS during the run), MB.
     The peak (VmHWM) is reset first through /proc/self/clear_refs, so import-time peaks do not count."""
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    model = build_model(ModelConfig())
+    model = build_model(cfg)
     win = _window(n, 10)
     Path("/proc/self/clear_refs").write_text("5")
     base = _status_mb("VmRSS")
@@ -65,11 +66,20 @@ def _child_peak(n: int, online: bool) -> tuple[float, float]:
     return base, _status_mb("VmHWM")
 
 
-def _peak_mb(n: int, online: bool) -> float:
+def _peak_mb(n: int, online: bool, cfg: ModelConfig) -> float:
     """Peak resident memory added by one run (torch's allocator is invisible to tracemalloc)."""
     with multiprocessing.get_context("spawn").Pool(1) as pool:
-        base, peak = pool.apply(_child_peak, (n, online))
+        base, peak = pool.apply(_child_peak, (n, online, cfg))
     return peak - base
+
+
+def _gflop(fn) -> float:
+    """Floating-point operations of one call (torch's FlopCounterMode: matmuls/attention), GFLOP."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / 1e9
 
 
 def _calibration() -> dict:
@@ -92,8 +102,11 @@ def main(argv: list[str]) -> int:
     sizes = [50, 100] if quick else [50, 100, 200, 400]
     threads = [1] if quick else [1, 2]
     torch.manual_seed(0)
-    cfg = ModelConfig()
+    width = {a.split("=")[0][2:]: int(a.split("=")[1]) for a in argv if a.startswith(("--dim=", "--heads="))}
+    cfg = ModelConfig(**width)
     model = build_model(cfg)
+    print(f"model: dim={cfg.dim} heads={cfg.heads} layers={cfg.num_layers} K={cfg.num_modes} "
+          f"k_nn={cfg.neighbours} dual_tokens={cfg.dual_tokens}, {model.num_parameters} parameters")
     rows = []
     for n in sizes:
         win = _window(n, 10)
@@ -114,25 +127,28 @@ def main(argv: list[str]) -> int:
                 model.zero_grad(set_to_none=True)
 
             model.eval()
-            t_step = _time(online, 3 if quick else 7)
+            gflop = _gflop(online) if th == 1 else float("nan")
+            t_step = _time(online, 3 if quick else 5)
             model.train()
-            t_win = _time(train_window, 1 if quick else 2)
-            mem_step = _peak_mb(n, True) if th == 1 else float("nan")
-            mem_win = _peak_mb(n, False) if th == 1 else float("nan")
-            rows.append({"objects": n, "threads": th, "step_ms": 1e3 * t_step, "step_peak_mb": mem_step,
+            t_win = _time(train_window, 1)
+            mem_step = _peak_mb(n, True, cfg) if th == 1 else float("nan")
+            mem_win = _peak_mb(n, False, cfg) if th == 1 else float("nan")
+            rows.append({"objects": n, "threads": th, "step_ms": 1e3 * t_step, "step_gflop": gflop,
+                         "step_peak_mb": mem_step,
                          "window10_fwd_bwd_s": t_win, "window10_peak_mb": mem_win})
-            print(f"N={n:4d} threads={th}  step {1e3 * t_step:7.1f} ms  (+{mem_step:6.1f} MB)   "
+            print(f"N={n:4d} threads={th}  step {1e3 * t_step:7.1f} ms  {gflop:5.2f} GFLOP (+{mem_step:6.1f} MB)   "
                   f"k=10 fwd+bwd {t_win:6.2f} s  (+{mem_win:7.1f} MB)", flush=True)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"\n{'objects':>7} {'threads':>7} {'step ms':>9} {'step +MB':>9} {'k10 fwd+bwd s':>14} {'k10 +MB':>9}")
+    print(f"\n{'objects':>7} {'threads':>7} {'step ms':>9} {'GFLOP':>6} {'step +MB':>9} {'k10 fwd+bwd s':>14} {'k10 +MB':>9}")
     for r in rows:
-        print(f"{r['objects']:>7} {r['threads']:>7} {r['step_ms']:>9.1f} {r['step_peak_mb']:>9.1f} "
+        print(f"{r['objects']:>7} {r['threads']:>7} {r['step_ms']:>9.1f} {r['step_gflop']:>6.2f} {r['step_peak_mb']:>9.1f} "
               f"{r['window10_fwd_bwd_s']:>14.2f} {r['window10_peak_mb']:>9.1f}")
     target = [r for r in rows if r["objects"] == 200 and r["threads"] == 1]
     if target:
         print(f"online step at 200 objects, 1 thread: {target[0]['step_ms']:.1f} ms (target <= 50 ms)")
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({"config": "conf/model/streammotp.yaml defaults", "params": model.num_parameters,
+    results = RESULTS if "dim" not in width else RESULTS.with_name(f"model_dim{cfg.dim}.json")
+    results.parent.mkdir(exist_ok=True)
+    results.write_text(json.dumps({"config": {"defaults": "conf/model/streammotp.yaml", **width}, "params": model.num_parameters,
                                    "max_rss_mb": rss, "machine": calib, "rows": rows,
                                    "note": "+MB = peak RSS added by one run, measured in a fresh process (1 thread)"},
                                   indent=2))
