@@ -114,5 +114,12 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
         for m in ("amota", "mota", "minade_k6_3s"):
             assert float(row[f"{m}_mean"]) == pytest.approx(ev.data.metrics[m], rel=1e-9)
         assert row["n_finished"] == "1" and row["n_not_finished"] == "0"
+    ev_id = cells[0].data.tags[tags.EVAL_RUN]
+    assert [a.path for a in client.list_artifacts(ev_id, "figures")], "the cell logs BEV figures on its eval run"
+    viz = subprocess.run([sys.executable, "-m", "streammotp.viz.cli", "--run", ev_id, "--frames", "0,10",
+                          "--out", str(tmp_path / "viz")], env=_env(home), cwd=home, capture_output=True, text=True,
+                         timeout=120)
+    assert viz.returncode == 0, viz.stderr
+    assert len(list((tmp_path / "viz").glob("*.png"))) == 2
     sweep_dirs = list((home / "multirun" / "sweeps" / "tiny").iterdir())
     assert any((d / "table.md").exists() and (d / "tiny.png").exists() for d in sweep_dirs)

@@ -146,7 +146,7 @@ def ensure_data(root: Path, overrides: list[str]) -> None:
 
     fixed = [o for o in overrides if not spec_mod.override_key(o).startswith("hydra") and not _is_sweep_value(o)]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=fixed)
+        cfg = compose(config_name="config", overrides=[*fixed, f"paths.root={root}"])  # no Hydra app here
     if OmegaConf.is_missing(cfg.data, "dataroot"):
         raise ValueError("data.dataroot is required at this scale (e.g. data.dataroot=/data/nuscenes)")
     dataroot = Path(str(cfg.data.dataroot))
