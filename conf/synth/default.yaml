@@ -47,8 +47,8 @@ idm:
   lookahead_m: 60.0
 
 route:
-  straight_prob: 0.7
-  left_prob: 0.12          # the rest turn right
+  straight_prob: 0.6
+  left_prob: 0.17          # the rest turn right
   lane_change_prob: 0.25   # per straight stretch of a two-lane road
   lane_change_len_m: 40.0
   right_turn_radius_m: [6.0, 10.0]
@@ -60,13 +60,13 @@ pedestrian:
   standing_prob: 0.25      # pedestrians who wait in place the whole scene
   speed_mean: 1.3
   speed_std: 0.25
-  pause_rate_per_s: 0.02   # walkers stop now and then ...
+  pause_rate_per_s: 0.05   # walkers stop now and then ...
   pause_s: [2.0, 8.0]      # ... for this long
   cross_prob: 0.5          # at an intersection: cross the road (else turn the corner)
   jaywalk_prob: 0.1        # per walker: one mid-block crossing
   speed_noise_std: 0.12
   heading_noise_std: 0.03  # standing pedestrians turn in place (rad per keyframe)
-  walk_heading_std: 0.08   # walkers' body heading wanders around their path direction (rad)
+  walk_heading_std: 0.03   # walkers' body heading wanders around their path direction (rad)
 
 annotation_noise:
   pos_std_m: 0.01          # moving objects only: static ones keep one box, as annotators do
@@ -102,7 +102,7 @@ classes:
     size_mean: [2.5, 6.9, 2.8]
     size_std: [0.25, 1.6, 0.4]
     moving_per_km: 3.0
-    parked_per_km: 2.5
+    parked_per_km: 4.0
     v0: [7.0, 12.0]
     a_max: 1.0
   bus:

@@ -159,6 +159,62 @@ def table(stats: dict[str, dict[str, dict]]) -> str:
     return "\n".join(lines)
 
 
+def detector_quality(dataroot: Path, detections: Path, version: str | None = None, area_m: float = 54.0) -> dict:
+    """Measured quality of a detection JSON against the GT of a dataroot: recall of visible GT boxes
+    (lidar + radar points > 0) inside the +-``area_m`` square around the ego, centre error and heading
+    flips of matches (same detection class, centre < 2 m, greedy by descending score), false positives
+    per sample and the score distributions of true and false positives."""
+    from streammotp.world.detections import CATEGORY_TO_DETECTION
+
+    dataroot = Path(dataroot)
+    version = version or find_version(dataroot)
+    cats = {c["token"]: c["name"] for c in _load(dataroot, version, "category")}
+    inst_cat = {i["token"]: cats[i["category_token"]] for i in _load(dataroot, version, "instance")}
+    poses = {p["token"]: p for p in _load(dataroot, version, "ego_pose")}
+    ego = {sd["sample_token"]: poses[sd["ego_pose_token"]] for sd in _load(dataroot, version, "sample_data")
+           if sd["is_key_frame"]}
+    gt: dict[str, list] = defaultdict(list)
+    for a in _load(dataroot, version, "sample_annotation"):
+        name = CATEGORY_TO_DETECTION.get(inst_cat[a["instance_token"]])
+        if name is None or a["num_lidar_pts"] + a["num_radar_pts"] == 0:
+            continue
+        gt[a["sample_token"]].append((name, a["translation"][0], a["translation"][1],
+                                      float(quaternion_to_yaw(np.asarray(a["rotation"])))))
+    res = json.loads(Path(detections).read_text())["results"]
+    n_gt = n_tp = 0
+    err, flips, tp_s, fp_s = [], [], [], []
+    for st, pose in ego.items():
+        ex, ey = pose["translation"][:2]
+        eyaw = float(quaternion_to_yaw(np.asarray(pose["rotation"])))
+        c, s = np.cos(eyaw), np.sin(eyaw)
+        boxes = [g for g in gt.get(st, []) if max(abs((g[1] - ex) * c + (g[2] - ey) * s),
+                                                   abs(-(g[1] - ex) * s + (g[2] - ey) * c)) < area_m]
+        n_gt += len(boxes)
+        used: set[int] = set()
+        for d in sorted(res.get(st, []), key=lambda b: -b["detection_score"]):
+            best, best_e = -1, 2.0
+            for k, g in enumerate(boxes):
+                if k not in used and g[0] == d["detection_name"]:
+                    e = float(np.hypot(d["translation"][0] - g[1], d["translation"][1] - g[2]))
+                    if e < best_e:
+                        best, best_e = k, e
+            if best < 0:
+                fp_s.append(d["detection_score"])
+                continue
+            used.add(best)
+            n_tp += 1
+            err.append(best_e)
+            tp_s.append(d["detection_score"])
+            dyaw = float(quaternion_to_yaw(np.asarray(d["rotation"])))
+            flips.append(abs(float(wrap_angle(dyaw - boxes[best][3]))) > np.pi / 2)
+    n_samples = max(len(ego), 1)
+    return {"recall": n_tp / max(n_gt, 1), "centre_err_p50": _pct(err)["p50"], "centre_err_p90": _pct(err)["p90"],
+            "yaw_flip_frac": float(np.mean(flips)) if flips else float("nan"),
+            "fp_per_sample": len(fp_s) / n_samples,
+            "fp_over_0.3_per_sample": float(np.sum(np.asarray(fp_s) > 0.3)) / n_samples,
+            "tp_score_p50": _pct(tp_s)["p50"], "fp_score_p50": _pct(fp_s)["p50"]}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m streammotp.world.realism", description=__doc__.split("\n\n")[0])
     p.add_argument("--synth", type=Path, required=True, help="synthetic dataroot")
@@ -166,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--synth-version", default=None)
     p.add_argument("--real-version", default=None)
     p.add_argument("--json", type=Path, default=None, help="also write the statistics here")
+    p.add_argument("--detections", action="store_true",
+                   help="also measure each synthetic detector profile (<synth>/detections/*.json) against the GT")
     a = p.parse_args(argv)
     stats = {"synth": measure(a.synth, a.synth_version), "real": measure(a.real, a.real_version)}
     for n, s in stats.items():
@@ -174,6 +232,16 @@ def main(argv: list[str] | None = None) -> int:
     print("speed m/s, |accel| m/s^2, |yaw rate| rad/s (moving objects), objects per keyframe within the "
           "class evaluation range (visible = lidar+radar points > 0), track length in keyframes\n")
     print(table(stats))
+    dets = sorted((a.synth / "detections").glob("*.json")) if a.detections else []
+    if dets:
+        quality = {d.stem: detector_quality(a.synth, d, a.synth_version) for d in dets}
+        keys = list(next(iter(quality.values())))
+        print("\ndetector profiles measured against the synthetic GT (visible boxes within +-54 m):\n")
+        print("| profile | " + " | ".join(keys) + " |")
+        print("|" + "---|" * (len(keys) + 1))
+        for name, q in quality.items():
+            print(f"| {name} | " + " | ".join(f"{q[k]:.3f}" for k in keys) + " |")
+        stats["detectors"] = quality
     if a.json:
         a.json.write_text(json.dumps(stats, indent=1))
     return 0

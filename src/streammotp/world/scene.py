@@ -271,7 +271,7 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
         p_xy = np.stack([sample_path(ped_paths[a], ps_kf[a])[0] for a in range(len(ped_routes))])
         p_yaw = np.stack([sample_path(ped_paths[a], ps_kf[a])[1] for a in range(len(ped_routes))])
         standing = np.asarray(ped_standing)
-        wander = np.stack([_ou(rng, T, float(np.mean(np.diff(t_kf))) if T > 1 else 0.5, tau=2.0)
+        wander = np.stack([_ou(rng, T, float(np.mean(np.diff(t_kf))) if T > 1 else 0.5, tau=4.0)
                            for _ in range(len(ped_routes))])
         p_yaw = p_yaw + pcfg.walk_heading_std * wander
         if standing.any():
