@@ -36,15 +36,6 @@ class SceneData:
     town_to_global: np.ndarray    # [3] (tx, ty, theta)
 
 
-@dataclass
-class _Spawn:
-    category: list
-    size: list
-    route: list          # Route or None (static)
-    static_xy: list
-    static_yaw: list
-
-
 def _choose_category(rng: np.random.Generator, cats: dict[str, float]) -> str:
     names = list(cats)
     p = np.asarray([cats[n] for n in names], dtype=np.float64)
@@ -95,17 +86,48 @@ def keyframe_times(cfg: WorldConfig, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.maximum(gaps, 0.2))])
 
 
-def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
-    town = make_town(cfg.town, rng)
-    t_kf = keyframe_times(cfg, rng)
-    dt = cfg.sim.dt
-    t_total = cfg.sim.warmup_s + t_kf[-1] + 1.0
-    steps = int(np.ceil(t_total / dt))
+@dataclass
+class _Area:
+    """The part of the town around the ego's route where agents are spawned."""
 
-    # --- ego
+    box: tuple[float, float, float, float]
+    roads: list[tuple[str, int, float, float]]
+    lengths: np.ndarray      # [R] metres of each road stretch
+    lanes: np.ndarray        # [R] lanes per direction
+    lane_km: float
+    curb_km: float
+
+    def pick_road(self, rng: np.random.Generator, weights: np.ndarray) -> tuple[str, int, float, float]:
+        return self.roads[int(rng.choice(len(self.roads), p=weights / weights.sum()))]
+
+
+@dataclass
+class _Driven:
+    """Driven agents (index 0 = ego) and the trailers they tow."""
+
+    fleet: Fleet
+    towed: Towed
+    categories: list[str]
+    sizes: np.ndarray            # [V, 3]
+    trailer_sizes: np.ndarray    # [W, 3]
+
+
+@dataclass
+class _Walkers:
+    paths: np.ndarray            # [Np, P, 2]
+    s: np.ndarray                # [Np, steps + 1] arc length over the simulation steps
+    xy: np.ndarray               # [Np, steps + 1, 2]
+    on_road: np.ndarray          # [Np, steps + 1]
+    standing: np.ndarray         # [Np] bool
+    yaw0: np.ndarray             # [Np] heading of standing pedestrians
+    categories: list[str]
+    sizes: np.ndarray            # [Np, 3]
+
+
+def _ego_route(cfg: WorldConfig, town: Town, rng: np.random.Generator, t_total: float) -> tuple[Route, float, bool]:
+    """The ego's route near the town origin, its desired speed, and whether it stays parked."""
     axis = "h" if rng.random() < 0.5 else "v"
-    coords = town.road_coord(axis)
-    k = int(np.argmin(np.abs(coords)))
+    k = int(np.argmin(np.abs(town.road_coord(axis))))
     d = int(rng.choice([-1, 1]))
     ego_lane = 0  # the inner lane: away from parked cars, buses and cyclists
     ego_v0 = rng.uniform(*cfg.ego.v0)
@@ -114,36 +136,40 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
         if _clear_of_intersections(town, axis, along, 15.0):
             break
         along += d * 10.0
-    ego_stationary = rng.random() < cfg.ego.stationary_prob
-    ego_route = vehicle_route(town, cfg.route, rng, axis, k, d, ego_lane, along, ego_v0 * t_total + 60.0)
-    if ego_stationary:
+    stationary = rng.random() < cfg.ego.stationary_prob
+    route = vehicle_route(town, cfg.route, rng, axis, k, d, ego_lane, along, ego_v0 * t_total + 60.0)
+    if stationary:
         # parked at the curb with the engine running: the world moves around it
         lat_sign = -d if axis == "h" else d
         p = (along, town.ys[k] + lat_sign * town.parking_offset(axis, k)) if axis == "h" else \
             (town.xs[k] + lat_sign * town.parking_offset(axis, k), along)
         pts = np.asarray(p)[None] + np.outer(np.arange(-60, 61) * STEP_M, [d, 0] if axis == "h" else [0, d])
-        ego_route = Route(points=pts, start_s=60 * STEP_M)
-    ego_reach = ego_route.points[: int((ego_route.start_s + ego_v0 * t_total + 20) / STEP_M)]
+        route = Route(points=pts, start_s=60 * STEP_M)
+    return route, ego_v0, stationary
+
+
+def _area(cfg: WorldConfig, town: Town, ego_route: Route, reach_m: float) -> _Area:
+    reach = ego_route.points[: int((ego_route.start_s + reach_m) / STEP_M)]
     m = cfg.town.spawn_margin_m
-    box = (ego_reach[:, 0].min() - m, ego_reach[:, 1].min() - m, ego_reach[:, 0].max() + m, ego_reach[:, 1].max() + m)
+    box = (reach[:, 0].min() - m, reach[:, 1].min() - m, reach[:, 0].max() + m, reach[:, 1].max() + m)
     roads = _roads_in_box(town, box)
     lengths = np.asarray([r[3] - r[2] for r in roads])
     lanes = np.asarray([town.lanes(r[0], r[1]) for r in roads])
-    lane_km = float((lengths * 2 * lanes).sum() / 1000.0)
-    curb_km = float((lengths * 2).sum() / 1000.0)
+    return _Area(box=box, roads=roads, lengths=lengths, lanes=lanes,
+                 lane_km=float((lengths * 2 * lanes).sum() / 1000.0), curb_km=float((lengths * 2).sum() / 1000.0))
 
-    def pick_road(weights: np.ndarray) -> tuple[str, int, float, float]:
-        return roads[int(rng.choice(len(roads), p=weights / weights.sum()))]
 
-    # --- driven agents (ego first)
+def _spawn_driven(cfg: WorldConfig, town: Town, rng: np.random.Generator, area: _Area, ego_route: Route,
+                  ego_v0: float, ego_stationary: bool, t_total: float) -> _Driven:
+    """Moving vehicles and cyclists on the lanes around the ego route (overlaps at spawn removed)."""
     routes: list[Route] = [ego_route]
     categories: list[str] = ["ego"]
     sizes: list[np.ndarray] = [np.array([1.95, 4.6, 1.75])]
     v0s, amax, cls_of = [0.0 if ego_stationary else ego_v0], [1.6], ["car"]
     for name in DRIVEN_CLASSES:
         c = cfg.classes[name]
-        for _ in range(rng.poisson(c.moving_per_km * lane_km)):
-            ax, kk, lo, hi = pick_road(lengths * lanes)
+        for _ in range(rng.poisson(c.moving_per_km * area.lane_km)):
+            ax, kk, lo, hi = area.pick_road(rng, area.lengths * area.lanes)
             dd = int(rng.choice([-1, 1]))
             if name == "bicycle":
                 lane = CYCLIST_LANE
@@ -176,7 +202,6 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
     sizes_a = sizes_a[idx]
     v0s, amax, cls_of = np.asarray(v0s)[idx], np.asarray(amax)[idx], [cls_of[i] for i in idx]
     V = len(routes)
-    paths = _pad_paths(routes)
     S = max(1, max(len(r.stops) for r in routes))
     stop_s = np.full((V, S), np.inf)
     stop_i = np.zeros((V, S), np.int64)
@@ -192,23 +217,28 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
             bus_stop_s[a] = routes[a].start_s + rng.uniform(5.0, max(v0s[a] * t_total * 0.6, 6.0))
             bus_stop_t[a] = rng.uniform(*cfg.route.bus_stop_s)
     init_v = v0s * rng.uniform(0.3, 1.0, V)
-    fleet = Fleet(paths=paths, s=np.asarray([r.start_s for r in routes]), v=init_v, v0=v0s, a_max=amax,
-                  length=sizes_a[:, 1], width=sizes_a[:, 0], stop_s=stop_s, stop_i=stop_i, stop_j=stop_j,
-                  stop_h=stop_h, bus_stop_s=bus_stop_s, bus_stop_t=bus_stop_t)
-    # towed trailers behind some trucks
+    fleet = Fleet(paths=_pad_paths(routes), s=np.asarray([r.start_s for r in routes]), v=init_v, v0=v0s,
+                  a_max=amax, length=sizes_a[:, 1], width=sizes_a[:, 0], stop_s=stop_s, stop_i=stop_i,
+                  stop_j=stop_j, stop_h=stop_h, bus_stop_s=bus_stop_s, bus_stop_t=bus_stop_t)
     tcfg = cfg.classes["trailer"]
     leaders = [a for a in range(1, V) if cls_of[a] == "truck" and rng.random() < tcfg.tow_prob]
     t_size = np.asarray([_size(rng, tcfg) for _ in leaders]).reshape(-1, 3)
     towed = Towed(leader=np.asarray(leaders, np.int64),
                   offset=sizes_a[leaders, 1] / 2 + 1.2 + t_size[:, 1] / 2 if leaders else np.zeros(0),
                   length=t_size[:, 1], width=t_size[:, 0])
+    return _Driven(fleet=fleet, towed=towed, categories=categories, sizes=sizes_a, trailer_sizes=t_size)
 
-    # --- pedestrians (kinematic, precomputed so cars can brake for those on the road)
+
+def _spawn_walkers(cfg: WorldConfig, town: Town, rng: np.random.Generator, area: _Area, t_total: float,
+                   tgrid: np.ndarray) -> _Walkers:
+    """Pedestrians on the sidewalks: walkers (speed noise, pauses, crossings) and standing ones.
+    Kinematic and computed up front, so that vehicles can brake for those on the road."""
     pcfg = cfg.pedestrian
-    ped_routes, ped_cat, ped_size, ped_s, ped_standing, ped_yaw0 = [], [], [], [], [], []
-    tgrid = np.arange(steps + 1) * dt
-    for _ in range(rng.poisson(cfg.classes["pedestrian"].moving_per_km * curb_km)):
-        ax, kk, lo, hi = pick_road(lengths)
+    steps = len(tgrid) - 1
+    dt = float(tgrid[1] - tgrid[0]) if steps else 1.0
+    routes, cats, sizes, ss, standing_l, yaw0 = [], [], [], [], [], []
+    for _ in range(rng.poisson(cfg.classes["pedestrian"].moving_per_km * area.curb_km)):
+        ax, kk, lo, hi = area.pick_road(rng, area.lengths)
         al = rng.uniform(lo, hi)
         if not _clear_of_intersections(town, ax, al, 1.0):
             continue
@@ -226,29 +256,45 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
                 moving &= ~((tgrid >= t0) & (tgrid < t0 + dur))
             v = np.clip(v, 0.0, None) * moving
             s = np.concatenate([[0.0], np.cumsum(v[:-1] * dt)])
-        ped_routes.append(route)
-        ped_s.append(s)
-        ped_standing.append(standing)
-        ped_yaw0.append(rng.uniform(-np.pi, np.pi))
-        ped_cat.append(_choose_category(rng, cfg.classes["pedestrian"].categories))
-        ped_size.append(_size(rng, cfg.classes["pedestrian"]))
-    if ped_routes:
-        ped_paths = _pad_paths([r if len(r.points) >= 2 else Route(np.repeat(r.points, 2, 0), 0.0) for r in ped_routes])
-        ped_s_a = np.asarray(ped_s)
-        rows = np.arange(len(ped_routes))[:, None]
-        f = np.clip(ped_s_a / STEP_M, 0, ped_paths.shape[1] - 1.001)
-        i0 = f.astype(np.int64)
-        w = (f - i0)[..., None]
-        ped_xy = ped_paths[rows, i0] * (1 - w) + ped_paths[rows, i0 + 1] * w
-        ped_on_road = town.on_carriageway(ped_xy)
-    else:
-        ped_paths = np.zeros((0, 2, 2))
-        ped_s_a = np.zeros((0, steps + 1))
-        ped_xy, ped_on_road = np.zeros((0, steps + 1, 2)), np.zeros((0, steps + 1), bool)
+        routes.append(route)
+        ss.append(s)
+        standing_l.append(standing)
+        yaw0.append(rng.uniform(-np.pi, np.pi))
+        cats.append(_choose_category(rng, cfg.classes["pedestrian"].categories))
+        sizes.append(_size(rng, cfg.classes["pedestrian"]))
+    if not routes:
+        return _Walkers(paths=np.zeros((0, 2, 2)), s=np.zeros((0, steps + 1)), xy=np.zeros((0, steps + 1, 2)),
+                        on_road=np.zeros((0, steps + 1), bool), standing=np.zeros(0, bool), yaw0=np.zeros(0),
+                        categories=[], sizes=np.zeros((0, 3)))
+    paths = _pad_paths([r if len(r.points) >= 2 else Route(np.repeat(r.points, 2, 0), 0.0) for r in routes])
+    s_a = np.asarray(ss)
+    rows = np.arange(len(routes))[:, None]
+    f = np.clip(s_a / STEP_M, 0, paths.shape[1] - 1.001)
+    i0 = f.astype(np.int64)
+    w = (f - i0)[..., None]
+    xy = paths[rows, i0] * (1 - w) + paths[rows, i0 + 1] * w
+    return _Walkers(paths=paths, s=s_a, xy=xy, on_road=town.on_carriageway(xy), standing=np.asarray(standing_l),
+                    yaw0=np.asarray(yaw0), categories=cats, sizes=np.asarray(sizes))
 
+
+def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
+    """Simulate one scene and return its keyframe states in a random global frame."""
+    town = make_town(cfg.town, rng)
+    t_kf = keyframe_times(cfg, rng)
+    dt = cfg.sim.dt
+    t_total = cfg.sim.warmup_s + t_kf[-1] + 1.0
+    steps = int(np.ceil(t_total / dt))
+    tgrid = np.arange(steps + 1) * dt
+
+    ego_route, ego_v0, ego_stationary = _ego_route(cfg, town, rng, t_total)
+    area = _area(cfg, town, ego_route, ego_v0 * t_total + 20)
+    driven = _spawn_driven(cfg, town, rng, area, ego_route, ego_v0, ego_stationary, t_total)
+    walkers = _spawn_walkers(cfg, town, rng, area, t_total, tgrid)
+    fleet, towed = driven.fleet, driven.towed
+    V, Np = len(fleet.s), len(walkers.s)
     frozen = np.zeros(V, bool)
     frozen[0] = ego_stationary
-    s_hist, v_hist = simulate_fleet(town, fleet, towed, ped_xy, ped_on_road, cfg.idm, dt, steps, frozen)
+    s_hist, v_hist = simulate_fleet(town, fleet, towed, walkers.xy, walkers.on_road, cfg.idm, dt, steps, frozen)
 
     # --- sample keyframes
     t_abs = cfg.sim.warmup_s + t_kf
@@ -257,35 +303,37 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
     def at_keyframes(hist: np.ndarray) -> np.ndarray:
         return np.stack([np.interp(t_abs, tgrid, h) for h in hist]) if len(hist) else np.zeros((0, T))
 
+    def on_paths(paths: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if len(s) == 0:
+            return np.zeros((0, T, 2)), np.zeros((0, T))
+        xy_yaw = [sample_path(p, si) for p, si in zip(paths, s)]
+        return np.stack([q[0] for q in xy_yaw]), np.stack([q[1] for q in xy_yaw])
+
     s_kf, v_kf = at_keyframes(s_hist), at_keyframes(v_hist)
-    veh_xy = np.stack([sample_path(paths[a], s_kf[a])[0] for a in range(V)])
-    veh_yaw = np.stack([sample_path(paths[a], s_kf[a])[1] for a in range(V)])
-    tr_xy = np.stack([sample_path(paths[ld], s_kf[ld] - off)[0] for ld, off in zip(towed.leader, towed.offset)]) \
-        if len(towed.leader) else np.zeros((0, T, 2))
-    tr_yaw = np.stack([sample_path(paths[ld], s_kf[ld] - off)[1] for ld, off in zip(towed.leader, towed.offset)]) \
-        if len(towed.leader) else np.zeros((0, T))
-    tr_v = v_kf[towed.leader] if len(towed.leader) else np.zeros((0, T))
-    if ped_routes:
-        ps_kf = at_keyframes(ped_s_a)
-        pv_kf = np.abs(np.gradient(ps_kf, t_kf, axis=1)) if T > 1 else np.zeros_like(ps_kf)
-        p_xy = np.stack([sample_path(ped_paths[a], ps_kf[a])[0] for a in range(len(ped_routes))])
-        p_yaw = np.stack([sample_path(ped_paths[a], ps_kf[a])[1] for a in range(len(ped_routes))])
-        standing = np.asarray(ped_standing)
-        wander = np.stack([_ou(rng, T, float(np.mean(np.diff(t_kf))) if T > 1 else 0.5, tau=4.0)
-                           for _ in range(len(ped_routes))])
+    veh_xy, veh_yaw = on_paths(fleet.paths, s_kf)
+    tr_xy, tr_yaw = on_paths(fleet.paths[towed.leader], s_kf[towed.leader] - towed.offset[:, None])
+    tr_v = v_kf[towed.leader]
+    pcfg = cfg.pedestrian
+    ps_kf = at_keyframes(walkers.s)
+    p_xy, p_yaw = on_paths(walkers.paths, ps_kf)
+    pv_kf = np.abs(np.gradient(ps_kf, t_kf, axis=1)) if T > 1 and Np else np.zeros_like(ps_kf)
+    if Np:
+        wander = np.stack([_ou(rng, T, float(np.mean(np.diff(t_kf))) if T > 1 else 0.5, tau=4.0) for _ in range(Np)])
         p_yaw = p_yaw + pcfg.walk_heading_std * wander
+        standing = walkers.standing
         if standing.any():
             walk = np.cumsum(pcfg.heading_noise_std * rng.standard_normal((int(standing.sum()), T)), axis=1)
-            p_yaw[standing] = np.asarray(ped_yaw0)[standing][:, None] + walk
+            p_yaw[standing] = walkers.yaw0[standing][:, None] + walk
             pv_kf[standing] = 0.0
-    else:
-        p_xy, p_yaw, pv_kf = np.zeros((0, T, 2)), np.zeros((0, T)), np.zeros((0, T))
 
     # --- static objects: parked vehicles and cycles, construction zones
-    st_cat, st_size, st_xy, st_yaw = _spawn_static(cfg, town, rng, roads, lengths, curb_km, ego_route, max(ego_v0 * t_total, 1.0))
-
-    category = categories[1:] + [_choose_category(rng, tcfg.categories) for _ in towed.leader] + ped_cat + st_cat
-    size = np.concatenate([sizes_a[1:], t_size, np.asarray(ped_size).reshape(-1, 3), np.asarray(st_size).reshape(-1, 3)])
+    st_cat, st_size, st_xy, st_yaw = _spawn_static(cfg, town, rng, area.roads, area.lengths, area.curb_km,
+                                                   ego_route, max(ego_v0 * t_total, 1.0))
+    tcfg = cfg.classes["trailer"]
+    category = (driven.categories[1:] + [_choose_category(rng, tcfg.categories) for _ in towed.leader]
+                + walkers.categories + st_cat)
+    size = np.concatenate([driven.sizes[1:], driven.trailer_sizes, walkers.sizes.reshape(-1, 3),
+                           np.asarray(st_size).reshape(-1, 3)])
     N = len(category)
     xy = np.concatenate([veh_xy[1:], tr_xy, p_xy, np.repeat(np.asarray(st_xy).reshape(-1, 1, 2), T, axis=1)])
     yaw = np.concatenate([veh_yaw[1:], tr_yaw, p_yaw, np.repeat(np.asarray(st_yaw).reshape(-1, 1), T, axis=1)])
@@ -307,15 +355,19 @@ def simulate_scene(cfg: WorldConfig, rng: np.random.Generator) -> SceneData:
     lo, hi = cfg.town.global_offset_m
     tx, ty = rng.uniform(lo, hi, 2)
     rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    to_g = lambda p: p @ rot.T + np.array([tx, ty])  # noqa: E731
-    bl = town.buildings(*box[:2], *box[2:])
-    corners = np.stack([bl[:, [0, 1]], bl[:, [2, 1]], bl[:, [2, 3]], bl[:, [0, 3]]], axis=1) if len(bl) else np.zeros((0, 4, 2))
+
+    def to_global(p: np.ndarray) -> np.ndarray:
+        return p @ rot.T + np.array([tx, ty])
+
+    bl = town.buildings(*area.box)
+    corners = np.stack([bl[:, [0, 1]], bl[:, [2, 1]], bl[:, [2, 3]], bl[:, [0, 3]]], axis=1) if len(bl) \
+        else np.zeros((0, 4, 2))
     return SceneData(
         timestamps_us=np.round(t_kf * 1e6).astype(np.int64),
-        ego_xy=to_g(veh_xy[0]), ego_yaw=wrap_angle(veh_yaw[0] + theta), ego_speed=v_kf[0],
-        category=category, size=size, z=size[:, 2] / 2, xy=to_g(xy) if N else xy,
+        ego_xy=to_global(veh_xy[0]), ego_yaw=wrap_angle(veh_yaw[0] + theta), ego_speed=v_kf[0],
+        category=category, size=size, z=size[:, 2] / 2, xy=to_global(xy) if N else xy,
         yaw=wrap_angle(yaw + theta), speed=speed, parked=parked,
-        buildings=to_g(corners), town_to_global=np.array([tx, ty, theta]),
+        buildings=to_global(corners), town_to_global=np.array([tx, ty, theta]),
     )
 
 

@@ -65,7 +65,7 @@ class Town:
         go = np.where(axis_is_h, green_h, green_v)
         return self.signal[i, j] & ~go
 
-    def buildings(self, xmin: float, xmax: float, ymin: float, ymax: float) -> np.ndarray:
+    def buildings(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
         """Axis-aligned building footprints [B, 4] (x0, y0, x1, y1) of the blocks overlapping a box."""
         iv = np.nonzero((self.xs[1:] > xmin) & (self.xs[:-1] < xmax))[0]
         jh = np.nonzero((self.ys[1:] > ymin) & (self.ys[:-1] < ymax))[0]
