@@ -125,3 +125,16 @@ def test_bad_configuration_is_named(tmp_path: Path, capsys):
     assert "out=" in capsys.readouterr().err
     with pytest.raises(ValueError, match="json.yaml.*profile"):
         load_profiles(("json",))
+
+
+def test_buildings_stand_between_the_roads(synth_cfg):
+    from streammotp.world.town import make_town
+
+    town = make_town(synth_cfg.world.town, np.random.default_rng(0))
+    b = town.buildings(-200.0, -100.0, 300.0, 150.0)
+    assert len(b) >= 4
+    centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1)
+    assert np.all((centres[:, 0] > -200 - 200) & (centres[:, 0] < 300 + 200))
+    assert np.all((centres[:, 1] > -100 - 200) & (centres[:, 1] < 150 + 200))
+    corners = np.concatenate([b[:, [0, 1]], b[:, [2, 3]], b[:, [0, 3]], b[:, [2, 1]], centres])
+    assert not town.on_carriageway(corners).any()
