@@ -2,7 +2,7 @@
 at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 CPU threads, with peak
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
-``python -m bench bench_model [--quick] [--dim=64 --heads=4]``; writes bench/results/model.json
+``python -m bench bench_model [--quick] [--threads=1,2] [--dim=64 --heads=4]``; writes bench/results/model.json
 (``model_dim64.json`` for another width).
 """
 
@@ -101,6 +101,9 @@ def main(argv: list[str]) -> int:
           f"1-thread matmul {calib['matmul_gflops_1thread']:.1f} GFLOP/s")
     sizes = [50, 100] if quick else [50, 100, 200, 400]
     threads = [1] if quick else [1, 2]
+    for a in argv:
+        if a.startswith("--threads="):
+            threads = [int(x) for x in a.split("=", 1)[1].split(",")]
     torch.manual_seed(0)
     width = {a.split("=")[0][2:]: int(a.split("=")[1]) for a in argv if a.startswith(("--dim=", "--heads="))}
     cfg = ModelConfig(**width)
