@@ -132,6 +132,8 @@ def run_cell(cfg) -> float | None:
     from streammotp.engine import mlflow_store as ms
 
     logging.getLogger("alembic").setLevel(logging.WARNING)  # store schema checks, not the cell's news
+    if not cfg.logger.enabled:
+        raise ValueError("sweep cells are found again through MLflow (skip/resume, tables): logger=none cannot sweep")
     ctx = SweepContext.from_env()
     overrides, out_dir, choice = _hydra_job()
     config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}

@@ -226,13 +226,21 @@ def run(argv: list[str]) -> int:
 
     status = "FAILED"
     proc = subprocess.Popen(cmd, env=env)
+    stopped: list[int] = []
+
+    def forward(signum, _frame):  # SIGTERM (SLURM, kill): the running cell checkpoints and ends KILLED
+        stopped.append(signum)
+        proc.send_signal(signum)
+
+    previous = signal.signal(signal.SIGTERM, forward)
     try:
         rc = proc.wait()
-        status = "FINISHED" if rc == 0 else "FAILED"
-    except KeyboardInterrupt:
-        proc.send_signal(signal.SIGINT)
+        status = "KILLED" if stopped else ("FINISHED" if rc == 0 else "FAILED")
+    except KeyboardInterrupt:  # Ctrl-C reached the cells too (same process group): wait for them to stop
         rc = proc.wait()
         status = "KILLED"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     try:
         parent_rec = runs_cli.find_sweep_run(client, spec.name, run_id=parent.run_id)
         table = runs_cli.sweep_table(client, parent_rec)
