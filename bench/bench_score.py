@@ -43,7 +43,7 @@ print(json.dumps({k: m[k] for k in %r}))
 """ % (TRACK_KEYS,)
 
 _DEVKIT_PREDICTION = """
-import json, sys
+import json, sys, time
 import numpy as np
 from nuscenes import NuScenes
 from nuscenes.prediction import PredictHelper
@@ -52,6 +52,7 @@ from nuscenes.eval.prediction.metrics import MinADEK, MinFDEK, MissRateTopK, Row
 root, version = sys.argv[1:3]
 helper = PredictHelper(NuScenes(version, dataroot=root, verbose=False))
 out = {}
+t0 = time.perf_counter()
 for h, path in zip((3, 6), sys.argv[3:5]):
     entries = json.load(open(path))
     metrics = {'minade': MinADEK([1, 6], [RowMean()]), 'minfde': MinFDEK([1, 6], [RowMean()]),
@@ -65,18 +66,23 @@ for h, path in zip((3, 6), sys.argv[3:5]):
     for n, m in metrics.items():
         for k, v in zip((1, 6), m.aggregators[0](np.array(rows[n]))):
             out[f'{n}_k{k}_{h}s'] = v
+out['scoring_s'] = time.perf_counter() - t0
 print(json.dumps(out))
 """
 
 _OURS_PREDICTION = """
-import json, sys
+import json, sys, time
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction import evaluate_prediction, parse_predictions
 from streammotp.evaluation.submission import load_json
 root, version, split, path = sys.argv[1:5]
 gt = GroundTruth.load(root, version, split)
-m, _ = evaluate_prediction(parse_predictions(load_json(path), gt), gt)
-print(json.dumps({k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}))
+pf = parse_predictions(load_json(path), gt)
+t0 = time.perf_counter()
+m, _ = evaluate_prediction(pf, gt)
+out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}
+out['scoring_s'] = time.perf_counter() - t0
+print(json.dumps(out))
 """
 
 
@@ -172,18 +178,21 @@ def main(argv: list[str]) -> int:
         t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
         tp_ours, cp_ours, pours = _timed([py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)])
         tp_dk, cp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
+    s_ours, s_dk = pours.pop("scoring_s"), pdk.pop("scoring_s")
     bad_t = _same(ours, dk, TRACK_KEYS)
     bad_p = _same(pours, pdk, sorted(pdk))
     rows = [
         ("tracking", t_ours, t_dk, c_ours, c_dk, not bad_t),
         ("prediction", tp_ours, tp_dk, cp_ours, cp_dk, not bad_p),
     ]
-    print(f"dataroot: {scenes} synthetic scenes, split {split}: {n_samples} samples, {n_boxes} submitted boxes; "
+    print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, {n_boxes} submitted boxes; "
           f"load average before: {os.getloadavg()[0]:.1f}")
     print(f"{'task':<12}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}{'devkit cpu s':>13}"
           f"{'cpu x':>8}  identical")
     for name, a, b, ca, cb, ok in rows:
         print(f"{name:<12}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
+    print(f"prediction metrics alone (tables loaded, pairs known): ours {s_ours:.3f} s, devkit loop {s_dk:.3f} s, "
+          f"{s_dk / s_ours:.1f}x (ours also matches detections to GT and computes tc and MRFDE)")
     if bad_t or bad_p:
         print(f"DIFFERENT VALUES: tracking {bad_t} prediction {bad_p}")
     result = {
@@ -192,6 +201,7 @@ def main(argv: list[str]) -> int:
                      "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"]},
         "prediction": {"ours_s": tp_ours, "devkit_s": tp_dk, "speedup": tp_dk / tp_ours, "ours_cpu_s": cp_ours,
                        "devkit_cpu_s": cp_dk, "cpu_speedup": cp_dk / cp_ours, "identical": not bad_p,
+                       "metrics_only_ours_s": s_ours, "metrics_only_devkit_s": s_dk,
                        **n_pairs},
     }
     (HERE / "results").mkdir(exist_ok=True)

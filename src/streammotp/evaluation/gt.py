@@ -87,7 +87,7 @@ class GroundTruth:
         tok = ann_token
         elapsed = 0.0
         while elapsed <= limit and len(out) < max_n:
-            tok = self.ann_next[tok]
+            tok = self.ann_next.get(tok, "")
             if tok == "":
                 break
             elapsed = abs(self.sample_timestamp[self.ann_sample[tok]] - t0) / 1e6
@@ -121,22 +121,26 @@ class GroundTruth:
                 lidar_ego[sd["sample_token"]] = ego[sd["ego_pose_token"]]
 
         sample_rec = {s["token"]: s for s in tables["sample"]}
+        wanted = set(names)
+        split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
+        sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
+        in_split = set(sample_tokens)
         anns_of: dict[str, list[dict]] = {}
         ann_next: dict[str, str] = {}
         ann_xy: dict[str, tuple[float, float]] = {}
         ann_sample: dict[str, str] = {}
         ann_instance: dict[str, str] = {}
         for a in tables["sample_annotation"]:
-            anns_of.setdefault(a["sample_token"], []).append(a)
-            ann_next[a["token"]] = a["next"]
-            ann_xy[a["token"]] = (float(a["translation"][0]), float(a["translation"][1]))
-            ann_sample[a["token"]] = a["sample_token"]
-            ann_instance[a["token"]] = a["instance_token"]
-
-        wanted = set(names)
-        scene_by_token = {s["token"]: s for s in tables["scene"]}
-        split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
-        sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
+            st = a["sample_token"]
+            if st not in in_split:  # a track never leaves its scene: the split's annotations suffice
+                continue
+            anns_of.setdefault(st, []).append(a)
+            tok = a["token"]
+            ann_next[tok] = a["next"]
+            t = a["translation"]
+            ann_xy[tok] = (float(t[0]), float(t[1]))
+            ann_sample[tok] = st
+            ann_instance[tok] = a["instance_token"]
 
         scenes: list[SceneGT] = []
         for sc in tables["scene"]:
@@ -157,7 +161,6 @@ class GroundTruth:
                 if tok == "":
                     raise DatarootError(f"scene {sc['name']}: sample chain ends before last_sample_token")
             scenes.append(SceneGT(token=sc["token"], name=sc["name"], samples=samples))
-        del scene_by_token
         return cls(
             dataroot=str(root), version=version, split=split, scenes=scenes, sample_tokens=sample_tokens,
             all_sample_tokens=frozenset(sample_rec), predefined=predefined, ann_next=ann_next, ann_xy=ann_xy,
