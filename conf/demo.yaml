@@ -2,6 +2,7 @@
 overrides:
   - train=demo
   - detector=centerpoint
+  - data.window_stride=2   # every other window start: half the steps per epoch, every frame still seen
   - model.dim=64
   - model.heads=4
   - model.num_layers=1

@@ -24,7 +24,8 @@ memory_warmup: none
 burn_in_frames: 4
 device: auto             # auto | cpu | cuda
 amp: auto                # auto = on with CUDA (bf16 when supported, else fp16 + GradScaler) | true | false
-threads: 0               # CPU threads per process; 0 = torch default (1 per rank under torchrun)
+threads: 1               # CPU threads per process (0 = torch default). 1: these small tensors gain little
+                         # from intra-op threads, and on busy cores OpenMP threads spin-wait (seen: 20x slower)
 deterministic: true      # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
 max_minutes: null        # wall-clock budget; when spent: checkpoint, final validation, run ends FINISHED
 val_every: 1             # validate every N epochs (and after the last one)

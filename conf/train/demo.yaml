@@ -3,7 +3,7 @@ defaults:
   - default
   - _self_
 name: demo
-epochs: 8
+epochs: 3
 batch_size: 4
 lr: 1.0e-3
 max_minutes: 7           # training budget; then checkpoint + final validation (whole val scenes)
@@ -15,8 +15,8 @@ lr_schedule:
   min_ratio: 0.05
 memory_sampling:
   enabled: true
-  start_epoch: 0.5
-  ramp_epochs: 2
+  start_epoch: 0.25
+  ramp_epochs: 1
   steepness: 10.0
   p_min: 0.0
 log_every: 20

@@ -54,7 +54,7 @@ class TrainConfig:
     burn_in_frames: int = 4
     device: str = "auto"
     amp: str | bool = "auto"
-    threads: int = 0
+    threads: int = 1
     deterministic: bool = True
     max_minutes: float | None = None
     val_every: int = 1

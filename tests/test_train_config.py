@@ -1,0 +1,106 @@
+"""motp-train in-process: fail-fast tracking check, typed train config, schedules, resume config merge,
+memory warm-up before a window's first frame."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+import torch
+
+from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
+from streammotp.engine.schedule import LRSchedule, MemorySampling
+from streammotp.engine.trainer import TrainConfig
+from streammotp.train import CONF_DIR, merge_resume_config
+
+
+def _compose(overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="config", overrides=overrides)
+
+
+def test_unreachable_tracking_server_fails_at_start(tmp_path, monkeypatch):
+    from streammotp.engine.mlflow_store import TrackingUnreachable
+    from streammotp.train import run_training
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{port}")
+    cfg = _compose([f"paths.root={tmp_path}", f"data.dataroot={tmp_path}/absent"])
+    t0 = time.monotonic()
+    with pytest.raises(TrackingUnreachable, match=f"127.0.0.1:{port} is unreachable"):
+        run_training(cfg)
+    assert time.monotonic() - t0 < 15, "the check must come before any data or model work"
+
+
+def test_train_config_is_typed_and_checked():
+    cfg = TrainConfig.from_mapping({"epochs": 2, "lr_schedule": {"name": "constant"}, "betas": [0.8, 0.9]})
+    assert cfg.lr_schedule == LRSchedule(name="constant") and cfg.betas == (0.8, 0.9)
+    with pytest.raises(ValueError, match="unknown train config key.*'epoch'"):
+        TrainConfig.from_mapping({"epoch": 2})
+    with pytest.raises(ValueError, match="memory_warmup='latent'"):
+        TrainConfig.from_mapping({"memory_warmup": "latent"})
+    composed = _compose([])
+    from omegaconf import OmegaConf
+
+    TrainConfig.from_mapping(OmegaConf.to_container(composed.train, resolve=True))  # conf/train/default.yaml
+    TrainConfig.from_mapping(OmegaConf.to_container(_compose(["train=paper"]).train, resolve=True))
+
+
+def test_memory_sampling_rises_on_a_sigmoid_from_start_epoch():
+    s = MemorySampling(start_epoch=30, ramp_epochs=60, p_min=0.0)
+    ps = [s.keep_prob(e) for e in range(0, 181, 5)]
+    assert all(p == 0.0 for p in ps[:7]) and ps[-1] == 1.0 and s.keep_prob(90) == 1.0
+    assert all(a <= b for a, b in zip(ps, ps[1:]))
+    assert abs(s.keep_prob(60) - 0.5) < 1e-9  # symmetric around the middle of the ramp
+    assert s.keep_prob(35) < 0.05 and s.keep_prob(85) > 0.95  # slow start and finish: a sigmoid, not a line
+    assert MemorySampling(enabled=False).keep_prob(0) == 1.0
+    lr = LRSchedule(warmup_steps=10, min_ratio=0.1)
+    assert lr.factor(0, 100) == 0.1 and lr.factor(9, 100) == 1.0 and abs(lr.factor(100, 100) - 0.1) < 1e-12
+
+
+def test_resume_merges_command_line_over_checkpoint_config():
+    cfg = _compose(["train.epochs=7", "model=streammotp", "seed=3"])
+    saved = {"train": {"epochs": 3, "lr": 0.1}, "model": {"dim": 16}, "seed": 1, "resume": None}
+    merged = merge_resume_config(saved, cfg, ["train.epochs=7", "resume=abc", "hydra.run.dir=x"])
+    assert merged.train.epochs == 7 and merged.train.lr == 0.1 and merged.model.dim == 16 and merged.seed == 1
+    merged = merge_resume_config(saved, cfg, ["model=streammotp"])
+    assert merged.model.dim == cfg.model.dim  # a group choice replaces the whole group
+
+
+def test_burn_in_fills_the_memory_before_the_window(tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    from streammotp.engine.components import build_components
+    from streammotp.engine.distributed import DistContext
+
+    over = ["data=nuscenes", f"data.dataroot={tiny_dataroot}", f"data.version={TINY_VERSION}",
+            f"data.train_split={TINY_TRAIN}", f"data.val_split={TINY_VAL}", "data.future_len=2", "data.history_len=2",
+            "detector=json", f"detector.path={tiny_gt_det}", "model.dim=16", "model.heads=2", "model.num_layers=1",
+            "model.pred_layers=1", "model.neighbours=4", "model.num_modes=3", f"paths.root={tmp_path}",
+            "train.online_eval=false", "train.batch_size=4", "train.burn_in_frames=3"]
+    results = {}
+    for warmup in ("none", "burn_in"):
+        cfg = _compose(over + [f"train.memory_warmup={warmup}"])
+        from omegaconf import OmegaConf
+
+        tcfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+        torch.manual_seed(0)
+        parts = build_components(cfg, tcfg, DistContext(), None)
+        parts.objective.eval()
+        window = next(parts.batches.iterate(0, 0))
+        with torch.no_grad():
+            out = parts.objective(window, None)
+        results[warmup] = (window.get("frame_idx")[:, 0].clone(), out["loss"].item())
+        if warmup == "burn_in":
+            warmed = parts.objective._burn_in(window, None)
+            later = window.get("frame_idx")[:, 0] > 0
+            assert later.any(), "the tiny scene must have windows that start after its first frame"
+            assert not warmed.get("is_init")[later, 0].any(), "a warmed-up window must not reset its state"
+            mem_mask = warmed.get(("state", "mem_mask"))[:, 0]
+            assert mem_mask[later].any(), "burn-in left the memory empty"
+            assert warmed.get("is_init")[~later, 0].all(), "a window at the scene start starts empty"
+    assert torch.equal(results["none"][0], results["burn_in"][0])
+    assert results["none"][1] != results["burn_in"][1]
