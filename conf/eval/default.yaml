@@ -17,13 +17,15 @@ max_age: 3               # frames a lost track is kept (coasting on its tracklet
 output_coasted: false    # also report lost tracks' predicted boxes in the submission
 coast_score_decay: 0.5   # their tracking_score = last score * decay ** age
 
-# Non-learned baseline (`baseline=kalman`; streammotp.tracking.kalman). Tuned on the train split by
-# `python -m streammotp.tracking.tune` (see docs in that module); values recorded here.
+# Non-learned baseline (`baseline=kalman`; streammotp.tracking.kalman). Tuned on TRAIN scenes only by
+# `python -m streammotp.tracking.tune` (2 grids, 24 points: gate scale {0.75,1,1.5} x max_age {2,4,6,8} x
+# min_hits {1,2} x birth_score {0.2,0.4,0.5}) on a synthetic dataroot (synth.seed=1, 8 synth_train scenes,
+# centerpoint detector): best AMOTA 0.707 (max_age 4: 0.693, min_hits 1: 0.675, birth_score 0.2: 0.670).
 kalman:
   match_distance: {car: 2.0, truck: 2.5, bus: 3.0, trailer: 3.0, motorcycle: 2.0, bicycle: 1.5, pedestrian: 1.0}
-  min_hits: 1
-  max_age: 2
-  birth_score: 0.0
+  min_hits: 2
+  max_age: 8
+  birth_score: 0.4
   accel_std: 2.0
   pos_std: 0.3
   vel_std: 1.0
