@@ -146,3 +146,13 @@ def test_sweep_plot(tmp_path):
     path = sweep_plot(table, spec_mod.PlotSpec("data.slice_len", ("minade_k6_3s",), "model.memory_len"), tmp_path / "p.png")
     assert path is not None and path.stat().st_size > 5000
     assert sweep_plot(table, spec_mod.PlotSpec("train.lr", ("minade_k6_3s",)), tmp_path / "q.png") is None
+
+
+def test_sweep_key_continues_only_the_same_sweep():
+    from streammotp.experiments.sweep import sweep_key
+
+    s = spec_mod.load("memory_length")
+    base = sweep_key(s, parse_args(["memory_length"]))
+    assert base == sweep_key(s, parse_args(["memory_length", "sweep.seeds=[0,1,2]", "hydra/launcher=parallel"]))
+    assert base != sweep_key(s, parse_args(["memory_length", "train.epochs=3"]))
+    assert base != sweep_key(s, parse_args(["memory_length", "sweep.scale=paper"]))

@@ -187,12 +187,11 @@ def run_cell(cfg) -> float | None:
         log.info("cell %s [%s] finished: %s", h, label,
                  ", ".join(f"{k}={metrics[k]:.4f}" for k in ("amota", "mota") if k in metrics))
         return _objective(metrics, ctx.objective)
-    except CellInterrupted:
+    except (CellInterrupted, KeyboardInterrupt) as err:
         cell.close("KILLED")
-        raise
-    except KeyboardInterrupt:
-        cell.close("KILLED")
-        raise
+        # Hydra's launchers record an Exception as a failed job and go on with the next cell; a stop
+        # request must stop the whole sweep, so leave as a BaseException (exit status 128 + signal).
+        raise SystemExit(130 if isinstance(err, KeyboardInterrupt) or "SIGINT" in str(err) else 143) from err
     except Exception as err:  # noqa: BLE001 - one failed cell must not stop the sweep; it is recorded FAILED
         log.exception("cell %s [%s] failed: %s", h, label, err)
         try:

@@ -10,8 +10,9 @@ sweep run instead of continuing the last one at this scale), ``sweep.dry_run=tru
 command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``,
 ``train.epochs=3``.
 
-Re-running a sweep continues its parent run: finished cells (same config hash) are skipped,
-interrupted ones resume from their checkpoints.
+Re-running a sweep (same file, scale and overrides; seeds and launcher may differ) continues its
+parent run: finished cells (same config hash) are skipped, interrupted ones resume from their
+checkpoints.
 """
 
 from __future__ import annotations
@@ -113,10 +114,24 @@ def cell_command(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ..
     return [sys.executable, "-m", "streammotp.experiments.cell", "-m", *merged]
 
 
-def _find_parent(client, experiment_id: str, name: str, scale: str):
+def sweep_key(spec: spec_mod.SweepSpec, args: SweepArgs) -> str:
+    """What makes two invocations the same sweep: the file's grid and settings, the scale's and the
+    user's overrides. Seeds and how it runs (``hydra.*``, launchers) are not part of it, so a re-run
+    with more seeds or another launcher continues the same sweep run; any other change starts a new
+    one (so a table never mixes cells of different settings in one row)."""
+    import hashlib
+
+    what = {**spec.describe(), "scale": args.scale, "scale_overrides": list(spec.scale(args.scale).overrides),
+            "user": [o for o in args.overrides if not spec_mod.override_key(o).startswith("hydra")]}
+    what.pop("table", None)
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _find_parent(client, experiment_id: str, name: str, scale: str, key: str):
     runs = client.search_runs([experiment_id], filter_string=(
         f"tags.`{tags.TAG_KIND}` = '{tags.KIND_SWEEP}' and tags.`{tags.TAG_SWEEP}` = '{name}' "
-        f"and tags.`{tags.SWEEP_SCALE}` = '{scale}'"), order_by=["attributes.start_time DESC"], max_results=1)
+        f"and tags.`{tags.SWEEP_SCALE}` = '{scale}' and tags.`{tags.SWEEP_KEY}` = '{key}'"),
+        order_by=["attributes.start_time DESC"], max_results=1)
     return runs[0] if runs else None
 
 
@@ -204,13 +219,15 @@ def run(argv: list[str]) -> int:
         env["MLFLOW_TRACKING_URI"] = server.url
         client = ms.connect(ms.TrackingStore(server.url))
 
+    key = sweep_key(spec, args)
     parent_tags = {tags.TAG_KIND: tags.KIND_SWEEP, tags.TAG_SWEEP: spec.name, tags.SWEEP_SCALE: args.scale,
+                   tags.SWEEP_KEY: key,
                    tags.SWEEP_ROWS: json.dumps(list(spec.rows)), tags.SWEEP_METRICS: json.dumps(list(spec.metrics)),
                    tags.SWEEP_GRID: json.dumps({**spec.describe(), "seeds": list(seeds), "scale": args.scale,
                                                 "scale_overrides": list(scale.overrides),
                                                 "user_overrides": list(args.overrides),
                                                 "row_order": [list(r) for r in spec.row_order()]})}
-    old = None if args.new else _find_parent(client, exp, spec.name, args.scale)
+    old = None if args.new else _find_parent(client, exp, spec.name, args.scale, key)
     if old is not None:
         parent = ms.RunLogger(client, run_id=old.info.run_id, tags=parent_tags)
         print(f"  continuing sweep run {parent.run_id} (finished cells are skipped)")
