@@ -72,28 +72,36 @@ class GroundTruth:
     def num_boxes(self) -> int:
         return sum(len(s.instance) for sc in self.scenes for s in sc.samples)
 
+    def future_chain(self, ann_token: str, seconds: float) -> tuple[list[tuple[float, float]], list[float]]:
+        """The annotations ``future_xy(ann, seconds)`` returns, with their elapsed seconds; since the chain's
+        timestamps increase, ``future_xy(ann, s)`` for any ``s <= seconds`` is a prefix of it."""
+        if seconds <= 0:
+            return [], []
+        limit = seconds + 0.15
+        t0 = self.sample_timestamp[self.ann_sample[ann_token]]
+        xy: list[tuple[float, float]] = []
+        times: list[float] = []
+        max_n = int(2 * seconds)
+        tok = ann_token
+        elapsed = 0.0
+        while elapsed <= limit and len(xy) < max_n:
+            tok = self.ann_next.get(tok, "")
+            if tok == "":
+                break
+            elapsed = abs(self.sample_timestamp[self.ann_sample[tok]] - t0) / 1e6
+            if elapsed < limit:
+                xy.append(self.ann_xy[tok])
+                times.append(elapsed)
+        return xy, times
+
     def future_xy(self, ann_token: str, seconds: float) -> np.ndarray:
         """GT future of an annotation as ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``.
 
         At most ``2 * seconds`` following annotations, only those less than ``seconds + 0.15`` s after
         the current one (the devkit's BUFFER); shape [<= 2*seconds, 2].
         """
-        if seconds <= 0:
-            return np.zeros((0, 2))
-        limit = seconds + 0.15
-        t0 = self.sample_timestamp[self.ann_sample[ann_token]]
-        out: list[tuple[float, float]] = []
-        max_n = int(2 * seconds)
-        tok = ann_token
-        elapsed = 0.0
-        while elapsed <= limit and len(out) < max_n:
-            tok = self.ann_next.get(tok, "")
-            if tok == "":
-                break
-            elapsed = abs(self.sample_timestamp[self.ann_sample[tok]] - t0) / 1e6
-            if elapsed < limit:
-                out.append(self.ann_xy[tok])
-        return np.array(out, dtype=np.float64).reshape(-1, 2)
+        xy, _ = self.future_chain(ann_token, seconds)
+        return np.array(xy, dtype=np.float64).reshape(-1, 2)
 
     @classmethod
     def load(cls, dataroot: str | Path, version: str, split: str) -> "GroundTruth":

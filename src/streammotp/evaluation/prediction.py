@@ -263,6 +263,10 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             matched = [(e, a) for e, a in matched if e.score >= thr]
         kept_all = [e for e, a in matched if a is not None]
     pairs_by_h: dict[int, list[tuple[PredEntry, str]]] = {}
+    chains = {}
+    if horizons_s:
+        longest = max(horizons_s)
+        chains = {ann: gt.future_chain(ann, longest) for _, ann in matched if ann is not None}
     for h in horizons_s:
         steps = int(round(h / DT_S))
         names = [f"{m}_k{k}_{h}s" for m in ("minade", "minfde", "mr", "mrfde") for k in ks]
@@ -273,16 +277,18 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             out[f"pred_pairs_{h}s"] = 0.0
             out[f"pred_short_future_{h}s"] = 0.0
             continue
+        limit = h + 0.15
         pairs, futures, skipped = [], [], 0
         for e, ann in matched:
             if ann is None:
                 continue
-            fut = gt.future_xy(ann, h)
-            if len(fut) < steps:
+            xy, times = chains[ann]
+            n_ok = sum(1 for t in times[:steps] if t < limit)
+            if n_ok < steps:
                 skipped += 1
                 continue
             pairs.append((e, ann))
-            futures.append(fut)
+            futures.append(xy[:steps])
         pairs_by_h[h] = pairs
         out[f"pred_pairs_{h}s"] = float(len(pairs))
         out[f"pred_short_future_{h}s"] = float(skipped)
@@ -290,7 +296,7 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             idx = [e.idx for e, _ in pairs]
             modes = pf.modes[idx][:, :, :steps]
             probs = pf.probs[idx]
-            per_agent = topk_metrics(modes, probs, np.stack(futures), ks)
+            per_agent = topk_metrics(modes, probs, np.array(futures, dtype=np.float64), ks)
             for m in ("minade", "minfde", "mr", "mrfde"):
                 for k in ks:
                     out[f"{m}_k{k}_{h}s"] = float(np.mean(per_agent[f"{m}_k{k}"]))
