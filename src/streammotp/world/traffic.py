@@ -116,38 +116,45 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         rel = o_pos[None] - pos[:, None]
         lon = rel[..., 0] * c + rel[..., 1] * sn
         lat = -rel[..., 0] * sn + rel[..., 1] * c
-        dh = o_hdg[None] - hdg[:, None]
-        cd, sd = np.abs(np.cos(dh)), np.abs(np.sin(dh))
-        cd = np.where(is_ped[None], 1.0, cd)
-        sd = np.where(is_ped[None], 1.0, sd)
-        ext_lon = cd * o_hl[None] + sd * o_hw[None]
-        ext_lat = sd * o_hl[None] + cd * o_hw[None]
-        gap = lon - half_l[:, None] - ext_lon
-        corridor = np.abs(lat) < half_w[:, None] + ext_lat + idm.lateral_margin_m
-        ahead = (lon > 0) & corridor & (gap < idm.lookahead_m)
+        # cheap prefilter, then the exact tests on the few pairs that can interact
+        near = (lon > 0) & (lon < idm.lookahead_m + 15.0) & (np.abs(lat) < 9.0)
+        near[rows, rows] = False
+        if len(towed.leader):
+            near[towed.leader, V + np.arange(len(towed.leader))] = False  # a trailer never blocks its tractor
+        ii, jj = np.nonzero(near)
+        pl, pt = lon[ii, jj], lat[ii, jj]
+        prx, pry = rel[ii, jj, 0], rel[ii, jj, 1]
+        dh = o_hdg[jj] - hdg[ii]
+        ped_p = is_ped[jj]
+        cd = np.where(ped_p, 1.0, np.abs(np.cos(dh)))
+        sd = np.where(ped_p, 1.0, np.abs(np.sin(dh)))
+        gap_p = pl - half_l[ii] - (cd * o_hl[jj] + sd * o_hw[jj])
+        ext_lat = sd * o_hl[jj] + cd * o_hw[jj]
+        ok = (np.abs(pt) < half_w[ii] + ext_lat + idm.lateral_margin_m) & (gap_p < idm.lookahead_m)
         # crossing paths: only the agent farther from the conflict point yields (no gridlock)
         sin_dh = np.sin(dh)
-        crossing = (np.abs(sin_dh) > 0.3) & ~is_ped[None]
+        cross_p = (np.abs(sin_dh) > 0.3) & ~ped_p
         safe = np.where(np.abs(sin_dh) > 1e-6, sin_dh, 1e-6)
-        ohx, ohy = np.cos(o_hdg)[None], np.sin(o_hdg)[None]
-        dist_self = (rel[..., 0] * ohy - rel[..., 1] * ohx) / safe     # along our heading to the crossing
-        dist_other = (rel[..., 0] * sn - rel[..., 1] * c) / safe        # along theirs
-        ahead &= ~crossing | (dist_other < dist_self)
+        dist_self = (prx * np.sin(o_hdg[jj]) - pry * np.cos(o_hdg[jj])) / safe   # along our heading
+        dist_other = (prx * sn[ii, 0] - pry * c[ii, 0]) / safe                 # along theirs
+        ok &= ~cross_p | (dist_other < dist_self)
         # a driver blocked by crossing traffic for too long edges through (breaks yield cycles)
-        ahead &= ~(crossing & (n * dt < bold_until)[:, None])
-        ahead[rows, rows] = False
+        ok &= ~(cross_p & (n * dt < bold_until[ii]))
         # two vehicles that block each other (crossing paths, left turners): the lower index goes first
-        mutual = ahead[:, :V] & ahead[:, :V].T
-        ahead[:, :V] &= ~(mutual & (rows[:, None] > rows[None, :]))
-        # a trailer never blocks its own tractor
-        for wi, lead in enumerate(towed.leader):
-            ahead[lead, V + wi] = False
-        gap = np.where(ahead, gap, _FAR)
-        lead = np.argmin(gap, axis=1)
-        g = gap[rows, lead]
+        vv = ok & (jj < V)
+        blocks = np.zeros((V, V), bool)
+        blocks[ii[vv], jj[vv]] = True
+        ok &= ~(vv & blocks[np.minimum(jj, V - 1), ii] & (ii > jj))
+        ii, jj, gap_p, cross_p = ii[ok], jj[ok], gap_p[ok], cross_p[ok]
+        order = np.lexsort((jj, gap_p, ii))
+        first = order[np.concatenate([[True], ii[order][1:] != ii[order][:-1]])] if len(order) else order
+        g = np.full(V, _FAR)
+        lead = np.zeros(V, np.int64)
+        lead_cross = np.zeros(V, bool)
+        g[ii[first]], lead[ii[first]], lead_cross[ii[first]] = gap_p[first], jj[first], cross_p[first]
         lv = np.maximum(o_v[lead] * np.cos(o_hdg[lead] - hdg), 0.0)
         lv = np.where(g < _FAR, lv, v)
-        held = (g < _FAR) & crossing[rows, lead] & (v < 0.2)
+        held = (g < _FAR) & lead_cross & (v < 0.2)
         held_t = np.where(held, held_t + dt, 0.0)
         bold = held_t > PATIENCE_S
         bold_until = np.where(bold, n * dt + 4.0, bold_until)
@@ -178,7 +185,7 @@ def simulate_fleet(town: Town, fleet: Fleet, towed: Towed, ped_xy: np.ndarray, p
         acc = fleet.a_max * (1.0 - (v / vdes) ** idm.accel_exponent - inter)
         acc = np.clip(acc, -idm.max_decel, fleet.a_max)
         if trace is not None:
-            trace.append({"v": v.copy(), "gap": g.copy(), "lead": np.where(gap[rows, lead] < _FAR, lead, -1),
+            trace.append({"v": v.copy(), "gap": g.copy(), "lead": np.where(g < _FAR, lead, -1),
                           "red": use_stop.copy(), "bus": use_bus.copy(), "vdes": vdes.copy(), "pos": pos.copy(),
                           "hdg": hdg.copy()})
         v_new = np.maximum(v + acc * dt, 0.0)
