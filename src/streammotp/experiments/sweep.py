@@ -135,16 +135,6 @@ def _find_parent(client, experiment_id: str, name: str, scale: str, key: str):
     return runs[0] if runs else None
 
 
-def _kill_parent_on_exit():
-    """preexec_fn: the server gets SIGTERM when the sweep command dies, even by SIGKILL (Linux)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
 def _is_sweep_value(override: str) -> bool:
     value = override.split("=", 1)[1] if "=" in override else ""
     return "," in value.replace("\\,", "") and not value.startswith("[") or value.startswith(
@@ -178,7 +168,6 @@ def ensure_data(root: Path, overrides: list[str]) -> None:
 
 def run(argv: list[str]) -> int:
     from streammotp.engine import mlflow_store as ms
-    from streammotp.experiments import plots, runs_cli, tables
     from streammotp.experiments.mlflow_server import LocalMlflowServer
 
     args = parse_args(argv)
@@ -210,14 +199,21 @@ def run(argv: list[str]) -> int:
     if args.launcher in CLUSTER_LAUNCHERS and store.is_embedded:
         raise ValueError(f"hydra/launcher={args.launcher}: compute nodes cannot write this machine's sqlite store "
                          f"or reach a 127.0.0.1 server; set MLFLOW_TRACKING_URI to a shared `mlflow server`")
-    server = None
-    env = dict(os.environ)
     if (args.launcher in PARALLEL_LAUNCHERS or (spec.search and spec.search.n_jobs > 1)) and store.is_embedded:
-        server = LocalMlflowServer(store.tracking_uri, store.artifact_root, log_path=sweep_dir / "mlflow_server.log")
-        server.start()
-        print(f"  parallel cells log through mlflow server {server.url} (owns {store.tracking_uri})")
-        env["MLFLOW_TRACKING_URI"] = server.url
-        client = ms.connect(ms.TrackingStore(server.url))
+        with LocalMlflowServer(store.tracking_uri, store.artifact_root, log_path=sweep_dir / "mlflow_server.log") as url:
+            print(f"  parallel cells log through mlflow server {url} (owns {store.tracking_uri})")
+            return _run_sweep(spec, args, seeds, cmd, sweep_dir, ms.connect(ms.TrackingStore(url)), exp,
+                              dict(os.environ, MLFLOW_TRACKING_URI=url))
+    return _run_sweep(spec, args, seeds, cmd, sweep_dir, client, exp, dict(os.environ))
+
+
+def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...], cmd: list[str], sweep_dir: Path,
+               client, exp: str, env: dict[str, str]) -> int:
+    """Open (or continue) the sweep run, run the cells, then table, plot and close."""
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.experiments import plots, runs_cli, tables
+
+    scale = spec.scale(args.scale)
 
     key = sweep_key(spec, args)
     parent_tags = {tags.TAG_KIND: tags.KIND_SWEEP, tags.TAG_SWEEP: spec.name, tags.SWEEP_SCALE: args.scale,
@@ -280,8 +276,6 @@ def run(argv: list[str]) -> int:
         print(f"table again: motp-runs --sweep {spec.name} --scale {args.scale}")
     finally:
         parent.close(status)
-        if server:
-            server.stop()
     if status != "FINISHED":
         print(f"sweep {spec.name}: {status.lower()} (rc {rc}); re-run the same command to finish it", file=sys.stderr)
         return 1
