@@ -85,19 +85,21 @@ def _geometric_tracker(store, max_age: int) -> ModelSceneTracker:
                                            capacity=store.max_objects))
 
 
-def _moving_instance(frames, first: int, last: int) -> int:
-    """A GT instance detected in every frame first..last that moves > 1.5 m per frame there."""
+def _moving_instance(frames, span: int = 11) -> tuple[int, int]:
+    """(GT instance, first frame) of an object detected in ``span`` consecutive frames that moves
+    > 1.5 m per frame there (so a 3-frame gap is far beyond the 2 m association gate)."""
     inst = frames["det", "gt_inst"].numpy()
     xyz = frames["det", "xyz"].numpy()
-    common = set(inst[first][inst[first] >= 0])
-    for t in range(first, last + 1):
-        common &= set(inst[t][inst[t] >= 0])
-    for i in sorted(common):
-        p0 = xyz[first][inst[first] == i][0, :2]
-        p1 = xyz[first + 1][inst[first + 1] == i][0, :2]
-        if np.linalg.norm(p1 - p0) > 1.5:
-            return int(i)
-    pytest.skip("no fast object detected through the chosen frames")
+    for first in range(0, frames.shape[0] - span):
+        common = set(inst[first][inst[first] >= 0])
+        for t in range(first, first + span):
+            common &= set(inst[t][inst[t] >= 0])
+        for i in sorted(common):
+            p0 = xyz[first][inst[first] == i][0, :2]
+            p1 = xyz[first + span - 1][inst[first + span - 1] == i][0, :2]
+            if np.linalg.norm(p1 - p0) > 1.5 * (span - 1):
+                return int(i), first
+    raise AssertionError("the synthetic scene has no fast object detected through 11 frames")
 
 
 def _ids_of(tracker, frames, inst: int, hidden: range) -> dict[int, int]:
@@ -119,14 +121,20 @@ def _ids_of(tracker, frames, inst: int, hidden: range) -> dict[int, int]:
 
 
 def test_ids_survive_an_occlusion_only_with_coasting(store):
-    sid = store.split_scene_ids("synth_val")[0]
-    frames = store.scene_frames(sid)
-    inst = _moving_instance(frames, 6, 16)
-    hidden = range(9, 12)  # 3 frames without its detection: it moves > 4.5 m meanwhile
+    found = None
+    for sid in store.split_scene_ids("synth_val") + store.split_scene_ids("synth_train"):
+        try:
+            found = (store.scene_frames(sid), *_moving_instance(store.scene_frames(sid)))
+            break
+        except AssertionError:
+            continue
+    assert found is not None, "no synthetic scene has a fast object detected through 11 frames"
+    frames, inst, f = found
+    hidden = range(f + 3, f + 6)  # 3 frames without its detection: it moves > 4.5 m meanwhile
     kept = _ids_of(_geometric_tracker(store, max_age=3), frames, inst, hidden)
-    assert kept[8] == kept[12] == kept[16]
+    assert kept[f + 2] == kept[f + 6] == kept[f + 10]
     lost = _ids_of(_geometric_tracker(store, max_age=0), frames, inst, hidden)
-    assert lost[8] != lost[12]
+    assert lost[f + 2] != lost[f + 6]
 
 
 def test_lost_tracks_die_after_max_age(store):
