@@ -54,7 +54,8 @@ def assert_same(ours: dict, dk: dict) -> None:
 
 VARIANTS = {
     # name: (split, scenes, make_submission kwargs)
-    "perfect_track_scores": ("one", [ONE_SCENE], dict(score="track")),
+    # Distinct per-track scores: all 40 recall thresholds differ (the devkit's slowest case, so 3 classes only).
+    "perfect_track_scores": ("one", [ONE_SCENE], dict(score="track", classes={"car", "bicycle", "truck"})),
     "noisy_switches_dups_far_levels": ("one", [ONE_SCENE],
                                        dict(seed=1, noise=0.35, drop=0.05, switch=0.03, dup=0.12, far=15, score="levels")),
     "one_class_gaps": ("one", [ONE_SCENE], dict(seed=2, noise=0.2, classes={"car"}, gap_every=3, score="levels")),
