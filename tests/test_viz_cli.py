@@ -13,12 +13,16 @@ from streammotp.nusc.geometry import yaw_to_quaternion
 from streammotp.viz import cli, scene_figures
 
 
-@pytest.fixture(scope="module")
-def run_files(mini_dataroot, tmp_path_factory):
-    """A submission of one scene made from its GT (ids = instances) and K=3 constant-velocity futures."""
-    root = read_dataroot(mini_dataroot, "v1.0-mini")
+@pytest.fixture(scope="module", params=[("mini_dataroot", "v1.0-mini"), ("synth_dataroot", "v1.0-trainval")],
+                ids=["nuscenes-mini", "synthetic"])
+def run_files(request, tmp_path_factory):
+    """A submission of one scene made from its GT (ids = instances) and K=3 constant-velocity futures,
+    on the real nuScenes-mini keyframes (skipped when absent) and on a synthetic dataroot."""
+    fixture, version = request.param
+    dataroot = request.getfixturevalue(fixture)
+    root = read_dataroot(dataroot, version)
     scene = root.scenes[0]
-    out = tmp_path_factory.mktemp("viz_files")
+    out = tmp_path_factory.mktemp(f"viz_files_{fixture}")
     results, preds = {}, {}
     for f, token in enumerate(scene.sample_tokens):
         boxes, agents = [], []
@@ -41,7 +45,7 @@ def run_files(mini_dataroot, tmp_path_factory):
         preds[token] = agents
     (out / "tracking_results.json").write_text(json.dumps({"meta": {}, "results": results}))
     (out / "predictions.json").write_text(json.dumps({"meta": {"dt": 0.5, "horizon": 6, "k": 3}, "results": preds}))
-    return {"dataroot": mini_dataroot, "scene": scene.name, "dir": out, "n": scene.num_frames}
+    return {"dataroot": dataroot, "version": version, "scene": scene.name, "dir": out, "n": scene.num_frames}
 
 
 def _pixels(path):
@@ -52,7 +56,7 @@ def _pixels(path):
 
 def test_png_per_frame_differs_between_frames(run_files, tmp_path, capsys):
     d = run_files["dir"]
-    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", "v1.0-mini",
+    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", run_files["version"],
                    "--results", str(d / "tracking_results.json"), "--predictions", str(d / "predictions.json"),
                    "--scene", run_files["scene"], "--frames", "5,20", "--out", str(tmp_path), "--gif"])
     assert rc == 0
@@ -77,7 +81,7 @@ def test_counts_match_inputs(run_files):
     from streammotp.viz.inputs import load_boxes, load_predictions
     from matplotlib.figure import Figure
 
-    root = read_dataroot(run_files["dataroot"], "v1.0-mini")
+    root = read_dataroot(run_files["dataroot"], run_files["version"])
     sc = root.scenes[root.scene_by_name()[run_files["scene"]]]
     tracks = load_boxes(run_files["dir"] / "tracking_results.json", sc.sample_tokens)
     preds = load_predictions(run_files["dir"] / "predictions.json", sc.sample_tokens)
@@ -92,10 +96,10 @@ def test_counts_match_inputs(run_files):
 def test_bad_inputs_name_the_problem(run_files, tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"results": {"nope": []}}))
-    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", "v1.0-mini", "--results", str(bad),
+    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", run_files["version"], "--results", str(bad),
                    "--scene", run_files["scene"], "--out", str(tmp_path)])
     assert rc == 2 and "none of the scene's" in capsys.readouterr().err
-    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", "v1.0-mini",
+    rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", run_files["version"],
                    "--results", str(run_files["dir"] / "tracking_results.json"), "--scene", "scene-9999"])
     assert rc == 2 and "scene-9999" in capsys.readouterr().err
     with pytest.raises(Exception, match="out of range"):
@@ -104,7 +108,7 @@ def test_bad_inputs_name_the_problem(run_files, tmp_path, capsys):
 
 def test_console_script_runs(run_files, tmp_path):
     exe = [sys.executable, "-m", "streammotp.viz.cli"]
-    proc = subprocess.run([*exe, "--dataroot", str(run_files["dataroot"]), "--version", "v1.0-mini",
+    proc = subprocess.run([*exe, "--dataroot", str(run_files["dataroot"]), "--version", run_files["version"],
                            "--results", str(run_files["dir"] / "tracking_results.json"), "--frames", "0",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
