@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import EnvBase, InitTracker, TensorDictPrimer, TransformedEnv
 
 OBS_SKIP = {"is_init", ("det", "id")}
@@ -22,8 +22,6 @@ OBS_SKIP = {"is_init", ("det", "id")}
 def _spec_like(x: torch.Tensor):
     if x.dtype == torch.bool:
         return Binary(n=x.shape[-1] if x.ndim else 1, shape=x.shape, dtype=torch.bool)
-    if x.dtype in (torch.int64, torch.int32):
-        return Unbounded(shape=x.shape, dtype=x.dtype)
     return Unbounded(shape=x.shape, dtype=x.dtype)
 
 

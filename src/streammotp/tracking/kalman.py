@@ -192,13 +192,11 @@ class KalmanTracker:
             self.misses = np.concatenate([self.misses, np.zeros(nb, np.int64)])
 
         # which tracks report a box this frame: updated now, confirmed (or the scene just started)
-        n_old = ti.size
         rows = np.concatenate([ti, np.arange(self.num_tracks - nb, self.num_tracks)])
         src = np.concatenate([di, born])
         confirmed = (self.hits[rows] >= cfg.min_hits) | (self.frame_count < cfg.min_hits)
         rows, src = rows[confirmed], src[confirmed]
         out = self._boxes(rows, det, src)
-        del n_old
 
         # deaths
         alive = self.misses <= cfg.max_age
