@@ -43,8 +43,10 @@ sweep: setup
 train-ddp: setup
 	bash launch/ddp.sh $(NPROC) $(ARGS)
 
+# The embedded MLflow store of motp-train (paths.root = STREAMMOTP_HOME, else this folder).
+MLFLOW_HOME := $(or $(STREAMMOTP_HOME),$(CURDIR))
 ui: setup
-	$(BIN)/mlflow ui --host 127.0.0.1 --port 5000 --backend-store-uri sqlite:///$(CURDIR)/mlflow.db --default-artifact-root $(CURDIR)/mlartifacts
+	$(BIN)/mlflow ui --host 127.0.0.1 --port 5000 --backend-store-uri sqlite:///$(MLFLOW_HOME)/mlflow.db --default-artifact-root $(MLFLOW_HOME)/mlartifacts
 
 clean:
 	rm -rf $(VENV) .pytest_cache

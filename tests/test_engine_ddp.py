@@ -11,7 +11,7 @@ import pytest
 
 from data_fixtures import tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
-from test_train_resume import _env, _overrides
+from test_train_resume import _env, _overrides, in_process  # noqa: F401
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
@@ -22,7 +22,8 @@ def _ddp(args: list[str]) -> subprocess.CompletedProcess:
                           env=_env(PYTHON=sys.executable), timeout=300, cwd=REPO)
 
 
-def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
+def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_dataroot, tiny_gt_det,  # noqa: F811
+                                                             in_process):  # noqa: F811
     from streammotp.engine import mlflow_store as ms
 
     args = _overrides(tmp_path, tiny_dataroot, tiny_gt_det, "ddp", epochs=2) + ["train.batch_size=1"]
@@ -42,10 +43,8 @@ def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_data
     assert len(runs) == 1, "only rank 0 may create an MLflow run"
     assert runs[0].data.params["train.batch_size"] == "1"
     # one process cannot resume a 2-process run: its per-rank sampler state would not apply
-    single = subprocess.run([sys.executable, "-m", "streammotp.train", f"resume={run_dir}", f"paths.root={tmp_path}",
-                             f"hydra.run.dir={tmp_path}/runs/single"], capture_output=True, text=True,
-                            env=_env(), timeout=240)
-    assert single.returncode != 0 and "written by a run of 2 processes" in single.stderr + single.stdout
+    with pytest.raises(ck.CheckpointError, match="written by a run of 2 processes"):
+        in_process([f"resume={run_dir}", f"paths.root={tmp_path}"])
     # the same world size resumes the same MLflow run, continuing the steps
     more = _ddp([f"resume={run_dir}", f"paths.root={tmp_path}", "train.epochs=3", "train.progress=false"])
     assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-6000:]

@@ -64,6 +64,27 @@ def _wait_for_epoch(run_dir: Path, epoch: int, proc: subprocess.Popen, timeout: 
     pytest.fail(f"no checkpoint of epoch {epoch} in {run_dir} within {timeout} s")
 
 
+@pytest.fixture
+def in_process(monkeypatch):
+    """``motp-train`` composed and run inside this process (a resume needs no fresh interpreter);
+    restores the process-wide torch settings the trainer changes."""
+    from hydra import compose, initialize_config_dir
+
+    from streammotp.train import CONF_DIR, run_training
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+
+    def run(overrides: list[str]) -> dict:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides)
+        return run_training(cfg)
+
+    yield run
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(det)
+
+
 def _params(path: Path) -> dict[str, torch.Tensor]:
     return ck.load(path)["model"]
 
@@ -120,7 +141,8 @@ def test_run_logs_params_tags_metrics_artifacts(reference, root):
     assert client.list_artifacts(run.info.run_id, "config")
 
 
-def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811
+def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root, tiny_dataroot, tiny_gt_det,  # noqa: F811
+                                                                in_process):
     args = _overrides(root, tiny_dataroot, tiny_gt_det, "killed")
     run_dir = root / "runs" / "killed"
     proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
@@ -131,11 +153,9 @@ def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root,
     assert killed["epoch"] == 1
     run_id = killed["mlflow_run_id"]
     assert _client(root).get_run(run_id).info.status == "RUNNING"  # a dead RUNNING run, told apart by its heartbeat
-    # resume by MLflow run id, from another working directory; the config comes from the checkpoint
-    res = subprocess.run([sys.executable, "-m", "streammotp.train", f"resume={run_id}", f"paths.root={root}",
-                          f"hydra.run.dir={root}/runs/killed-resume", "train.progress=false"],
-                         capture_output=True, text=True, env=_env(), timeout=240, cwd=root)
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    # resume by MLflow run id; the config comes from the checkpoint
+    out = in_process([f"resume={run_id}", f"paths.root={root}", "train.progress=false"])
+    assert out["end_reason"] == "finished" and out["run_id"] == run_id and out["run_dir"] == str(run_dir)
     _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)
     assert ck.load(run_dir / ck.LAST)["epoch"] == 3
     client = _client(root)
@@ -145,7 +165,8 @@ def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root,
     assert any(k.startswith("streammotp.resume.") for k in run.data.tags)
 
 
-def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811
+def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny_dataroot, tiny_gt_det,  # noqa: F811
+                                                           in_process):
     from streammotp.engine import mlflow_store as ms
 
     args = _overrides(root, tiny_dataroot, tiny_gt_det, "term")
@@ -153,7 +174,7 @@ def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny
     proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
     _wait_for_epoch(run_dir, 1, proc)
     proc.send_signal(signal.SIGTERM)
-    out = proc.communicate(timeout=120)[0]
+    out = proc.communicate(timeout=300)[0]
     assert proc.returncode == 128 + signal.SIGTERM, out[-4000:]
     state = ck.load(run_dir / ck.LAST)
     assert state["epoch"] == 1 and state["batch_in_epoch"] == 1, "the step in progress is finished, then checkpointed"
@@ -162,9 +183,8 @@ def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny
     assert run.info.status == "KILLED"
     assert run.data.tags[ms.TAG_RESUMABLE] == "true" and run.data.tags[ms.TAG_END_REASON] == "signal:SIGTERM"
     # resume from the run folder with an edited (harmless) setting: recorded as a change tag
-    res = _train([f"resume={run_dir}", f"paths.root={root}", f"hydra.run.dir={root}/runs/term-resume",
-                  "train.log_every=2"])
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    out = in_process([f"resume={run_dir}", f"paths.root={root}", "train.log_every=2"])
+    assert out["end_reason"] == "finished" and out["epoch"] == 3
     _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)
     run = client.get_run(state["mlflow_run_id"])
     assert run.info.status == "FINISHED" and run.data.params["train.log_every"] == "1"

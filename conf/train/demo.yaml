@@ -6,9 +6,9 @@ name: demo
 epochs: 3
 batch_size: 4
 lr: 1.0e-3
-max_minutes: 7           # training budget; then checkpoint + final validation (whole val scenes)
+max_minutes: 5           # training budget; then checkpoint + final validation (whole val scenes)
 val_every: 100           # validate once, at the end (the online evaluation of whole scenes is the slow part)
-val_max_windows: 64
+val_max_windows: 32
 lr_schedule:
   name: cosine
   warmup_steps: 20

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,6 +29,9 @@ def _compose(extra: list[str]):
     from omegaconf import OmegaConf
 
     demo = OmegaConf.load(CONF_DIR / "demo.yaml")
+    if not any(a.startswith("paths.root=") for a in extra):
+        # conf/config.yaml's default reads hydra:runtime.cwd, which only the Hydra app sets.
+        extra = [f"paths.root={os.environ.get('STREAMMOTP_HOME', os.getcwd())}", *extra]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="demo"):
         cfg = compose(config_name="config", overrides=[*demo.overrides, *extra])
     return cfg, demo
@@ -51,9 +56,13 @@ def results_table(rows: dict[str, dict[str, float]]) -> str:
     keys = [(k, hi) for k, hi in TABLE if all(k in rows[n] for n in names)]
     lines = ["| metric | " + " | ".join(names) + " | better |", "|---|" + "---|" * len(names) + "---|"]
     for key, higher in keys:
-        vals = [rows[n][key] for n in names]
-        best = max(vals) if higher else min(vals)
-        winner = names[vals.index(best)] if vals.count(best) == 1 else "tie"
+        vals = [float(rows[n][key]) for n in names]
+        finite = [v for v in vals if math.isfinite(v)]
+        if len(finite) < len(vals):
+            winner = "n/a"  # a metric one row could not compute is no win for the other
+        else:
+            best = max(finite) if higher else min(finite)
+            winner = names[vals.index(best)] if vals.count(best) == 1 else "tie"
         arrow = "higher" if higher else "lower"
         lines.append(f"| {key} ({arrow} is better) | " + " | ".join(f"{v:.4g}" for v in vals) + f" | {winner} |")
     return "\n".join(lines)
@@ -82,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                                            Path(metrics["run_dir"]) / "kalman_val")
 
     print("\n[demo] results on the val split "
-          f"({cfg.data.val_split}, detector={cfg.detector.name}, {metrics['epoch']} epochs / {metrics['step']} steps, "
+          f"({cfg.data.val_split}, detector={cfg.detector.name}, {metrics['step']} training steps, "
           f"ended: {metrics['end_reason']})\n")
     print(results_table(rows))
     if len(rows) > 1 and "amota" in rows["kalman"] and "amota" in rows["streammotp"]:
