@@ -25,7 +25,7 @@ scales:
   small:
     description: "synthetic town, 4 trials of 1 epoch capped at 3 min each (a smoke search on CPU)"
     seeds: [0]
-    overrides: [data=synth, train.epochs=1, train.steps_per_epoch=25, train.val_max_windows=32, train.max_minutes=3, train.online_eval=false, model.heads=4, "hydra.sweeper.n_trials=4"]
+    overrides: [data=synth, train.epochs=1, train.steps_per_epoch=25, train.val_max_windows=32, train.max_minutes=3, train.online_eval=false, train.memory_sampling.enabled=false, model.heads=4, "hydra.sweeper.n_trials=4"]
   paper:
     description: "real nuScenes trainval, 48 trials of 60 epochs each (train=paper train.epochs=60), one GPU per trial; use n_jobs with a launcher for parallel trials"
     seeds: [0]
