@@ -50,6 +50,8 @@ def sweep_plot(table: Table, plot: PlotSpec, path: str | Path) -> Path | None:
                         label=label)
         if not numeric:
             ax.set_xticks(range(len(cats)), cats, rotation=20)
+        elif len(cats) <= 12:
+            ax.set_xticks([_num(c) for c in cats], cats)
         ax.set_xlabel(plot.x)
         ax.set_ylabel(y)
         ax.grid(alpha=0.3)
