@@ -78,7 +78,7 @@ def in_process(monkeypatch):
     def run(overrides: list[str]) -> dict:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="config", overrides=overrides)
-        return run_training(cfg)
+        return run_training(cfg, overrides)
 
     yield run
     torch.set_num_threads(threads)

@@ -84,8 +84,12 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
 
 
-def run_training(cfg) -> dict[str, Any]:
-    """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``)."""
+def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``).
+
+    ``overrides``: the ``key=value`` list ``cfg`` was composed with; a resume applies those on top of
+    the checkpoint's config. None = read them from the running Hydra app (none outside one).
+    """
     from omegaconf import OmegaConf
 
     from streammotp.engine import checkpoint as ckpt
@@ -121,7 +125,8 @@ def run_training(cfg) -> dict[str, Any]:
                 f"{used} was written by a run of {saved_state.get('world_size', 1)} processes; resume it with the "
                 f"same number (torchrun --nproc_per_node={saved_state.get('world_size', 1)} or launch/ddp.sh), "
                 f"not {ctx.world_size}: each rank's sampler position is restored")
-        cfg = merge_resume_config(saved_state["config"], cfg, _command_line_overrides())
+        cfg = merge_resume_config(saved_state["config"], cfg,
+                                 _command_line_overrides() if overrides is None else list(overrides))
     else:
         run_dir = broadcast_object(ctx, str(_run_dir(cfg)) if ctx.is_main else None)
     run_dir = Path(run_dir)
