@@ -14,14 +14,21 @@ num_classes: 7
 memory_len: 2         # F; 0 = no memory bank (ablation)
 memory_max_age_s: 3.0 # a track's memory is dropped once its newest entry is older than this
 stpe: true            # false = absolute coordinates encoded as ordinary attributes (ablation)
+stpe_freqs: 8         # sinusoidal frequencies of the STPE offset (dx, dy) before its MLP; 0 = raw offsets only
 dual_stream: true     # false = single-frame predictor, no tracklet branch (ablation)
 dual_tokens: mode     # mode: K tokens per agent, each encoding its mode's Tf steps (12x cheaper); step: K*Tf tokens, as Eq. 8 prints
 infer_assoc: hard     # association used by the dual stream in eval mode: hard (mutual argmax) | soft
 sinkhorn_iters: 20
-uncertainty_bound: 6.0  # |U| <= bound (soft tanh bound); null = unbounded
+uncertainty_bound: 6.0  # U <= bound (soft tanh bound); null = unbounded
+uncertainty_floor: 0.0  # U >= floor (softplus), so e^-U <= 1: U can only discount an entry. null = symmetric
+                        # (-bound, bound) as printed; that collapses onto the dustbins (losses.tracking_loss)
+track_loss: nll       # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heteroscedastic: (-A_opt e^-U + U) . A_g / N_m,
+                      # the paper's form; its optimum U = log(-A_opt) weighs each entry by 1/NLL, so the hard matches
+                      # starve and the plan drifts onto the dustbins even with the floor (measured: docs in losses.py)
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
-track_loss_weight: 10.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~10-100x L_track)
-track_loss_norm: all  # N_m = all ones of A_g (matches + dustbin entries) | matches (real pairs only)
+track_loss_weight: 30.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~100x L_track,
+                        # and under grad clipping a smaller lambda starves the association)
+track_loss_norm: matches  # N_m = real matched pairs (the paper) | all: every 1 of A_g (matches + dustbin entries, ~4x more)
 pos_scale: 10.0       # metres per unit of relative positions fed to MLPs
 abs_pos_scale: 100.0  # metres per unit of absolute positions (stpe=false only)
 vel_scale: 10.0

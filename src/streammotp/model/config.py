@@ -22,14 +22,17 @@ class ModelConfig:
     memory_len: int = 2
     memory_max_age_s: float = 3.0
     stpe: bool = True
+    stpe_freqs: int = 8
     dual_stream: bool = True
     dual_tokens: str = "mode"
     infer_assoc: str = "hard"
     sinkhorn_iters: int = 20
     uncertainty_bound: float | None = 6.0
+    uncertainty_floor: float | None = 0.0
+    track_loss: str = "nll"
     pred_loss: str = "wta"
-    track_loss_weight: float = 10.0
-    track_loss_norm: str = "all"
+    track_loss_weight: float = 30.0
+    track_loss_norm: str = "matches"
     pos_scale: float = 10.0
     abs_pos_scale: float = 100.0
     vel_scale: float = 10.0
@@ -44,13 +47,18 @@ class ModelConfig:
             "dual_tokens": ("step", "mode"),
             "infer_assoc": ("hard", "soft"),
             "track_loss_norm": ("all", "matches"),
+            "track_loss": ("heteroscedastic", "nll"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"model.{name}={getattr(self, name)!r}; expected one of {allowed}")
+        if self.uncertainty_floor is not None and self.uncertainty_bound is not None \
+                and self.uncertainty_floor >= self.uncertainty_bound:
+            raise ValueError(f"model.uncertainty_floor={self.uncertainty_floor} must be below "
+                             f"model.uncertainty_bound={self.uncertainty_bound}")
         if self.dim % self.heads:
             raise ValueError(f"model.dim={self.dim} is not divisible by model.heads={self.heads}")
-        for name in ("memory_len", "sinkhorn_iters"):
+        for name in ("memory_len", "sinkhorn_iters", "stpe_freqs"):
             if getattr(self, name) < 0:
                 raise ValueError(f"model.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("num_modes", "neighbours", "pred_layers", "history_len", "future_len"):

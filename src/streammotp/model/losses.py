@@ -26,20 +26,27 @@ def gt_association(trk_id: Tensor, trk_mask: Tensor, det_gt: Tensor, det_mask: T
     return a
 
 
-def tracking_loss(log_plan: Tensor, unc: Tensor, a_g: Tensor, norm: str = "all") -> Tensor:
-    """``sum((-A_opt e^-U + U) * A_g) / N_m`` per frame ``[B]``.
+def tracking_loss(log_plan: Tensor, unc: Tensor, a_g: Tensor, norm: str = "all",
+                  form: str = "heteroscedastic") -> Tensor:
+    """``sum((-A_opt e^-U + U) * A_g) / N_m`` per frame ``[B]`` (``form='nll'``: ``sum(-A_opt * A_g) / N_m``).
 
     The paper prints -(A_opt e^-U + U) . A_g / N_m, which is unbounded below in U (A_opt <= 0 is a
-    log-probability); this is the heteroscedastic form that sign is evidently meant to be.
+    log-probability); this is the heteroscedastic form that sign is evidently meant to be. Its
+    optimum in U is U = log(-A_opt): with U free to go negative it rewards making easy entries
+    easier (see ``mot_head.bound_uncertainty``), so the model bounds U below (``uncertainty_floor``).
+    ``form='nll'`` is the plain SuperGlue loss (U unused).
     ``norm='all'``: N_m counts every 1 of A_g (pairs and dustbin entries); ``'matches'``: real pairs
-    only. N_m = 0 gives a zero loss, not NaN.
+    only (the paper's "number of matched pairs"). N_m = 0 gives a zero loss, not NaN.
     """
     sel = a_g > 0
     # A_opt is a log-probability: after finitely many Sinkhorn iterations a row can sum to more than
     # one, and an entry above 0 would make -A e^-U unbounded below; clamp it to 0.
     lp = torch.where(sel, log_plan.clamp(max=0.0), torch.zeros_like(log_plan))
-    u = torch.where(sel, unc, torch.zeros_like(unc))
-    term = (-lp * torch.exp(-u) + u) * a_g
+    if form == "nll":
+        term = -lp * a_g
+    else:
+        u = torch.where(sel, unc, torch.zeros_like(unc))
+        term = (-lp * torch.exp(-u) + u) * a_g
     n_m = a_g.sum((1, 2)) if norm == "all" else a_g[:, :-1, :-1].sum((1, 2))
     return term.sum((1, 2)) / n_m.clamp_min(1.0)
 
@@ -85,7 +92,7 @@ def frame_losses(td: TensorDictBase, cfg: ModelConfig) -> dict[str, Tensor]:
     trk_mask = td.get(("trk", "mask")).bool()
     a_g = gt_association(td.get(("trk", "id")).long(), trk_mask, td.get(("det", "gt_inst")).long(), det_mask)
     l_track = tracking_loss(td.get(("out", "log_plan")), td.get(("out", "uncertainty")), a_g,
-                            cfg.track_loss_norm).mean()
+                            cfg.track_loss_norm, cfg.track_loss).mean()
     tf = cfg.future_len
     f64 = torch.float64
     det_xy, det_yaw = td.get(("det", "xyz"))[..., :2].to(f64), td.get(("det", "yaw")).to(f64)

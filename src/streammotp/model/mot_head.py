@@ -84,11 +84,28 @@ class MOTHead(nn.Module):
         r = pt.shape[-1] - 1
         u = (torch.einsum("bmr,bnr->bmn", pt[..., 1:], pd[..., 1:]) / math.sqrt(r)
              + pt[..., :1] + pd[..., :1].transpose(1, 2))
-        if self.cfg.uncertainty_bound is not None:
-            c = self.cfg.uncertainty_bound
-            u = c * torch.tanh(u / c)
+        u = bound_uncertainty(u, self.cfg.uncertainty_floor, self.cfg.uncertainty_bound)
         valid = _full_mask(trk_mask, det_mask)
         return aff, log_plan, u * valid
+
+
+def bound_uncertainty(raw: Tensor, floor: float | None, bound: float | None) -> Tensor:
+    """Map the raw U into ``(floor, bound)``.
+
+    ``floor=None``: symmetric ``bound * tanh(raw / bound)`` (or unbounded). With a floor (default 0),
+    ``floor + softplus`` then a soft tanh cap at ``bound``: U >= 0 keeps the weight e^-U <= 1, so U can
+    only discount an entry, never amplify it. Without the floor, U -> -bound on the many easy dustbin
+    entries (FP proposals: log A_opt ~ 0) earns -bound per entry and weighs them e^bound (~400x at 6)
+    against the matches, and training collapses onto the dustbin (measured: 98% of a matched
+    tracklet's mass on its dustbin, loss_track < 0).
+    """
+    if floor is None:
+        return raw if bound is None else bound * torch.tanh(raw / bound)
+    u = nn.functional.softplus(raw)
+    if bound is not None:
+        span = bound - floor
+        u = span * torch.tanh(u / span)
+    return floor + u
 
 
 def hard_association(log_plan: Tensor) -> Tensor:

@@ -5,6 +5,7 @@ from torch import Tensor, nn
 
 from .config import ModelConfig
 from .geometry import relative_pose
+from .layers import sinusoidal
 
 
 def relative_features(q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor, cfg: ModelConfig) -> Tensor:
@@ -19,12 +20,20 @@ def relative_features(q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor, 
                      dim=-1).float()
 
 
+def stpe_input_dim(cfg: ModelConfig) -> int:
+    return 5 + (4 * cfg.stpe_freqs if cfg.stpe_freqs else 0)
+
+
 def stpe_hidden_dim(cfg: ModelConfig) -> int:
     return max(cfg.dim // 4, 8)
 
 
 class STPE(nn.Module):
     """delta_ij = MLP([p_j - p_i, theta_j - theta_i, t_j - t_i] in i's frame) (Eq. 4).
+
+    ``model.stpe_freqs > 0`` appends a sinusoidal encoding of (dx, dy) (periods 1.25 m ... 160 m at 8
+    frequencies and pos_scale 10): a one-hidden-layer ReLU MLP of raw offsets is piecewise linear in
+    them and resolves a ~1 m displacement too coarsely for attention to single out the matching object.
 
     Returns the MLP's hidden layer ``[..., H]`` (``H = D / 4``); its output layer is folded into each
     attention's key/value projection (``AttentionBlock.rel``): W_kv (LN(F_j) + W_2 h_ij) =
@@ -34,7 +43,10 @@ class STPE(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        self.mlp = nn.Sequential(nn.Linear(5, stpe_hidden_dim(cfg)), nn.ReLU())
+        self.mlp = nn.Sequential(nn.Linear(stpe_input_dim(cfg), stpe_hidden_dim(cfg)), nn.ReLU())
 
     def forward(self, q_pose: Tensor, q_t: Tensor, k_pose: Tensor, k_t: Tensor) -> Tensor:
-        return self.mlp(relative_features(q_pose, q_t, k_pose, k_t, self.cfg))
+        x = relative_features(q_pose, q_t, k_pose, k_t, self.cfg)
+        if self.cfg.stpe_freqs:
+            x = torch.cat([x, sinusoidal(x[..., :2], self.cfg.stpe_freqs)], dim=-1)
+        return self.mlp(x)
