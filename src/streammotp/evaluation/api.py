@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from streammotp.evaluation.gt import GroundTruth
-from streammotp.evaluation.prediction import evaluate_prediction, parse_predictions
+from streammotp.evaluation.gtcache import load_cached
+from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
 from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
 from streammotp.nusc.classes import TRACKING_CLASSES
@@ -16,11 +17,12 @@ _GT_CACHE: dict[tuple[str, str, str], GroundTruth] = {}
 
 
 def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: bool = True) -> GroundTruth:
-    """GT of a split, read once per process (training validates every N epochs on the same split)."""
+    """GT of a split, read once per process (training validates every N epochs on the same split) and,
+    with ``cache``, kept on disk between processes while the tables are unchanged (:mod:`.gtcache`)."""
     key = (str(Path(dataroot).resolve()), version, split)
     if cache and key in _GT_CACHE:
         return _GT_CACHE[key]
-    gt = GroundTruth.load(dataroot, version, split)
+    gt = load_cached(dataroot, version, split) if cache else GroundTruth.load(dataroot, version, split)
     if cache:
         _GT_CACHE[key] = gt
     return gt
@@ -50,10 +52,10 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
     boxes = parse_tracking(data, gt, source)
     out, _ = evaluate_tracking(gt, boxes)
     if predictions is not None:
-        pdata, psource = _as_data(predictions)
-        if psource == "results":
-            psource = "predictions"
-        pf = parse_predictions(pdata, gt, psource)
+        if isinstance(predictions, dict):
+            pf = parse_predictions(predictions, gt, "predictions")
+        else:
+            pf = load_predictions(predictions, gt)
         pm, _ = evaluate_prediction(pf, gt, classes=tuple(classes or TRACKING_CLASSES), tp_recall=tp_recall)
         out.update(pm)
     return out

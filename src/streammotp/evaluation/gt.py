@@ -64,6 +64,9 @@ class GroundTruth:
     ann_sample: dict[str, str] = field(repr=False)  # annotation token -> sample token
     ann_instance: dict[str, str] = field(repr=False)  # annotation token -> instance token
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
+    _future: tuple | None = field(default=None, repr=False, compare=False)
+
+    FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`future_table` is built for it
 
     @property
     def samples(self) -> dict[str, SampleGT]:
@@ -93,6 +96,23 @@ class GroundTruth:
                 xy.append(self.ann_xy[tok])
                 times.append(elapsed)
         return xy, times
+
+    def future_table(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
+        """Every split annotation's ``future_chain(ann, FUTURE_SECONDS)`` as arrays, built once (and cached on
+        disk with the GT): (annotation token -> row, xy [A, 2*FUTURE_SECONDS, 2], elapsed s [A, 2*FUTURE_SECONDS],
+        padded with +inf where the chain is shorter)."""
+        if self._future is None:
+            n = int(2 * self.FUTURE_SECONDS)
+            tokens = list(self.ann_next)
+            xy = np.full((len(tokens), n, 2), np.inf)
+            times = np.full((len(tokens), n), np.inf)
+            for i, tok in enumerate(tokens):
+                cxy, ct = self.future_chain(tok, self.FUTURE_SECONDS)
+                if ct:
+                    xy[i, : len(ct)] = cxy
+                    times[i, : len(ct)] = ct
+            self._future = ({t: i for i, t in enumerate(tokens)}, xy, times)
+        return self._future
 
     def future_xy(self, ann_token: str, seconds: float) -> np.ndarray:
         """GT future of an annotation as ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``.
@@ -180,12 +200,16 @@ _TABLES = ("category", "instance", "sensor", "calibrated_sensor", "ego_pose", "s
            "sample_annotation", "scene")
 
 
+def table_paths(folder: Path) -> list[Path]:
+    """The tables :meth:`GroundTruth.load` reads (the GT cache keys on their identity)."""
+    return [folder / f"{name}.json" for name in _TABLES]
+
+
 def _read_tables(folder: Path) -> dict[str, list[dict]]:
     if not folder.is_dir():
         raise DatarootError(f"no table folder {folder} (dataroot/version)")
     out = {}
-    for name in _TABLES:
-        path = folder / f"{name}.json"
+    for name, path in zip(_TABLES, table_paths(folder)):
         if not path.is_file():
             raise DatarootError(f"missing table {path}")
         out[name] = read_json(path)

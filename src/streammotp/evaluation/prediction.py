@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from streammotp.evaluation.gt import GroundTruth
+from streammotp.evaluation.prediction_json import read_prediction_json
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens
 from streammotp.nusc.classes import TRACKING_CLASSES
 
@@ -50,6 +51,18 @@ class PredictionFile:
     entries: list[PredEntry]
     modes: np.ndarray  # [N, K, T, 2] every entry's modes (entry.modes are views of it)
     probs: np.ndarray  # [N, K]
+    score: np.ndarray  # [N] tracking_score
+    cls: np.ndarray  # [N] int64 class index
+    xy: np.ndarray  # [N, 2]
+    sample_pos: np.ndarray  # [N] int64 index of the entry's sample in gt.sample_tokens (non-decreasing)
+    scene: np.ndarray  # [N] int64 scene index in gt.scenes
+    frame: np.ndarray  # [N] int64 keyframe index in its scene
+    track: np.ndarray  # [N] int64 code of tracking_id (equal ids, equal codes; "1" and 1 differ)
+
+
+def load_predictions(path, gt: GroundTruth) -> PredictionFile:
+    """:func:`parse_predictions` of the file at ``path``, read with the fast ``modes`` reader."""
+    return parse_predictions(read_prediction_json(path), gt, str(path))
 
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions") -> PredictionFile:
@@ -82,10 +95,21 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
     entries = []
-    for n, (token, _) in enumerate(flat):
+    sample_pos, scene, frame = [], [], []
+    for p, token in enumerate(gt.sample_tokens):
         si, fi = pos[token]
-        entries.append(PredEntry(n, token, fi, si, ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), modes[n], probs[n]))
-    return PredictionFile(float(meta["dt"]), T, K, entries, modes, probs)
+        k = len(results[token])
+        sample_pos += [p] * k
+        scene += [si] * k
+        frame += [fi] * k
+    for n, (token, _) in enumerate(flat):
+        entries.append(PredEntry(n, token, frame[n], scene[n], ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), modes[n], probs[n]))
+    codes: dict = {}
+    track = [codes.setdefault((type(t), t), len(codes)) for t in ids]
+    as_int = lambda v: np.array(v, dtype=np.int64).reshape(len(flat))  # noqa: E731
+    return PredictionFile(float(meta["dt"]), T, K, entries, modes, probs, np.array(score, dtype=np.float64).reshape(-1),
+                          as_int(cls), np.array(xy, dtype=np.float64).reshape(-1, 2), as_int(sample_pos),
+                          as_int(scene), as_int(frame), as_int(track))
 
 
 _FIELDS = frozenset(("tracking_id", "tracking_name", "tracking_score", "translation", "modes", "probs"))
@@ -163,38 +187,44 @@ def match_entries(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...])
     """Greedy matching (descending score, nearest unmatched GT of the class, < 2 m).
 
     Returns (entry, matched GT annotation token or None) for every entry of the evaluated classes,
-    in descending-score order, and the number of evaluated GT boxes.
+    in descending-score order (ties: sample order, class index, file order), and the number of
+    evaluated GT boxes. Per sample, one [P, G] distance matrix; only the greedy walk over the
+    candidate GT boxes within 2 m (nearest first, lower GT index among equal distances) is Python.
     """
-    wanted = {TRACKING_CLASSES.index(c) for c in classes}
+    wanted = np.zeros(len(TRACKING_CLASSES), dtype=bool)
+    wanted[[TRACKING_CLASSES.index(c) for c in classes]] = True
     samples = gt.samples
-    by_sample: dict[str, list[PredEntry]] = {}
-    for e in pf.entries:
-        if e.cls in wanted:
-            by_sample.setdefault(e.sample, []).append(e)
-    n_gt = 0
-    for s in samples.values():
-        n_gt += int(np.isin(s.cls, list(wanted)).sum())
-    out: list[tuple[float, int, PredEntry, str | None]] = []
-    order = 0
-    for token, ents in by_sample.items():
-        s = samples[token]
-        for c in {e.cls for e in ents}:
-            gidx = np.flatnonzero(s.cls == c)
-            taken = np.zeros(len(gidx), dtype=bool)
-            gxy = s.xyz[gidx, :2]
-            for e in sorted((e for e in ents if e.cls == c), key=lambda e: -e.score):
-                ann = None
-                if len(gidx):
-                    d = np.hypot(gxy[:, 0] - e.xy[0], gxy[:, 1] - e.xy[1])
-                    d[taken] = np.inf
-                    j = int(np.argmin(d))
-                    if d[j] < MATCH_DIST_M:
-                        taken[j] = True
-                        ann = s.ann[gidx[j]]
-                out.append((e.score, order, e, ann))
-                order += 1
-    out.sort(key=lambda t: (-t[0], t[1]))
-    return [(e, ann) for _, _, e, ann in out], n_gt
+    split_samples = [samples[t] for t in gt.sample_tokens]
+    n_gt = sum(int(wanted[s.cls].sum()) for s in split_samples)
+    sel = np.flatnonzero(wanted[pf.cls])
+    ann_of: dict[int, str] = {}
+    if len(sel):
+        pos = pf.sample_pos[sel]
+        bounds = np.flatnonzero(np.diff(pos)) + 1
+        for rows in np.split(sel, bounds):
+            s = split_samples[int(pf.sample_pos[rows[0]])]
+            if not len(s.cls):
+                continue
+            d = np.hypot(s.xyz[None, :, 0] - pf.xy[rows, None, 0], s.xyz[None, :, 1] - pf.xy[rows, None, 1])
+            d[pf.cls[rows, None] != s.cls[None, :]] = np.inf
+            near = d < MATCH_DIST_M
+            has = near.any(axis=1)
+            if not has.any():
+                continue
+            rank = np.lexsort((rows, pf.cls[rows], -pf.score[rows]))
+            rank = rank[has[rank]]
+            order = np.argsort(np.where(near, d, np.inf), axis=1, kind="stable")
+            n_near = near.sum(axis=1)
+            taken: set[int] = set()
+            for r in rank.tolist():
+                for j in order[r, : n_near[r]].tolist():
+                    if j not in taken:
+                        taken.add(j)
+                        ann_of[int(rows[r])] = s.ann[j]
+                        break
+    ranked = sel[np.lexsort((sel, pf.cls[sel], pf.sample_pos[sel], -pf.score[sel]))]
+    entries = pf.entries
+    return [(entries[i], ann_of.get(i)) for i in ranked.tolist()], n_gt
 
 
 def recall_threshold(matched: list[tuple[PredEntry, str | None]], n_gt: int, tp_recall: float) -> float | None:
@@ -232,19 +262,26 @@ def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: t
 def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: int) -> tuple[float, int]:
     """Mean ADE between the top-1 modes of one track in consecutive keyframes over their ``steps - 1``
     overlapping steps (frame t-1 predicts t..t+steps-1, frame t predicts t+1..t+steps); (value, pairs)."""
-    by_key = {(e.scene, e.frame, e.track_id): e.idx for e in entries}
-    prev_idx, cur_idx = [], []
-    for e in entries:
-        p = by_key.get((e.scene, e.frame - 1, e.track_id))
-        if p is not None:
-            prev_idx.append(p)
-            cur_idx.append(e.idx)
-    if not cur_idx:
+    idx = np.array([e.idx for e in entries], dtype=np.int64)
+    if not len(idx):
         return float("nan"), 0
-    top = np.flip(pf.probs.argsort(axis=-1), axis=-1)[:, 0]
-    rows = np.arange(len(top))
-    a = pf.modes[rows, top][prev_idx, 1:steps]
-    b = pf.modes[rows, top][cur_idx, : steps - 1]
+    n_frames = int(pf.frame.max()) + 2
+    n_tracks = int(pf.track.max()) + 1
+    key = (pf.scene[idx] * n_frames + pf.frame[idx]) * n_tracks + pf.track[idx]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    want = key - n_tracks  # same scene and track, previous frame (frame 0 has none: -1 is never a key)
+    at = np.minimum(np.searchsorted(sorted_key, want), len(key) - 1)
+    has_prev = (sorted_key[at] == want) & (pf.frame[idx] > 0)
+    if not has_prev.any():
+        return float("nan"), 0
+    prev_idx = idx[order[at[has_prev]]]
+    cur_idx = idx[has_prev]
+    both = np.concatenate([prev_idx, cur_idx])
+    top = np.flip(pf.probs[both].argsort(axis=-1), axis=-1)[:, 0]
+    best = pf.modes[both, top]  # [2M, T, 2]
+    a = best[: len(prev_idx), 1:steps]
+    b = best[len(prev_idx):, : steps - 1]
     per_pair = np.mean(np.linalg.norm(a - b, axis=-1), axis=-1)
     return float(np.mean(per_pair)), len(cur_idx)
 
@@ -263,10 +300,10 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             matched = [(e, a) for e, a in matched if e.score >= thr]
         kept_all = [e for e, a in matched if a is not None]
     pairs_by_h: dict[int, list[tuple[PredEntry, str]]] = {}
-    chains = {}
-    if horizons_s:
-        longest = max(horizons_s)
-        chains = {ann: gt.future_chain(ann, longest) for _, ann in matched if ann is not None}
+    scored = [(e, ann) for e, ann in matched if ann is not None]
+    fut_xy = fut_t = None
+    if horizons_s and scored:
+        fut_xy, fut_t = _futures([ann for _, ann in scored], gt, max(horizons_s))
     for h in horizons_s:
         steps = int(round(h / DT_S))
         names = [f"{m}_k{k}_{h}s" for m in ("minade", "minfde", "mr", "mrfde") for k in ks]
@@ -278,17 +315,12 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             out[f"pred_short_future_{h}s"] = 0.0
             continue
         limit = h + 0.15
-        pairs, futures, skipped = [], [], 0
-        for e, ann in matched:
-            if ann is None:
-                continue
-            xy, times = chains[ann]
-            n_ok = sum(1 for t in times[:steps] if t < limit)
-            if n_ok < steps:
-                skipped += 1
-                continue
-            pairs.append((e, ann))
-            futures.append(xy[:steps])
+        if scored and fut_t.shape[1] >= steps:
+            full = np.flatnonzero((fut_t[:, :steps] < limit).all(axis=1))
+        else:
+            full = np.zeros(0, dtype=np.int64)
+        pairs = [scored[i] for i in full.tolist()]
+        skipped = len(scored) - len(pairs)
         pairs_by_h[h] = pairs
         out[f"pred_pairs_{h}s"] = float(len(pairs))
         out[f"pred_short_future_{h}s"] = float(skipped)
@@ -296,7 +328,7 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             idx = [e.idx for e, _ in pairs]
             modes = pf.modes[idx][:, :, :steps]
             probs = pf.probs[idx]
-            per_agent = topk_metrics(modes, probs, np.array(futures, dtype=np.float64), ks)
+            per_agent = topk_metrics(modes, probs, fut_xy[full, :steps], ks)
             for m in ("minade", "minfde", "mr", "mrfde"):
                 for k in ks:
                     out[f"{m}_k{k}_{h}s"] = float(np.mean(per_agent[f"{m}_k{k}"]))
@@ -306,3 +338,21 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
         out[f"tc_{h}s"], n_tc = temporal_consistency(pf, kept_all, steps)
         out[f"tc_pairs_{h}s"] = float(n_tc)
     return out, pairs_by_h
+
+
+def _futures(anns: list[str], gt: GroundTruth, seconds: int) -> tuple[np.ndarray, np.ndarray]:
+    """``gt.future_chain(ann, seconds)`` of each annotation as arrays (xy [n, S, 2], elapsed s [n, S]; +inf
+    where the chain is shorter); from the GT's precomputed table when ``seconds`` is what it was built for."""
+    if seconds == gt.FUTURE_SECONDS:
+        row_of, xy, times = gt.future_table()
+        rows = [row_of[a] for a in anns]
+        return xy[rows], times[rows]
+    n = max(int(2 * seconds), 0)
+    xy = np.full((len(anns), n, 2), np.inf)
+    times = np.full((len(anns), n), np.inf)
+    for i, a in enumerate(anns):
+        cxy, ct = gt.future_chain(a, seconds)
+        if ct:
+            xy[i, : len(ct)] = cxy
+            times[i, : len(ct)] = ct
+    return xy, times
