@@ -7,6 +7,7 @@ import torch
 from streammotp.model import compute_anchors, load_or_compute_anchors
 from streammotp.model.geometry import agent_to_global, global_to_agent
 from streammotp.model.losses import gmm_nll, gt_association, prediction_loss, tracking_loss
+from streammotp.model.mot_head import bound_uncertainty
 
 
 def _blobs(seed=0):
@@ -59,6 +60,21 @@ def test_tracking_loss_guards_empty_frames_and_prefers_the_right_plan():
     us = torch.linspace(-5, 5, 201)
     vals = torch.stack([tracking_loss(bad, torch.full((2, 3, 4), float(x)), a_g)[0] for x in us])
     assert math.isclose(vals.min().item(), 1 + math.log(0.5), abs_tol=1e-3)
+
+
+def test_uncertainty_floor_and_nll_form():
+    raw = torch.linspace(-50, 50, 101)
+    u = bound_uncertainty(raw, 0.0, 6.0)
+    assert (u >= 0).all() and (u < 6.0).all() and (u.diff() >= 0).all() and u[-1] > 5.9
+    sym = bound_uncertainty(raw, None, 6.0)
+    assert sym.min() < -5.9 and sym.max() > 5.9
+    # nll form: -sum(A_opt * A_g) / N_m, with N_m the real pairs ('matches') or every 1 of A_g ('all')
+    a_g = gt_association(torch.tensor([[5, 6]]), torch.tensor([[True, True]]), torch.tensor([[6, 5, -1]]),
+                         torch.tensor([[True, True, True]]))
+    lp = -torch.arange(12, dtype=torch.float32).reshape(1, 3, 4) / 10
+    picked = 0.1 + 0.4 + 1.0
+    assert math.isclose(tracking_loss(lp, torch.zeros_like(lp), a_g, "matches", "nll").item(), picked / 2, rel_tol=1e-6)
+    assert math.isclose(tracking_loss(lp, torch.zeros_like(lp), a_g, "all", "nll").item(), picked / 3, rel_tol=1e-6)
 
 
 def test_wta_and_mixture_losses():

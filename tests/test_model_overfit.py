@@ -31,10 +31,10 @@ def _metrics(model, window):
 def test_tiny_model_overfits_one_window():
     torch.manual_seed(0)
     window = make_window(batch=1, k=2, n_inst=6, n_slots=8, seed=2)
-    # lambda is raised because the summed per-step GMM NLL is two orders larger than the tracking loss;
-    # a tighter U bound converges in fewer steps here (the default 6 also passes, in about twice as many).
+    # default losses (track_loss=nll, N_m = matched pairs); lambda raised because one window's summed
+    # per-step GMM NLL is two orders larger than its tracking loss.
     cfg = ModelConfig(dim=32, heads=4, num_layers=1, pred_layers=1, num_modes=3, sinkhorn_iters=10,
-                      track_loss_weight=100.0, uncertainty_bound=2.0)
+                      track_loss_weight=100.0)
     model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     acc0, ade0 = _metrics(model, window)
