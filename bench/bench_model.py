@@ -3,7 +3,8 @@ at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 C
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
 ``python -m bench bench_model [--quick] [--threads=1,2] [--dim=64 --heads=4]``; writes bench/results/model.json
-(``model_dim64.json`` for another width).
+(``model_dim64.json`` for another width). ``--widths``: only the online step, 1 thread, of the default
+width and of the demo width (conf/demo.yaml) side by side in one run -> bench/results/model_widths.json.
 """
 
 import json
@@ -94,12 +95,47 @@ def _calibration() -> dict:
     return {"loadavg_1m": os.getloadavg()[0], "cpus": os.cpu_count(), "matmul_gflops_1thread": gflops}
 
 
+DEMO_WIDTH = {"dim": 64, "heads": 4, "num_layers": 1, "pred_layers": 1, "neighbours": 8}  # conf/demo.yaml
+
+
+def compare_widths(calib: dict, sizes: list[int]) -> int:
+    """Online step (eval, no grad, 1 thread) of the default and the demo width, interleaved per size."""
+    torch.set_num_threads(1)
+    widths = {"default": {}, "demo": DEMO_WIDTH}
+    models = {}
+    for name, w in widths.items():
+        torch.manual_seed(0)
+        models[name] = build_model(ModelConfig(**w)).eval()
+    rows = []
+    for n in sizes:
+        frame = _window(n, 10)[:, 1:2]
+        row = {"objects": n}
+        for name, model in models.items():
+            def online():
+                with torch.no_grad():
+                    rollout(model, frame)
+            row[f"{name}_step_ms"] = 1e3 * _time(online, 5)
+        rows.append(row)
+        print(f"N={n:4d}  " + "  ".join(f"{k} {v:7.1f}" for k, v in row.items() if k != "objects"), flush=True)
+    params = {name: m.num_parameters for name, m in models.items()}
+    print(f"\n{'objects':>7} {'default ms':>11} {'demo ms':>9}   (default: conf/model/streammotp.yaml, "
+          f"{params['default']} params; demo: {DEMO_WIDTH}, {params['demo']} params)")
+    for r in rows:
+        print(f"{r['objects']:>7} {r['default_step_ms']:>11.1f} {r['demo_step_ms']:>9.1f}")
+    out = RESULTS.with_name("model_widths.json")
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps({"widths": widths, "params": params, "machine": calib, "rows": rows}, indent=2))
+    return 0
+
+
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
     calib = _calibration()
     print(f"machine: {calib['cpus']} CPUs, load {calib['loadavg_1m']:.1f}, "
           f"1-thread matmul {calib['matmul_gflops_1thread']:.1f} GFLOP/s")
     sizes = [50, 100] if quick else [50, 100, 200, 400]
+    if "--widths" in argv:
+        return compare_widths(calib, sizes)
     threads = [1] if quick else [1, 2]
     for a in argv:
         if a.startswith("--threads="):
