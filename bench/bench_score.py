@@ -72,12 +72,11 @@ print(json.dumps(out))
 
 _OURS_PREDICTION = """
 import json, sys, time
-from streammotp.evaluation.gt import GroundTruth
-from streammotp.evaluation.prediction import evaluate_prediction, parse_predictions
-from streammotp.evaluation.submission import load_json
+from streammotp.evaluation import load_ground_truth
+from streammotp.evaluation.prediction import evaluate_prediction, load_predictions
 root, version, split, path = sys.argv[1:5]
-gt = GroundTruth.load(root, version, split)
-pf = parse_predictions(load_json(path), gt)
+gt = load_ground_truth(root, version, split)
+pf = load_predictions(path, gt)
 t0 = time.perf_counter()
 m, _ = evaluate_prediction(pf, gt)
 out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}
@@ -113,9 +112,9 @@ def _cpu_children() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _timed(cmd: list[str]) -> tuple[float, float, dict]:
+def _timed(cmd: list[str], **extra_env: str) -> tuple[float, float, dict]:
     """Wall and CPU seconds of one whole process, and the JSON of its last output line."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore")
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore", **extra_env)
     c0, t0 = _cpu_children(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     dt, dc = time.perf_counter() - t0, _cpu_children() - c0
@@ -161,7 +160,8 @@ def main(argv: list[str]) -> int:
         res_path, pred_path = tmp / "results.json", tmp / "predictions.json"
         res_path.write_text(json.dumps(sub))
         pred_path.write_text(json.dumps(preds))
-        gt = GroundTruth.load(root, VERSION, split)
+        pred_bytes = pred_path.stat().st_size
+        gt = GroundTruth.load(root, VERSION, split)  # no cache: the timed processes must not find one of ours
         pf = parse_predictions(preds, gt)
         dk_paths, n_pairs = [], {}
         for h in (3, 6):
@@ -174,35 +174,54 @@ def main(argv: list[str]) -> int:
         motp_score = str(Path(py).with_name("motp-score"))
         ours_cmd = [motp_score, "--dataroot", str(root), "--version", VERSION, "--split", split,
                     "--results", str(res_path), "--json"]
-        t_ours, c_ours, ours = _timed(ours_cmd)
-        t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
-        tp_ours, cp_ours, pours = _timed([py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)])
+        load0 = os.getloadavg()[0]
+        # Ours runs with a GT cache folder of its own: first cold (the cache is built: tables parsed as
+        # without a cache), then warm (the cache of an unchanged dataroot is read, as every later scoring).
+        cache = {"STREAMMOTP_SCORE_CACHE": str(tmp / "gt-cache")}
+        pred_cmd = [py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)]
+        full_cmd = [*ours_cmd, "--predictions", str(pred_path)]
+        tp_cold, cp_cold, pours_cold = _timed(pred_cmd, **cache)
+        tp_ours, cp_ours, pours = _timed(pred_cmd, **cache)
         tp_dk, cp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
+        shutil.rmtree(tmp / "gt-cache")
+        t_cold, c_cold, ours_cold = _timed(ours_cmd, **cache)
+        t_ours, c_ours, ours = _timed(ours_cmd, **cache)
+        tf_ours, cf_ours, full = _timed(full_cmd, **cache)
+        t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
     s_ours, s_dk = pours.pop("scoring_s"), pdk.pop("scoring_s")
-    bad_t = _same(ours, dk, TRACK_KEYS)
-    bad_p = _same(pours, pdk, sorted(pdk))
+    pours_cold.pop("scoring_s")
+    bad_t = _same(ours, dk, TRACK_KEYS) + _same(ours_cold, dk, TRACK_KEYS) + _same(full, dk, TRACK_KEYS)
+    bad_p = _same(pours, pdk, sorted(pdk)) + _same(pours_cold, pdk, sorted(pdk)) + _same(full, pdk, sorted(pdk))
     rows = [
-        ("tracking", t_ours, t_dk, c_ours, c_dk, not bad_t),
-        ("prediction", tp_ours, tp_dk, cp_ours, cp_dk, not bad_p),
+        ("tracking, GT cache cold", t_cold, t_dk, c_cold, c_dk, not bad_t),
+        ("tracking, GT cache warm", t_ours, t_dk, c_ours, c_dk, not bad_t),
+        ("prediction, GT cache cold", tp_cold, tp_dk, cp_cold, cp_dk, not bad_p),
+        ("prediction, GT cache warm", tp_ours, tp_dk, cp_ours, cp_dk, not bad_p),
+        ("motp-score --predictions, warm (devkit: both)", tf_ours, t_dk + tp_dk, cf_ours, c_dk + cp_dk, not (bad_t or bad_p)),
     ]
     print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, {n_boxes} submitted boxes; "
-          f"load average before: {os.getloadavg()[0]:.1f}")
-    print(f"{'task':<12}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}{'devkit cpu s':>13}"
+          f"load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
+    print(f"{'task':<48}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}{'devkit cpu s':>13}"
           f"{'cpu x':>8}  identical")
     for name, a, b, ca, cb, ok in rows:
-        print(f"{name:<12}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
+        print(f"{name:<48}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
     print(f"prediction metrics alone (tables loaded, pairs known): ours {s_ours:.3f} s, devkit loop {s_dk:.3f} s, "
           f"{s_dk / s_ours:.1f}x (ours also matches detections to GT and computes tc and MRFDE)")
     if bad_t or bad_p:
         print(f"DIFFERENT VALUES: tracking {bad_t} prediction {bad_p}")
     result = {
         "scenes": scenes, "split": split, "samples": n_samples, "boxes": n_boxes, "cpu_threads": 1,
+        "prediction_file_bytes": pred_bytes, "load_average": [load0, os.getloadavg()[0]],
         "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "ours_cpu_s": c_ours,
-                     "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"]},
+                     "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"],
+                     "cold_ours_s": t_cold, "cold_ours_cpu_s": c_cold, "cold_cpu_speedup": c_dk / c_cold},
         "prediction": {"ours_s": tp_ours, "devkit_s": tp_dk, "speedup": tp_dk / tp_ours, "ours_cpu_s": cp_ours,
                        "devkit_cpu_s": cp_dk, "cpu_speedup": cp_dk / cp_ours, "identical": not bad_p,
+                       "cold_ours_s": tp_cold, "cold_ours_cpu_s": cp_cold, "cold_cpu_speedup": cp_dk / cp_cold,
                        "metrics_only_ours_s": s_ours, "metrics_only_devkit_s": s_dk,
                        **n_pairs},
+        "motp_score_with_predictions": {"ours_s": tf_ours, "ours_cpu_s": cf_ours, "devkit_s": t_dk + tp_dk,
+                                        "devkit_cpu_s": c_dk + cp_dk, "cpu_speedup": (c_dk + cp_dk) / cf_ours},
     }
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "score.json").write_text(json.dumps(result, indent=2))

@@ -13,13 +13,13 @@ least the threshold where the matched-detection recall first reaches ``tp_recall
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from streammotp.evaluation.gt import GroundTruth
-from streammotp.evaluation.prediction_json import read_prediction_json
-from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens
+from streammotp.evaluation.prediction_json import ModeTexts, is_ref, read_prediction_json, ref_index
+from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 
 HORIZONS_S = (3, 6)
@@ -39,17 +39,25 @@ class PredEntry:
     cls: int
     score: float
     xy: tuple[float, float]
-    modes: np.ndarray  # [K, T, 2] global xy
     probs: np.ndarray  # [K]
+    file: "PredictionFile" = field(repr=False, compare=False)
+
+    @property
+    def modes(self) -> np.ndarray:
+        """[K, T, 2] global xy (parses every entry's modes of a lazily read file)."""
+        return self.file.modes[self.idx]
 
 
 @dataclass
 class PredictionFile:
+    """A validated prediction file. Modes are parsed on demand when read by :func:`load_predictions`:
+    :meth:`modes_of` / :meth:`top_mode_of` parse just the rows asked for; :attr:`modes` all of them."""
+
     dt: float
     horizon: int  # T steps
     k: int
     entries: list[PredEntry]
-    modes: np.ndarray  # [N, K, T, 2] every entry's modes (entry.modes are views of it)
+    _modes: np.ndarray | None  # [N, K, T, 2] once every row is parsed
     probs: np.ndarray  # [N, K]
     score: np.ndarray  # [N] tracking_score
     cls: np.ndarray  # [N] int64 class index
@@ -58,14 +66,77 @@ class PredictionFile:
     scene: np.ndarray  # [N] int64 scene index in gt.scenes
     frame: np.ndarray  # [N] int64 keyframe index in its scene
     track: np.ndarray  # [N] int64 code of tracking_id (equal ids, equal codes; "1" and 1 differ)
+    _texts: ModeTexts | None = field(default=None, repr=False)
+    _refs: np.ndarray | None = field(default=None, repr=False)  # [N] row -> reference into _texts
+    _buf: np.ndarray | None = field(default=None, repr=False)  # [N, K, T, 2] rows parsed so far
+    _have: np.ndarray | None = field(default=None, repr=False)  # [N] bool
+    _top_buf: np.ndarray | None = field(default=None, repr=False)  # [N, T, 2] top modes parsed so far
+    _have_top: np.ndarray | None = field(default=None, repr=False)  # [N] bool
+
+    @property
+    def modes(self) -> np.ndarray:
+        """[N, K, T, 2] every entry's modes."""
+        if self._modes is None:
+            self._modes = self.modes_of(np.arange(len(self.entries)))
+            self._texts = self._buf = self._top_buf = None
+        return self._modes
+
+    def top_mode_index(self, rows: np.ndarray) -> np.ndarray:
+        """The devkit's top-1 mode of each row (``np.flip(argsort(p))``: ties go to the highest index); [n]."""
+        return np.flip(self.probs[rows].argsort(axis=-1), axis=-1)[:, 0]
+
+    def _lazy(self) -> None:
+        if self._buf is None:
+            n = len(self.entries)
+            self._buf = np.empty((n, self.k, self.horizon, 2))
+            self._top_buf = np.empty((n, self.horizon, 2))
+            self._have = np.zeros(n, dtype=bool)
+            self._have_top = np.zeros(n, dtype=bool)
+
+    def modes_of(self, rows) -> np.ndarray:
+        """[n, K, T, 2] modes of the given rows."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        if self._modes is not None:
+            return self._modes[rows]
+        self._lazy()
+        todo = np.unique(rows[~self._have[rows]])
+        if len(todo):
+            self._buf[todo] = self._texts.parse(self._refs[todo].tolist())
+            self._have[todo] = True
+        return self._buf[rows]
+
+    def top_mode_of(self, rows) -> np.ndarray:
+        """[n, T, 2] the top-1 mode (:meth:`top_mode_index`) of the given rows."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        top = self.top_mode_index(rows)
+        if self._modes is not None:
+            return self._modes[rows, top]
+        self._lazy()
+        todo = np.unique(rows[~(self._have[rows] | self._have_top[rows])])
+        if len(todo):
+            best = self.top_mode_index(todo)
+            self._top_buf[todo] = self._texts.parse_mode(self._refs[todo].tolist(), best.tolist())
+            self._have_top[todo] = True
+        full = self._have[rows]
+        out = self._top_buf[rows]
+        out[full] = self._buf[rows[full], top[full]]
+        return out
 
 
 def load_predictions(path, gt: GroundTruth) -> PredictionFile:
-    """:func:`parse_predictions` of the file at ``path``, read with the fast ``modes`` reader."""
-    return parse_predictions(read_prediction_json(path), gt, str(path))
+    """:func:`parse_predictions` of the file at ``path``, read with the fast ``modes`` reader
+    (:mod:`.prediction_json`: modes parsed on demand)."""
+    data, texts = read_prediction_json(path)
+    if texts is not None:
+        try:
+            return parse_predictions(data, gt, str(path), _texts=texts)
+        except SubmissionError:
+            data = load_json(path)  # the plain parse names the first bad entry
+    return parse_predictions(data, gt, str(path))
 
 
-def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions") -> PredictionFile:
+def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
+                      _texts: ModeTexts | None = None) -> PredictionFile:
     """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named."""
     if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or not isinstance(data.get("results"), dict):
         raise SubmissionError(f"{source}: expected {{'meta': {{'dt', 'horizon', 'k'}}, 'results': {{sample_token: [...]}}}}")
@@ -89,9 +160,13 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         if len(items) > MAX_BOXES_PER_SAMPLE:
             raise SubmissionError(f"{source}: sample {token!r} has {len(items)} entries; at most {MAX_BOXES_PER_SAMPLE}")
         flat.extend((token, e) for e in items)
+    if _texts is not None and (_texts.k, _texts.horizon) != (K, T):
+        _texts = None
     try:
-        modes, probs, xy, cls, score, ids = _batch(flat, K, T)
+        modes, probs, xy, cls, score, ids = _batch(flat, K, T, _texts is not None)
     except (ValueError, TypeError, KeyError, AttributeError):
+        if _texts is not None:  # load_predictions re-reads the file plainly to name the bad entry
+            raise SubmissionError(f"{source}: malformed entries")
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
     entries = []
@@ -102,25 +177,33 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         sample_pos += [p] * k
         scene += [si] * k
         frame += [fi] * k
-    for n, (token, _) in enumerate(flat):
-        entries.append(PredEntry(n, token, frame[n], scene[n], ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), modes[n], probs[n]))
     codes: dict = {}
     track = [codes.setdefault((type(t), t), len(codes)) for t in ids]
     as_int = lambda v: np.array(v, dtype=np.int64).reshape(len(flat))  # noqa: E731
-    return PredictionFile(float(meta["dt"]), T, K, entries, modes, probs, np.array(score, dtype=np.float64).reshape(-1),
-                          as_int(cls), np.array(xy, dtype=np.float64).reshape(-1, 2), as_int(sample_pos),
-                          as_int(scene), as_int(frame), as_int(track))
+    pf = PredictionFile(float(meta["dt"]), T, K, entries, None if _texts is not None else modes, probs,
+                        np.array(score, dtype=np.float64).reshape(-1), as_int(cls),
+                        np.array(xy, dtype=np.float64).reshape(-1, 2), as_int(sample_pos), as_int(scene),
+                        as_int(frame), as_int(track), _texts=_texts, _refs=modes if _texts is not None else None)
+    for n, (token, _) in enumerate(flat):
+        entries.append(PredEntry(n, token, frame[n], scene[n], ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), probs[n], pf))
+    return pf
 
 
 _FIELDS = frozenset(("tracking_id", "tracking_name", "tracking_score", "translation", "modes", "probs"))
 
 
-def _batch(flat: list[tuple[str, dict]], K: int, T: int):
-    """All entries converted at once; raises ValueError on anything :func:`_find_bad_entry` would name."""
+def _batch(flat: list[tuple[str, dict]], K: int, T: int, refs: bool):
+    """All entries converted at once; raises ValueError on anything :func:`_find_bad_entry` would name.
+    With ``refs`` every ``modes`` is a :mod:`.prediction_json` reference and "modes" here is their [N] indices."""
     if not all(type(e) is dict and _FIELDS <= e.keys() for _, e in flat):
         raise ValueError
     n = len(flat)
-    modes = np.array([e["modes"] for _, e in flat], dtype=np.float64).reshape(n, K, T, 2)
+    if refs:
+        if not all(is_ref(e["modes"]) for _, e in flat):
+            raise ValueError
+        modes = np.array([ref_index(e["modes"]) for _, e in flat], dtype=np.int64).reshape(n)
+    else:
+        modes = np.array([e["modes"] for _, e in flat], dtype=np.float64).reshape(n, K, T, 2)
     probs = np.array([e["probs"] for _, e in flat], dtype=np.float64).reshape(n, K)
     if any(len(e["translation"]) not in (2, 3) for _, e in flat):
         raise ValueError
@@ -140,7 +223,7 @@ def _batch(flat: list[tuple[str, dict]], K: int, T: int):
             raise ValueError
         seen.add((token, t))
     for (_, e) in flat:  # nested lists of the right total size but wrong nesting
-        if len(e["modes"]) != K or len(e["probs"]) != K:
+        if (not refs and len(e["modes"]) != K) or len(e["probs"]) != K:
             raise ValueError
     return modes, probs, xy.tolist(), cls, score.tolist(), ids
 
@@ -277,9 +360,7 @@ def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: in
         return float("nan"), 0
     prev_idx = idx[order[at[has_prev]]]
     cur_idx = idx[has_prev]
-    both = np.concatenate([prev_idx, cur_idx])
-    top = np.flip(pf.probs[both].argsort(axis=-1), axis=-1)[:, 0]
-    best = pf.modes[both, top]  # [2M, T, 2]
+    best = pf.top_mode_of(np.concatenate([prev_idx, cur_idx]))  # [2M, T, 2]
     a = best[: len(prev_idx), 1:steps]
     b = best[len(prev_idx):, : steps - 1]
     per_pair = np.mean(np.linalg.norm(a - b, axis=-1), axis=-1)
@@ -326,7 +407,7 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
         out[f"pred_short_future_{h}s"] = float(skipped)
         if pairs:
             idx = [e.idx for e, _ in pairs]
-            modes = pf.modes[idx][:, :, :steps]
+            modes = pf.modes_of(idx)[:, :, :steps]
             probs = pf.probs[idx]
             per_agent = topk_metrics(modes, probs, fut_xy[full, :steps], ks)
             for m in ("minade", "minfde", "mr", "mrfde"):

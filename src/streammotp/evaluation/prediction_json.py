@@ -36,16 +36,82 @@ _NUMBER_CHARS = b"0123456789.-+eE \t\r\n"
 _BRACKETS_TO_SPACE = bytes.maketrans(b"[]", b"  ")
 
 
-def read_prediction_json(path: str | Path) -> dict[str, Any]:
-    """The prediction file at ``path``, with ``modes`` as float64 arrays when the fast path applies."""
+class ModeTexts:
+    """The ``modes`` arrays of a prediction file, checked for their nesting and characters, parsed on demand.
+
+    Scoring reads every mode only of the matched pairs and the top mode of the others (tc), ~40 % of
+    the numbers; :meth:`parse` and :meth:`parse_mode` parse just those (orjson, one flat list per call).
+    ``spans[i]`` is the text of reference ``i``; ``where[i]`` names its entry for error messages.
+    """
+
+    def __init__(self, data: bytes, spans: list[tuple[int, int]], where: list[str], k: int, horizon: int):
+        self.data, self.spans, self.where, self.k, self.horizon = data, spans, where, k, horizon
+        self.spaced_brackets: bool | None = None  # whitespace after some "]": mode ends need checking
+
+    def _text(self, r: int) -> bytes:
+        start, stop = self.spans[r]
+        return self.data[start:stop]
+
+    def parse(self, refs: list[int]) -> np.ndarray:
+        """Every mode of the given references: [n, k, horizon, 2]."""
+        return self._numbers([self._text(r) for r in refs], refs, self.k * self.horizon * 2).reshape(
+            len(refs), self.k, self.horizon, 2)
+
+    def parse_mode(self, refs: list[int], mode: list[int]) -> np.ndarray:
+        """Mode ``mode[j]`` of reference ``refs[j]``: [n, horizon, 2]. A mode ends at the first ``]]`` after
+        the previous one's (the nesting is checked), unless whitespace parts the brackets: then all is parsed."""
+        data, find, k = self.data, self.data.find, self.k
+        if self.spaced_brackets is None:
+            self.spaced_brackets = any(b"]" + w in data for w in (b" ", b"\t", b"\r", b"\n"))
+        texts = []
+        for r, m in zip(refs, mode):
+            start, stop = self.spans[r]
+            if self.spaced_brackets and data.count(b"]]", start, stop) != k:
+                return self.parse(refs)[np.arange(len(refs)), mode]
+            pos = start
+            for _ in range(m):
+                pos = find(b"]]", pos, stop) + 3  # past "]]" and the comma (or whitespace) after it
+            texts.append(data[pos:find(b"]]", pos, stop)])
+        return self._numbers(texts, refs, self.horizon * 2).reshape(len(refs), self.horizon, 2)
+
+    def _numbers(self, texts: list, refs: list[int], per_text: int) -> np.ndarray:
+        try:
+            flat = _orjson.loads(b"[" + b",".join(texts).translate(_BRACKETS_TO_SPACE) + b"]")
+            arr = np.array(flat, dtype=np.float64)
+            if arr.shape != (len(texts) * per_text,) or not np.isfinite(arr).all():
+                raise ValueError
+        except (_orjson.JSONDecodeError, TypeError, ValueError, OverflowError):
+            for r in refs:
+                try:
+                    one = np.array(_orjson.loads(b"[" + self._text(r).translate(_BRACKETS_TO_SPACE) + b"]"),
+                                   dtype=np.float64)
+                except (_orjson.JSONDecodeError, TypeError, ValueError, OverflowError):
+                    raise SubmissionError(f"{self.where[r]}: modes has a malformed number") from None
+                if not np.isfinite(one).all():
+                    raise SubmissionError(f"{self.where[r]}: modes has NaN or infinite values")
+            raise SubmissionError(f"{self.where[refs[0]]}: malformed modes") from None
+        return arr
+
+
+def is_ref(value: object) -> bool:
+    return type(value) is str and value.startswith(_REF)
+
+
+def ref_index(value: str) -> int:
+    return int(value[len(_REF):])
+
+
+def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | None]:
+    """The prediction file at ``path`` and, when the fast path applies, its :class:`ModeTexts`: then every
+    entry's ``modes`` is a reference string (:func:`ref_index`) into them; else the plain parse and None."""
     path = Path(path)
     if not path.is_file():
         raise SubmissionError(f"{path}: no such file")
-    fast = _read_fast(path.read_bytes())
-    return fast if fast is not None else load_json(path)
+    fast = _read_fast(path.read_bytes(), str(path))
+    return fast if fast is not None else (load_json(path), None)
 
 
-def _read_fast(data: bytes) -> dict[str, Any] | None:
+def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | None:
     if _orjson is None:
         return None
     view = memoryview(data)
@@ -74,7 +140,7 @@ def _read_fast(data: bytes) -> dict[str, Any] | None:
             return None
         parts.append(view[pos:start])
         parts.append(b'"\\u0000modes#%d"' % len(spans))
-        spans.append(view[start:stop])
+        spans.append((start, stop))
         pos = stop
     parts.append(view[pos:])
     try:
@@ -88,36 +154,17 @@ def _read_fast(data: bytes) -> dict[str, Any] | None:
     K, T = meta.get("k"), meta.get("horizon")
     if type(K) is not int or type(T) is not int or K < 1 or T < 1:
         return None
-    modes = _parse_spans(spans, K, T)
-    if modes is None:
+    one = b"[" + b",".join([b"[" + b",".join([b"[,]"] * T) + b"]"] * K) + b"]"
+    if b",".join([view[a:b] for a, b in spans]).translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
         return None
-    n = 0
-    for entries in results.values():
+    n, where = 0, []
+    for token, entries in results.items():
         if not isinstance(entries, list):
             return None
-        for e in entries:
+        for i, e in enumerate(entries):
             if isinstance(e, dict) and "modes" in e:
                 if e["modes"] != f"{_REF}{n}":
                     return None
-                e["modes"] = modes[n]
+                where.append(f"{source}: sample {token!r} entry {i}")
                 n += 1
-    return doc if n == len(spans) else None
-
-
-def _parse_spans(spans: list[bytes], K: int, T: int) -> np.ndarray | None:
-    """The cut-out arrays as [n, K, T, 2], or None unless each is exactly a [K][T][2] nesting of numbers."""
-    joined = b",".join(spans)
-    one = b"[" + b",".join([b"[" + b",".join([b"[,]"] * T) + b"]"] * K) + b"]"
-    if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
-        return None
-    try:
-        flat = _orjson.loads(b"[" + joined.translate(_BRACKETS_TO_SPACE) + b"]")
-    except _orjson.JSONDecodeError:
-        return None
-    if len(flat) != len(spans) * K * T * 2:
-        return None
-    try:
-        arr = np.array(flat, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        return None
-    return arr.reshape(len(spans), K, T, 2)
+    return (doc, ModeTexts(data, spans, where, K, T)) if n == len(spans) else None
