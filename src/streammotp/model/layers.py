@@ -76,16 +76,29 @@ class MaskedAttention(nn.Module):
     def forward(self, q: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
         return self.attend_projected(q, self.kv(kv), valid)
 
-    def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
+    def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor, rel: Tensor | None = None,
+                         rel_weight: Tensor | None = None) -> Tensor:
+        """``rel [..., S, H]`` with ``rel_weight [2D, H]``: keys/values are ``kv + rel @ rel_weight.T``,
+        applied without building that ``[..., S, 2D]`` sum: the key part is folded into the queries
+        (q . W_k r = (W_k^T q) . r) and the value part applied after pooling (sum w W_v r = W_v sum w r),
+        which costs ``heads * H`` per (query, key) instead of ``H * 2D``."""
         h = self.heads
         *lead, g, d = q.shape
         s = kv.shape[-2]
-        qh = self.q(q).view(*lead, g, h, d // h)
-        k, v = kv.view(*lead, s, 2, h, d // h).unbind(-3)
-        scores = torch.einsum("...ghc,...shc->...hgs", qh, k) / math.sqrt(d // h)
+        c = d // h
+        qh = self.q(q).view(*lead, g, h, c)
+        k, v = kv.view(*lead, s, 2, h, c).unbind(-3)
+        scores = torch.einsum("...ghc,...shc->...hgs", qh, k)
+        if rel is not None:
+            w_k, w_v = rel_weight.view(2, h, c, -1).unbind(0)
+            scores = scores + torch.einsum("...hgr,...sr->...hgs", torch.einsum("...ghc,hcr->...hgr", qh, w_k), rel)
+        scores = scores / math.sqrt(c)
         m = valid.unsqueeze(-2).unsqueeze(-2)
         w = torch.softmax(scores.masked_fill(~m, _NEG), dim=-1) * m
-        out = torch.einsum("...hgs,...shc->...ghc", w, v).reshape(*lead, g, d)
+        out = torch.einsum("...hgs,...shc->...ghc", w, v)
+        if rel is not None:
+            out = out + torch.einsum("...hgr,hcr->...ghc", torch.einsum("...hgs,...sr->...hgr", w, rel), w_v)
+        out = out.reshape(*lead, g, d)
         return self.out(out) * valid.any(-1, keepdim=True).unsqueeze(-1).to(out.dtype)
 
 
@@ -115,6 +128,6 @@ class AttentionBlock(nn.Module):
         W(LN(F_j) + delta_ij): ``src`` is projected once (``S`` rows), then gathered, plus the
         projected STPE hidden ``rel [B, Q, k, H]``; equal to projecting the ``Q * k`` gathered rows."""
         kv = gather(self.attn.kv(self.norm_kv(src)), idx)
-        if rel is not None:
-            kv = kv + self.rel(rel)
-        return self._finish(x, self.attn.attend_projected(self.norm_q(x), kv, valid))
+        w_rel = self.rel.weight if rel is not None and self.rel is not None else None
+        return self._finish(x, self.attn.attend_projected(self.norm_q(x), kv, valid, rel if w_rel is not None else None,
+                                                          w_rel))
