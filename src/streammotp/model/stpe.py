@@ -37,7 +37,8 @@ class STPE(nn.Module):
 
     Returns the MLP's hidden layer ``[..., H]`` (``H = D / 4``); its output layer is folded into each
     attention's key/value projection (``AttentionBlock.rel``): W_kv (LN(F_j) + W_2 h_ij) =
-    W_kv LN(F_j) + (W_kv W_2) h_ij, so each of the ``Q * k`` pairs costs ``H * 2D``, not ``D * 2D``.
+    W_kv LN(F_j) + (W_kv W_2) h_ij; ``MaskedAttention.attend_projected`` applies that term through the
+    queries and the pooled values, so each of the ``Q * k`` pairs costs ``heads * H``, not ``D * 2D``.
     """
 
     def __init__(self, cfg: ModelConfig):
