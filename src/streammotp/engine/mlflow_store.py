@@ -7,7 +7,7 @@ Small API shared by ``motp-train``, ``motp-eval`` and ``motp-runs``:
   path ``<root>/mlflow.db`` plus the artifact folder ``<root>/mlartifacts`` (MLflow 3.18's own
   default is relative to the current directory and its plain folder store is refused).
 - ``connect(store) -> MlflowClient``: turns telemetry off, checks the store answers *now* (a clear
-  ``TrackingUnreachable`` instead of retries that last hours), sets the URI process-wide.
+  ``TrackingUnreachable`` instead of retries that last hours).
 - ``experiment_id(client, store, name)``: get or create an experiment (artifacts under the store's folder).
 - ``flatten_config(cfg) -> {dotted.key: str}``: the resolved config as MLflow params.
 - ``standard_tags(...)``: git commit + dirty flag, data/detection hashes, detector, sweep, host.
@@ -104,8 +104,10 @@ def _check_http(uri: str, timeout_s: float) -> None:
 def connect(store: TrackingStore, timeout_s: float = 5.0):
     """Check the store works now and return an ``MlflowClient`` bound to it.
 
-    Also sets the URI process-wide (``mlflow.set_tracking_uri``), disables telemetry, and bounds the
-    HTTP client's retries so a server that dies later fails within minutes, not hours.
+    Also disables telemetry and bounds the HTTP client's retries so a server that dies later fails
+    within minutes, not hours. It does not call ``mlflow.set_tracking_uri``: in MLflow 3.18 that also
+    exports ``MLFLOW_TRACKING_URI``, which would leak one store into every later resolution and child
+    process. Use the returned client (explicit run ids), not the fluent API.
     """
     os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "3")
@@ -121,10 +123,8 @@ def connect(store: TrackingStore, timeout_s: float = 5.0):
             raise TrackingUnreachable(f"cannot create the folder of the MLflow store {db}: {err}") from err
         if not os.access(db.parent, os.W_OK):
             raise TrackingUnreachable(f"the MLflow store folder {db.parent} is not writable")
-    import mlflow
     from mlflow.tracking import MlflowClient
 
-    mlflow.set_tracking_uri(uri)
     client = MlflowClient(tracking_uri=uri)
     try:
         client.search_experiments(max_results=1)
