@@ -5,7 +5,10 @@ Tracking: ``motp-score --json`` vs a process running ``TrackingEval(...).main()`
 scoring the prediction file with ``streammotp.evaluation`` vs one running the devkit's MinADEK /
 MinFDEK / MissRateTopK loop over ``PredictHelper.get_future_for_agent`` on the challenge-format
 export of the same pairs (the devkit has no detection matching). Values are checked identical
-(counts exactly, the rest within 1e-6) and the ratio is measured in the same run.
+(counts exactly, the rest within 1e-6) and the ratio is measured in the same run. Ours runs with a
+GT cache folder of its own, cold (first run: the tables are parsed and the cache written) and warm
+(the cache of the unchanged dataroot read, as in every later scoring); a last row runs the whole
+``motp-score --results --predictions`` against both devkit processes together.
 
     python -m bench bench_score [--scenes=10] [--split=synth_val]
 

@@ -35,6 +35,13 @@ def preds(root):
     return make_predictions(GTTables(root), SCENES, seed=3)
 
 
+@pytest.fixture(scope="module")
+def small_preds(preds):
+    """The same file with entries in its first 4 non-empty samples only (the refusal tests parse it twice)."""
+    keep = [t for t, v in preds["results"].items() if v][:4]
+    return {"meta": preds["meta"], "results": {t: (v if t in keep else []) for t, v in preds["results"].items()}}
+
+
 def _dump(metrics: dict) -> str:
     return json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in metrics.items()},
                       sort_keys=True)
@@ -127,9 +134,9 @@ def _first_entry(data: dict) -> dict:
     (lambda e: e.__setitem__("modes", 3), "modes must have shape"),
     (lambda e: e.__setitem__("tracking_name", "barrier"), "unknown tracking_name 'barrier'"),
 ])
-def test_fast_reader_names_the_bad_entry(plain_gt, preds, tmp_path, mutate, message):
+def test_fast_reader_names_the_bad_entry(plain_gt, small_preds, tmp_path, mutate, message):
     """The file path refuses what the in-memory parse refuses, with the same message (and file name)."""
-    data = json.loads(json.dumps(preds))
+    data = json.loads(json.dumps(small_preds))
     mutate(_first_entry(data))
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
@@ -141,10 +148,10 @@ def test_fast_reader_names_the_bad_entry(plain_gt, preds, tmp_path, mutate, mess
     assert str(fast.value) == str(plain.value)
 
 
-def test_malformed_number_in_a_scored_mode_is_named(plain_gt, preds, tmp_path):
+def test_malformed_number_in_a_scored_mode_is_named(plain_gt, small_preds, tmp_path):
     """A number JSON refuses ('1.2.3') where scoring reads it: a clear error naming the entry."""
-    text = json.dumps(preds)
-    first = _first_entry(preds)["modes"][0][0][0]
+    text = json.dumps(small_preds)
+    first = _first_entry(small_preds)["modes"][0][0][0]
     text = text.replace(json.dumps(first), "1.2.3", 1)
     path = tmp_path / "bad.json"
     path.write_text(text)

@@ -1,17 +1,19 @@
-"""Fast reading of a prediction file: its ``modes`` arrays (90 % of the bytes) parsed as one flat list.
+"""Fast reading of a prediction file: its ``modes`` arrays (90 % of the bytes) parsed only where scoring reads them.
 
 A prediction file is mostly ``"modes": [[[x, y], ...], ...]`` arrays; a JSON parser builds a Python
-list for every point, which costs far more than reading the numbers. Here each ``modes`` array's text
-is cut out of the document and replaced by a reference string, the small rest is parsed by orjson,
-and all cut-out numbers are parsed at once by orjson as one flat list. The result equals
-``json.load`` of the file except that every ``modes`` value is a float64 array ``[k, horizon, 2]``.
+list for every point, which costs far more than the numbers. Here each ``modes`` array's text is cut
+out of the document and replaced by a reference string; the small rest is parsed by orjson. The cut
+texts (:class:`ModeTexts`) are parsed on demand as one flat orjson list per call: scoring needs every
+mode of the matched pairs and the top mode of the others (tc), about 40 % of the numbers.
 
-Validation is as strict as a JSON parser's plus the shape: the brackets and commas of every cut-out
-array must be exactly those of a ``[k][horizon][2]`` nesting (``meta.k``, ``meta.horizon``) and every
-item between them one JSON number (orjson checks that). Anything else (NaN, other shapes, odd
-nesting, no orjson, a ``modes`` key outside the entries) takes the plain path: the whole file parsed
-as usual, so the validation in :func:`~streammotp.evaluation.prediction.parse_predictions` names the
-first bad entry.
+Validation: every cut text must have exactly the brackets and commas of a ``[k][horizon][2]``
+nesting (``meta.k``, ``meta.horizon``) and only number characters between them (so NaN, Infinity,
+strings, other shapes are seen at once); anything else (or no orjson, or a ``modes`` key outside the
+entries) takes the plain path, the whole file parsed as usual, so that
+:func:`~streammotp.evaluation.prediction.parse_predictions` names the first bad entry. The numbers
+themselves are checked by orjson when parsed: a malformed number (``1.2.3``) in a mode that scoring
+reads is a :class:`SubmissionError` naming the entry; one in a mode no metric reads goes unnoticed
+(reading ``PredictionFile.modes`` parses, and so checks, all of them).
 """
 
 from __future__ import annotations
@@ -44,9 +46,12 @@ class ModeTexts:
     ``spans[i]`` is the text of reference ``i``; ``where[i]`` names its entry for error messages.
     """
 
-    def __init__(self, data: bytes, spans: list[tuple[int, int]], where: list[str], k: int, horizon: int):
+    def __init__(self, data: bytes, spans: list[tuple[int, int]], where: list[str], k: int, horizon: int,
+                 mode_ends_compact: bool):
         self.data, self.spans, self.where, self.k, self.horizon = data, spans, where, k, horizon
-        self.spaced_brackets: bool | None = None  # whitespace after some "]": mode ends need checking
+        # Every span holds at most k "]]" (its k-1 inner mode ends, and its closing run); exactly k each iff
+        # no inner mode end has whitespace between its brackets: then the m-th "]]" ends mode m.
+        self.mode_ends_compact = mode_ends_compact
 
     def _text(self, r: int) -> bytes:
         start, stop = self.spans[r]
@@ -58,20 +63,17 @@ class ModeTexts:
             len(refs), self.k, self.horizon, 2)
 
     def parse_mode(self, refs: list[int], mode: list[int]) -> np.ndarray:
-        """Mode ``mode[j]`` of reference ``refs[j]``: [n, horizon, 2]. A mode ends at the first ``]]`` after
-        the previous one's (the nesting is checked), unless whitespace parts the brackets: then all is parsed."""
-        data, find, k = self.data, self.data.find, self.k
-        if self.spaced_brackets is None:
-            self.spaced_brackets = any(b"]" + w in data for w in (b" ", b"\t", b"\r", b"\n"))
+        """Mode ``mode[j]`` of reference ``refs[j]``: [n, horizon, 2]. Mode m ends at the m-th ``]]`` (the
+        nesting is checked) unless whitespace parts some inner mode end's brackets: then all modes are parsed."""
+        if not self.mode_ends_compact:
+            return self.parse(refs)[np.arange(len(refs)), mode]
+        data, find = self.data, self.data.find
         texts = []
         for r, m in zip(refs, mode):
-            start, stop = self.spans[r]
-            if self.spaced_brackets and data.count(b"]]", start, stop) != k:
-                return self.parse(refs)[np.arange(len(refs)), mode]
-            pos = start
+            pos, stop = self.spans[r]
             for _ in range(m):
-                pos = find(b"]]", pos, stop) + 3  # past "]]" and the comma (or whitespace) after it
-            texts.append(data[pos:find(b"]]", pos, stop)])
+                pos = find(b"]]", pos, stop) + 2
+            texts.append(data[pos:find(b"]]", pos, stop)].lstrip(b" \t\r\n,"))
         return self._numbers(texts, refs, self.horizon * 2).reshape(len(refs), self.horizon, 2)
 
     def _numbers(self, texts: list, refs: list[int], per_text: int) -> np.ndarray:
@@ -155,7 +157,8 @@ def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | N
     if type(K) is not int or type(T) is not int or K < 1 or T < 1:
         return None
     one = b"[" + b",".join([b"[" + b",".join([b"[,]"] * T) + b"]"] * K) + b"]"
-    if b",".join([view[a:b] for a, b in spans]).translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
+    joined = b",".join([view[a:b] for a, b in spans])
+    if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
         return None
     n, where = 0, []
     for token, entries in results.items():
@@ -167,4 +170,4 @@ def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | N
                     return None
                 where.append(f"{source}: sample {token!r} entry {i}")
                 n += 1
-    return (doc, ModeTexts(data, spans, where, K, T)) if n == len(spans) else None
+    return (doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)) if n == len(spans) else None
