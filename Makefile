@@ -28,11 +28,15 @@ setup: $(STAMP)
 demo: setup
 	$(BIN)/python -m streammotp.demo $(ARGS)
 
+# One intra-op thread per test process: two xdist workers already fill the 2 cores, and OpenMP threads
+# spin-waiting on busy cores make torch 10-20x slower.
+TEST_ENV := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 MLFLOW_DISABLE_TELEMETRY=true
+
 test: setup
-	$(BIN)/python -m pytest -n 2 --dist loadgroup -q $(ARGS)
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadgroup -q $(ARGS)
 
 test-fast: setup
-	$(BIN)/python -m pytest -n 2 --dist loadgroup -q -m "not slow" $(ARGS)
+	$(TEST_ENV) $(BIN)/python -m pytest -n 2 --dist loadgroup -q -m "not slow" $(ARGS)
 
 bench: setup
 	$(BIN)/python -m bench $(ARGS)
