@@ -23,6 +23,7 @@ from pathlib import Path
 from streammotp.evaluation import boxfilter, gt as gt_module, splits
 from streammotp.evaluation.gt import GroundTruth, table_paths
 from streammotp.nusc import classes as nusc_classes
+from streammotp.nusc import splits as nusc_splits
 
 FORMAT = 1
 
@@ -42,10 +43,10 @@ def _identity(dataroot: Path, version: str, split: str) -> tuple:
     files.append(dataroot / version / "splits.json")
     if splits.is_predefined(split):
         try:
-            files.append(splits._devkit_splits_file())
+            files.append(splits.devkit_source("nuscenes.utils.splits"))
         except splits.SplitError:
             pass
-    files += [Path(m.__file__) for m in (gt_module, boxfilter, splits, nusc_classes)]
+    files += [Path(m.__file__) for m in (gt_module, boxfilter, splits, nusc_splits, nusc_classes)]
     out = []
     for f in files:
         try:

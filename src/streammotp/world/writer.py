@@ -9,10 +9,8 @@ take ``val`` in order.
 
 from __future__ import annotations
 
-import ast
 import functools
 import hashlib
-import importlib.util
 import json
 import os
 import struct
@@ -24,6 +22,7 @@ import numpy as np
 
 from streammotp.nusc.classes import category_to_tracking_name
 from streammotp.nusc.geometry import yaw_to_quaternion
+from streammotp.nusc.splits import devkit_literals, predefined_splits
 from streammotp.world.scene import SceneData
 from streammotp.world.sensing import Sensed
 
@@ -80,31 +79,12 @@ def sample_tokens(seed: int, name: str, num_frames: int) -> list[str]:
     return [token("sample", seed, name, t) for t in range(num_frames)]
 
 
-def _module_literals(module: str, names: tuple[str, ...]) -> dict[str, object]:
-    """Top-level literal assignments of a devkit module, read from its source without importing the
-    devkit (importing ``nuscenes`` takes seconds: it pulls in scikit-learn and matplotlib)."""
-    spec = importlib.util.find_spec("nuscenes")
-    if spec is None or not spec.submodule_search_locations:
-        raise ImportError("nuscenes-devkit is not installed")
-    path = Path(list(spec.submodule_search_locations)[0], *module.split(".")[1:]).with_suffix(".py")
-    found: dict[str, object] = {}
-    for node in ast.parse(path.read_text()).body:
-        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
-            if node.targets[0].id in names:
-                found[node.targets[0].id] = ast.literal_eval(node.value)
-    missing = set(names) - set(found)
-    if missing:
-        raise ImportError(f"{path}: no literal {sorted(missing)}")
-    return found
-
-
 @functools.lru_cache(maxsize=1)
 def official_splits() -> tuple[list[str], list[str], int]:
     """The devkit's official train and val scene names and the prediction challenge's train_val size."""
-    s = _module_literals("nuscenes.utils.splits", ("train_detect", "train_track", "val"))
-    p = _module_literals("nuscenes.eval.prediction.splits", ("NUM_IN_TRAIN_VAL",))
-    train = sorted(set(s["train_detect"]) | set(s["train_track"]))  # as splits.py defines `train`
-    return train, list(s["val"]), int(p["NUM_IN_TRAIN_VAL"])
+    official = predefined_splits()
+    n_train_val = devkit_literals("nuscenes.eval.prediction.splits", ("NUM_IN_TRAIN_VAL",))["NUM_IN_TRAIN_VAL"]
+    return list(official["train"]), list(official["val"]), int(n_train_val)
 
 
 def official_scene_names(num_train: int, num_val: int) -> tuple[list[str], list[str]]:

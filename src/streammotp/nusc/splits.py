@@ -1,0 +1,111 @@
+"""Which scenes a split names, by nuscenes-devkit 1.2.0's rules: its predefined lists (with its
+split/version check) and custom splits from ``<dataroot>/<version>/splits.json`` (no version check).
+
+The devkit's lists are read from its source by parsing literals (``ast``), not by importing it:
+importing ``nuscenes`` pulls in scikit-learn, matplotlib and cv2 (seconds), and ``motp-score`` must
+start fast. One source of truth for the reader, the metrics and the synthetic writer.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import importlib.util
+import json
+from pathlib import Path
+
+PREDEFINED_SPLITS = ("train", "val", "test", "mini_train", "mini_val", "train_detect", "train_track")
+_VERSION_SUFFIX = {
+    "train": "trainval", "val": "trainval", "train_detect": "trainval", "train_track": "trainval",
+    "mini_train": "mini", "mini_val": "mini", "test": "test",
+}
+
+
+class SplitError(ValueError):
+    """A split that cannot be resolved for this dataroot / version (the message names it and the file)."""
+
+
+def devkit_source(module: str) -> Path:
+    """Path of a devkit module's source file, e.g. ``nuscenes.utils.splits``, without importing it."""
+    spec = importlib.util.find_spec("nuscenes")
+    if spec is None or not spec.submodule_search_locations:
+        raise SplitError("nuscenes-devkit is not installed: the predefined split lists are read from it")
+    return Path(list(spec.submodule_search_locations)[0], *module.split(".")[1:]).with_suffix(".py")
+
+
+def devkit_literals(module: str, names: tuple[str, ...]) -> dict[str, object]:
+    """Top-level literal assignments ``names`` of a devkit module, parsed from its source."""
+    path = devkit_source(module)
+    found: dict[str, object] = {}
+    for node in ast.parse(path.read_text(encoding="utf-8"), filename=str(path)).body:
+        if (isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)
+                and node.targets[0].id in names):
+            found[node.targets[0].id] = ast.literal_eval(node.value)
+    missing = set(names) - set(found)
+    if missing:
+        raise SplitError(f"{path}: no literal {sorted(missing)}")
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def predefined_splits() -> dict[str, tuple[str, ...]]:
+    """Scene names of every predefined split, equal to the devkit's ``create_splits_scenes()``."""
+    names = tuple(n for n in PREDEFINED_SPLITS if n != "train")
+    lists = devkit_literals("nuscenes.utils.splits", names)
+    out = {n: tuple(lists[n]) for n in names}
+    out["train"] = tuple(sorted(set(out["train_detect"]) | set(out["train_track"])))  # as the devkit defines it
+    return {n: out[n] for n in PREDEFINED_SPLITS}
+
+
+def is_predefined(split: str) -> bool:
+    return split in PREDEFINED_SPLITS
+
+
+def check_split_version(split: str, version: str) -> None:
+    """The devkit's compatibility rule for predefined splits (it asserts; we raise SplitError)."""
+    suffix = _VERSION_SUFFIX.get(split)
+    if suffix is not None and not version.endswith(suffix):
+        raise SplitError(f"split {split!r} needs a version ending in {suffix!r}, got version {version!r}")
+
+
+def custom_splits_path(dataroot: str | Path, version: str) -> Path:
+    return Path(dataroot) / version / "splits.json"
+
+
+def read_custom_splits(dataroot: str | Path, version: str) -> dict[str, list[str]]:
+    """Custom splits of the dataroot ({} when there is no splits.json)."""
+    path = custom_splits_path(dataroot, version)
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise SplitError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise SplitError(f"{path}: expected an object {{split name: [scene names]}}")
+    for name, scenes in data.items():
+        if not isinstance(scenes, list) or not all(isinstance(s, str) for s in scenes):
+            raise SplitError(f"{path}: split {name!r} must be a list of scene names")
+    return data
+
+
+def scenes_of_split(split: str, dataroot: str | Path, version: str) -> tuple[str, ...]:
+    """Scene names of a split, predefined (version-checked) or custom; SplitError naming an unknown one."""
+    if is_predefined(split):
+        check_split_version(split, version)
+        return predefined_splits()[split]
+    custom = read_custom_splits(dataroot, version)
+    if split not in custom:
+        raise SplitError(
+            f"unknown split {split!r}: not predefined ({sorted(PREDEFINED_SPLITS)}) and not in "
+            f"{custom_splits_path(dataroot, version)} ({sorted(custom) or 'absent or empty'})"
+        )
+    return tuple(custom[split])
+
+
+def applicable_splits(dataroot: str | Path, version: str) -> dict[str, list[str]]:
+    """Every split usable with this version: the predefined ones passing the version check, then custom."""
+    out = {name: list(scenes) for name, scenes in predefined_splits().items()
+           if version.endswith(_VERSION_SUFFIX[name])}
+    out.update(read_custom_splits(dataroot, version))
+    return out
