@@ -19,7 +19,7 @@ search:
     model.num_layers: choice(1, 2)
     model.memory_len: choice(0, 1, 2, 3)
     train.lr: tag(log, interval(1e-4, 2e-3))
-    model.track_loss_weight: interval(0.5, 2.0)
+    model.track_loss_weight: tag(log, interval(5.0, 100.0))
 overrides: [detector=centerpoint, eval.setting=multi_step, eval.tp_recall=0.6]
 scales:
   small:

@@ -145,6 +145,8 @@ def run_eval(cfg) -> dict[str, Any]:
         run.log_metrics(metrics, step=0)
         for path in files.values():
             run.log_artifact(path, "results")
+        if client is not None and int(eval_cfg.figures.get("frames_per_scene", 0)) > 0:
+            _log_figures(client, run.run_id, cfg.data, eval_cfg.figures, files)
         status = "FINISHED"
     finally:
         run.close(status)
@@ -152,6 +154,21 @@ def run_eval(cfg) -> dict[str, Any]:
                                                       for k, v in metrics.items()}, indent=1))
     return {"metrics": metrics, "files": {k: str(v) for k, v in files.items()}, "run_id": run.run_id,
             "train_run_id": train_run_id, "method": method, "split": split, "out_dir": str(out_dir)}
+
+
+def _log_figures(client, run_id: str, data_cfg, fig_cfg, files: dict[str, Path]) -> None:
+    """A few bird's-eye-view figures of the evaluated scenes on the eval run (``figures/``); pictures are a
+    convenience, the metrics are the result, so a drawing failure is logged, never raised."""
+    if "tracking" not in files:
+        return
+    try:
+        from streammotp.viz.scene_figures import log_figures
+
+        log_figures(client, run_id, str(data_cfg.dataroot), str(data_cfg.version), files["tracking"],
+                    predictions=files.get("predictions"), scenes=int(fig_cfg.get("scenes", 1)),
+                    frames_per_scene=int(fig_cfg["frames_per_scene"]))
+    except Exception as err:  # noqa: BLE001
+        log.warning("could not log figures to eval run %s: %s", run_id, err)
 
 
 def format_summary(result: dict[str, Any]) -> str:

@@ -180,7 +180,6 @@ def run_cell(cfg) -> float | None:
         if eval_id:
             client.set_tag(eval_id, tags.PARENT, cell.run_id)
             cell.set_tags({tags.EVAL_RUN: eval_id})
-            _log_figures(client, eval_id, cfg, out_dir / "eval")
         cell.log_metrics(metrics, step=0)
         cell.set_tags({tags.STAGE: "done"})
         cell.close("FINISHED")
@@ -206,20 +205,6 @@ def _has_checkpoint(run) -> bool:
 
     folder = run.data.tags.get(tags.TAG_CHECKPOINT)
     return bool(folder) and any((Path(folder) / n).exists() for n in (ckpt.LAST, ckpt.PREVIOUS))
-
-
-def _log_figures(client, run_id: str, cfg, eval_dir: Path) -> None:
-    """A few BEV figures of the evaluated scenes on the eval run (``figures/``); never fails the cell."""
-    results, preds = eval_dir / "tracking_results.json", eval_dir / "predictions.json"
-    if not results.exists():
-        return
-    try:
-        from streammotp.viz.scene_figures import log_figures
-
-        log_figures(client, run_id, str(cfg.data.dataroot), str(cfg.data.version), results,
-                    predictions=preds if preds.exists() else None, scenes=1, frames_per_scene=3)
-    except Exception as err:  # noqa: BLE001 - pictures are a convenience, the metrics are the result
-        log.warning("could not log figures to eval run %s: %s", run_id, err)
 
 
 def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: Path, ctx: SweepContext) -> str:

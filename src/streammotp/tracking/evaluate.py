@@ -51,6 +51,7 @@ class EvalConfig:
     output_coasted: bool = False
     coast_score_decay: float = 0.5
     kalman: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3})
 
     def __post_init__(self) -> None:
         if self.setting not in SETTINGS:
@@ -70,7 +71,7 @@ class EvalConfig:
         unknown = sorted(set(m) - names)
         if unknown:
             raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")
-        return cls(**{k: (dict(v) if k == "kalman" and v is not None else v) for k, v in m.items()})
+        return cls(**{k: (dict(v) if k in ("kalman", "figures") and v is not None else v) for k, v in m.items()})
 
     @property
     def horizon(self) -> float:
