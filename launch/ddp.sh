@@ -10,6 +10,7 @@ HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PY="${PYTHON:-$HERE/.venv/bin/python}"
 [ -x "$PY" ] || PY=python3
 ROOT="${STREAMMOTP_HOME:-$HERE}"
+for arg in "$@"; do case "$arg" in paths.root=*) ROOT="${arg#paths.root=}" ;; esac; done
 STAMP="$(date +%Y-%m-%d)/ddp-$(date +%H-%M-%S)-$$"
 PORT="${MASTER_PORT:-$((29500 + RANDOM % 1000))}"
 pinned=()

@@ -51,3 +51,5 @@ def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_data
     state = ck.load(run_dir / ck.LAST)
     assert state["epoch"] == 3 and state["step"] == 6 and state["ddp_max_param_diff"] == 0.0
     assert [m.step for m in client.get_metric_history(runs[0].info.run_id, "loss")] == [1, 2, 3]
+    # the resumed launch pins its run folder under paths.root, not under the repository
+    assert list((tmp_path / "runs").glob("*/ddp-*/train.log")), "launch/ddp.sh must honour paths.root"
