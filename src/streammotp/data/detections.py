@@ -17,7 +17,6 @@ Policy (every drop is counted in :class:`DetectionCounters`, which ``index.json`
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import numpy as np
 
 from streammotp.nusc.classes import DETECTION_CLASSES, NON_TRACKING_DETECTION_CLASSES, TRACKING_CLASSES
 from streammotp.nusc.geometry import quaternion_to_yaw
+from streammotp.nusc.jsonfile import load_json
 
 from .errors import DataError
 
@@ -92,13 +92,7 @@ def read_detections(
     Boxes are gathered into flat arrays and validated vectorized; on any malformed entry the slow
     per-box check runs to name it."""
     path = Path(path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise DataError(f"{path}: detection file not found") from None
-    except json.JSONDecodeError as e:
-        raise DataError(f"{path}: not valid JSON ({e})") from None
+    data = load_json(path, DataError, "detection file not found")
     if not isinstance(data, dict) or not isinstance(data.get("results"), dict):
         raise DataError(f"{path}: expected an object with a 'results' object (nuScenes submission format)")
     results = data["results"]

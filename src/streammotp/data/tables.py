@@ -10,7 +10,6 @@ or token. GT velocity is not read (it is not a table field).
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 
 from streammotp.nusc.classes import TRACKING_CLASSES, category_to_tracking_name
 from streammotp.nusc.geometry import quaternion_to_yaw
+from streammotp.nusc.jsonfile import load_json
 
 from .errors import DataError
 
@@ -104,13 +104,7 @@ def check_tables_exist(dataroot: Path, version: str) -> None:
 
 def _load_table(dataroot: Path, version: str, name: str) -> list[dict[str, Any]]:
     path = table_path(dataroot, version, name)
-    try:
-        with open(path, encoding="utf-8") as f:
-            records = json.load(f)
-    except FileNotFoundError:
-        raise DataError(f"{path}: table {name!r} is missing") from None
-    except json.JSONDecodeError as e:
-        raise DataError(f"{path}: not valid JSON ({e})") from None
+    records = load_json(path, DataError, f"table {name!r} is missing")
     if not isinstance(records, list):
         raise DataError(f"{path}: expected a JSON list of records, got {type(records).__name__}")
     return records

@@ -6,7 +6,6 @@ submission from elsewhere) can be drawn. Errors name the file and the first bad 
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ import numpy as np
 
 from streammotp.data.tables import SceneGT
 from streammotp.nusc.geometry import quaternion_to_yaw
+from streammotp.nusc.jsonfile import load_json
 
 
 class VizInputError(ValueError):
@@ -49,13 +49,7 @@ class FramePredictions:
 
 
 def _load_json(path: Path, what: str) -> dict[str, Any]:
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise VizInputError(f"{path}: no such {what} file") from None
-    except json.JSONDecodeError as err:
-        raise VizInputError(f"{path}: not valid JSON ({err})") from None
+    data = load_json(path, VizInputError, f"no such {what} file")
     if not isinstance(data, dict) or not isinstance(data.get("results"), dict):
         raise VizInputError(f"{path}: a {what} file is an object with a 'results' mapping sample_token -> list")
     return data
