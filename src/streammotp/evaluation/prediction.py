@@ -19,6 +19,7 @@ import numpy as np
 
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction_json import ModeTexts, is_ref, read_prediction_json, ref_index
+from streammotp.evaluation.prediction_sidecar import ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 
@@ -66,7 +67,7 @@ class PredictionFile:
     scene: np.ndarray  # [N] int64 scene index in gt.scenes
     frame: np.ndarray  # [N] int64 keyframe index in its scene
     track: np.ndarray  # [N] int64 code of tracking_id (equal ids, equal codes; "1" and 1 differ)
-    _texts: ModeTexts | None = field(default=None, repr=False)
+    _texts: ModeTexts | ModeArray | None = field(default=None, repr=False)
     _refs: np.ndarray | None = field(default=None, repr=False)  # [N] row -> reference into _texts
     _buf: np.ndarray | None = field(default=None, repr=False)  # [N, K, T, 2] rows parsed so far
     _have: np.ndarray | None = field(default=None, repr=False)  # [N] bool
@@ -123,9 +124,16 @@ class PredictionFile:
         return out
 
 
-def load_predictions(path, gt: GroundTruth) -> PredictionFile:
-    """:func:`parse_predictions` of the file at ``path``, read with the fast ``modes`` reader
-    (:mod:`.prediction_json`: modes parsed on demand)."""
+def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True) -> PredictionFile:
+    """:func:`parse_predictions` of the file at ``path``: its modes from its binary companion when that is
+    valid (:mod:`.prediction_sidecar`; ``use_sidecar``), else read with the fast ``modes`` reader
+    (:mod:`.prediction_json`: modes parsed on demand). Same values and errors either way."""
+    side = read_sidecar(path) if use_sidecar else None
+    if side is not None:
+        try:
+            return parse_predictions(side[0], gt, str(path), _texts=side[1])
+        except SubmissionError:
+            return parse_predictions(load_json(path), gt, str(path))  # the plain parse names the first bad entry
     data, texts = read_prediction_json(path)
     if texts is not None:
         try:
@@ -136,7 +144,7 @@ def load_predictions(path, gt: GroundTruth) -> PredictionFile:
 
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
-                      _texts: ModeTexts | None = None) -> PredictionFile:
+                      _texts: ModeTexts | ModeArray | None = None) -> PredictionFile:
     """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named."""
     if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or not isinstance(data.get("results"), dict):
         raise SubmissionError(f"{source}: expected {{'meta': {{'dt', 'horizon', 'k'}}, 'results': {{sample_token: [...]}}}}")

@@ -114,6 +114,32 @@ def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | 
 
 
 def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | None:
+    cut = cut_modes(data)
+    if cut is None:
+        return None
+    skeleton, spans = cut
+    try:
+        doc = _orjson.loads(skeleton)
+    except _orjson.JSONDecodeError:
+        return None
+    shape = ref_shape(doc, len(spans))
+    if shape is None:
+        return None
+    K, T = shape
+    view = memoryview(data)
+    one = b"[" + b",".join([b"[" + b",".join([b"[,]"] * T) + b"]"] * K) + b"]"
+    joined = b",".join([view[a:b] for a, b in spans])
+    if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
+        return None
+    where = [f"{source}: sample {token!r} entry {i}"
+             for token, entries in doc["results"].items() for i, e in enumerate(entries)
+             if isinstance(e, dict) and "modes" in e]
+    return doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)
+
+
+def cut_modes(data: bytes) -> tuple[bytes, list[tuple[int, int]]] | None:
+    """The document with every ``modes`` array's text replaced by reference ``i`` (a JSON string), and the
+    (start, stop) byte span of each cut text; None when a ``modes`` value is not an array or orjson is missing."""
     if _orjson is None:
         return None
     view = memoryview(data)
@@ -145,10 +171,12 @@ def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | N
         spans.append((start, stop))
         pos = stop
     parts.append(view[pos:])
-    try:
-        doc = _orjson.loads(b"".join(parts))
-    except _orjson.JSONDecodeError:
-        return None
+    return b"".join(parts), spans
+
+
+def ref_shape(doc: object, n_refs: int) -> tuple[int, int] | None:
+    """``(meta.k, meta.horizon)`` of a cut document (:func:`cut_modes`) whose entries' ``modes`` are exactly
+    the references ``0 .. n_refs-1`` in file order, and no reference elsewhere; else None."""
     meta = doc.get("meta") if isinstance(doc, dict) else None
     results = doc.get("results") if isinstance(doc, dict) else None
     if not isinstance(meta, dict) or not isinstance(results, dict):
@@ -156,18 +184,13 @@ def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | N
     K, T = meta.get("k"), meta.get("horizon")
     if type(K) is not int or type(T) is not int or K < 1 or T < 1:
         return None
-    one = b"[" + b",".join([b"[" + b",".join([b"[,]"] * T) + b"]"] * K) + b"]"
-    joined = b",".join([view[a:b] for a, b in spans])
-    if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
-        return None
-    n, where = 0, []
-    for token, entries in results.items():
+    n = 0
+    for entries in results.values():
         if not isinstance(entries, list):
             return None
-        for i, e in enumerate(entries):
+        for e in entries:
             if isinstance(e, dict) and "modes" in e:
                 if e["modes"] != f"{_REF}{n}":
                     return None
-                where.append(f"{source}: sample {token!r} entry {i}")
                 n += 1
-    return (doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)) if n == len(spans) else None
+    return (K, T) if n == n_refs else None

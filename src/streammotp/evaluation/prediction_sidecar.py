@@ -1,0 +1,190 @@
+"""The binary companion ("side-car") of a prediction file: its ``modes`` as one float64 array, so scoring
+skips parsing ~90 % of the JSON's bytes.
+
+``predictions.json`` stays the canonical file (DESIGN.md 'Formats'); ``predictions.json.sidecar.npz``
+beside it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It
+is an uncompressed ``.npz`` of plain arrays (read with ``allow_pickle=False``):
+
+- ``format`` int64 scalar (:data:`FORMAT`);
+- ``json_sha256`` uint8 [32]: SHA-256 of the exact JSON bytes it describes (SHA-256 rather than BLAKE2b:
+  ~1.2 GB/s here with SHA-NI against ~0.55 GB/s) and ``json_size`` int64 scalar (a cheap first check);
+- ``skeleton`` uint8 [bytes]: the JSON text with each ``modes`` array replaced by the reference string
+  :mod:`.prediction_json` uses, so every other field is validated by the same code as without companion;
+- ``modes`` float64 [N, K, T, 2]: the arrays in reference (file) order, parsed from the JSON's own
+  text by the reader of :mod:`.prediction_json`, so values are identical with and without companion.
+
+A companion is used only when readable, of this format and its digest equals the JSON file's; else it
+is ignored with one line on stderr and the JSON is read. It is trusted as the writer's output: the
+digest proves it belongs to *this* JSON, not that its arrays are the JSON's numbers (anyone can write
+a companion with the right digest). To score files of unknown origin, pass ``use_sidecar=False``
+(``motp-score --no-sidecar``) or delete the companions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from streammotp.evaluation.prediction_json import ModeTexts, cut_modes, ref_shape
+from streammotp.evaluation.submission import SubmissionError
+
+try:
+    import orjson as _orjson
+except ImportError:  # optional: without it no companion is written or read
+    _orjson = None
+
+SUFFIX = ".sidecar.npz"
+FORMAT = 1
+_CHUNK = 2048
+_KEYS = ("format", "json_sha256", "json_size", "skeleton", "modes")
+
+
+class ModeArray:
+    """Parsed ``modes`` of every reference, [N, K, T, 2] float64, with :class:`ModeTexts`' interface."""
+
+    def __init__(self, modes: np.ndarray):
+        self.modes = modes
+        self.k, self.horizon = int(modes.shape[1]), int(modes.shape[2])
+
+    def parse(self, refs: list[int]) -> np.ndarray:
+        """[n, K, T, 2] modes of the given references."""
+        return self.modes[refs]
+
+    def parse_mode(self, refs: list[int], mode: list[int]) -> np.ndarray:
+        """[n, T, 2] mode ``mode[j]`` of reference ``refs[j]``."""
+        return self.modes[refs, mode]
+
+
+def sidecar_path(path: str | Path) -> Path:
+    """Where the companion of the prediction file at ``path`` lives."""
+    path = Path(path)
+    return path.with_name(path.name + SUFFIX)
+
+
+def _digest(path: Path) -> bytes:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").digest()
+
+
+def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
+    """The companion arrays of the JSON bytes ``data``; None when the fast reader does not apply to them
+    (then scoring reads the JSON and names what is wrong)."""
+    cut = cut_modes(data)
+    if cut is None:
+        return None
+    skeleton, spans = cut
+    try:
+        doc = _orjson.loads(skeleton)
+    except _orjson.JSONDecodeError:
+        return None
+    shape = ref_shape(doc, len(spans))
+    if shape is None:
+        return None
+    k, horizon = shape
+    texts = ModeTexts(data, spans, [f"entry {i}" for i in range(len(spans))], k, horizon, False)
+    modes = np.empty((len(spans), k, horizon, 2))
+    try:
+        for a in range(0, len(spans), _CHUNK):  # bounded memory: a list of Python floats takes 4x its array
+            modes[a:a + _CHUNK] = texts.parse(list(range(a, min(a + _CHUNK, len(spans)))))
+    except SubmissionError:
+        return None
+    return {"format": np.int64(FORMAT), "json_sha256": np.frombuffer(hashlib.sha256(data).digest(), np.uint8),
+            "json_size": np.int64(len(data)), "skeleton": np.frombuffer(skeleton, np.uint8), "modes": modes}
+
+
+def _write_atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_prediction_file(path: str | Path, doc: dict[str, Any], *, sidecar: bool = True) -> Path:
+    """Write the prediction file ``doc`` as strict JSON at ``path`` and (``sidecar``) its companion beside it,
+    each atomically (temp file, fsync, rename). A companion that cannot be built (orjson missing, a doc
+    the fast reader refuses) is not written, and an old one at its path is removed."""
+    path = Path(path)
+    data = json.dumps(doc, allow_nan=False).encode()
+    _write_atomic(path, lambda f: f.write(data))
+    side = sidecar_path(path)
+    arrays = build_sidecar(data) if sidecar else None
+    if arrays is None:
+        side.unlink(missing_ok=True)
+    else:
+        _write_atomic(side, lambda f: np.savez(f, **arrays))
+    return path
+
+
+def _note(side: Path, why: str) -> None:
+    print(f"motp-score: ignoring {side} ({why}); reading the JSON instead", file=sys.stderr)
+
+
+def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
+    """The cut document (every entry's ``modes`` a reference) and the :class:`ModeArray` of the prediction
+    file at ``path``, from its companion; None when there is none, or (one line on stderr) when it is stale,
+    unreadable or of another format. Raises :class:`SubmissionError` naming the entry whose modes in a
+    valid companion are NaN or infinite."""
+    path = Path(path)
+    side = sidecar_path(path)
+    if _orjson is None or not side.is_file():
+        return None
+    try:
+        z = np.load(side, allow_pickle=False)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        return _note(side, f"unreadable: {type(e).__name__}: {e}")
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        return _note(side, "not an .npz archive")
+    try:
+        if set(z.files) != set(_KEYS):
+            return _note(side, f"members {sorted(z.files)}, expected {sorted(_KEYS)}")
+        fmt, size, digest = z["format"], z["json_size"], z["json_sha256"]
+        if fmt.shape != () or fmt.dtype.kind != "i" or int(fmt) != FORMAT:
+            return _note(side, f"format {fmt.tolist()!r}, expected {FORMAT}")
+        if size.shape != () or size.dtype.kind != "i" or int(size) != path.stat().st_size:
+            return _note(side, "written for another version of the JSON: size differs")
+        if digest.dtype != np.uint8 or digest.tobytes() != _digest(path):
+            return _note(side, "written for another version of the JSON: SHA-256 differs")
+        skeleton, modes = z["skeleton"], z["modes"]
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        return _note(side, f"unreadable: {type(e).__name__}: {e}")
+    finally:
+        z.close()
+    if skeleton.dtype != np.uint8 or skeleton.ndim != 1 or modes.dtype != np.float64 or modes.ndim != 4 \
+            or modes.shape[3] != 2:
+        return _note(side, "arrays of the wrong type or rank")
+    try:
+        doc = _orjson.loads(skeleton.data)
+    except _orjson.JSONDecodeError as e:
+        return _note(side, f"skeleton is not JSON: {e}")
+    shape = ref_shape(doc, len(modes))
+    if shape is None or shape != modes.shape[1:3]:
+        return _note(side, f"modes {list(modes.shape)} do not fit the skeleton's entries and meta")
+    bad = ~np.isfinite(modes.reshape(len(modes), -1)).all(axis=1)
+    if bad.any():
+        raise SubmissionError(f"{_where(doc, int(np.argmax(bad)), path)}: modes has NaN or infinite values "
+                              f"(in its companion {side.name})")
+    return doc, ModeArray(modes)
+
+
+def _where(doc: dict, ref: int, path: Path) -> str:
+    n = 0
+    for token, entries in doc["results"].items():
+        for i, e in enumerate(entries):
+            if isinstance(e, dict) and "modes" in e:
+                if n == ref:
+                    return f"{path}: sample {token!r} entry {i}"
+                n += 1
+    return f"{path}: modes #{ref}"
