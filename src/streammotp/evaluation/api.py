@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.gtcache import load_cached
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
@@ -22,7 +23,8 @@ def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: 
     key = (str(Path(dataroot).resolve()), version, split)
     if cache and key in _GT_CACHE:
         return _GT_CACHE[key]
-    gt = load_cached(dataroot, version, split) if cache else GroundTruth.load(dataroot, version, split)
+    with paused_gc():
+        gt = load_cached(dataroot, version, split) if cache else GroundTruth.load(dataroot, version, split)
     if cache:
         _GT_CACHE[key] = gt
     return gt
@@ -46,6 +48,11 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
     ``gt`` reuses an already loaded :class:`GroundTruth` of the same split.
     Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
     """
+    with paused_gc():
+        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt)
+
+
+def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt) -> dict[str, float]:
     if gt is None:
         gt = load_ground_truth(dataroot, version, split)
     data, source = _as_data(results)

@@ -65,6 +65,7 @@ class GroundTruth:
     ann_instance: dict[str, str] = field(repr=False)  # annotation token -> instance token
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
     _future: tuple | None = field(default=None, repr=False, compare=False)
+    _boxes: tuple | None = field(default=None, repr=False, compare=False)
 
     FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`future_table` is built for it
 
@@ -113,6 +114,21 @@ class GroundTruth:
                     times[i, : len(ct)] = ct
             self._future = ({t: i for i, t in enumerate(tokens)}, xy, times)
         return self._future
+
+    def split_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """Every split GT box flattened, built once: sample position in ``sample_tokens`` [B], index in its
+        sample [B], class [B], global xy [B, 2], annotation token [B]."""
+        if self._boxes is None:
+            samples = self.samples
+            split = [samples[t] for t in self.sample_tokens]
+            sizes = np.array([len(s.cls) for s in split], dtype=np.int64)
+            pos = np.repeat(np.arange(len(split), dtype=np.int64), sizes)
+            idx = np.arange(int(sizes.sum()), dtype=np.int64) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+            cls = np.concatenate([np.asarray(s.cls, dtype=np.int64) for s in split] + [np.zeros(0, np.int64)])
+            xy = np.concatenate([np.asarray(s.xyz, dtype=np.float64).reshape(-1, 3)[:, :2] for s in split]
+                                + [np.zeros((0, 2))])
+            self._boxes = (pos, idx, cls, np.ascontiguousarray(xy), [a for s in split for a in s.ann])
+        return self._boxes
 
     def future_xy(self, ann_token: str, seconds: float) -> np.ndarray:
         """GT future of an annotation as ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``.

@@ -79,7 +79,8 @@ def load_cached(dataroot: str | Path, version: str, split: str) -> GroundTruth:
     except (OSError, EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, ImportError):
         pass
     gt = GroundTruth.load(dataroot, version, split)
-    gt.future_table()  # the vectorised prediction metrics use it: build it once, with the cache
+    gt.future_table()  # the vectorised prediction metrics use these: build them once, with the cache
+    gt.split_boxes()
     if _identity(root, version, split) == key:  # tables unchanged while we read them
         _write_atomic(path, (key, gt))
     return gt

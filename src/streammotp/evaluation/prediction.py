@@ -13,12 +13,16 @@ least the threshold where the matched-detection recall first reaches ``tp_recall
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import chain
+from operator import itemgetter
 
 import numpy as np
 
+from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
-from streammotp.evaluation.prediction_json import ModeTexts, is_ref, read_prediction_json, ref_index
+from streammotp.evaluation.prediction_json import ModeTexts, read_prediction_json
 from streammotp.evaluation.prediction_sidecar import ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
@@ -30,23 +34,55 @@ MATCH_DIST_M = 2.0
 DT_S = 0.5
 
 
-@dataclass
 class PredEntry:
-    idx: int  # row in PredictionFile.modes / .probs
-    sample: str
-    frame: int  # keyframe index in its scene
-    scene: int
-    track_id: object
-    cls: int
-    score: float
-    xy: tuple[float, float]
-    probs: np.ndarray  # [K]
-    file: "PredictionFile" = field(repr=False, compare=False)
+    """One entry of a :class:`PredictionFile`: a view whose fields are read from the file's arrays
+    (files have ~10^4-10^5 entries; scoring works on the arrays and makes views only for what it returns)."""
+
+    __slots__ = ("file", "idx")
+
+    def __init__(self, file: "PredictionFile", idx: int):
+        self.file, self.idx = file, idx  # idx: row in the file's arrays
+
+    sample = property(lambda self: self.file.tokens[self.file.sample_pos[self.idx]])
+    frame = property(lambda self: int(self.file.frame[self.idx]), doc="keyframe index in its scene")
+    scene = property(lambda self: int(self.file.scene[self.idx]))
+    track_id = property(lambda self: self.file.ids[self.idx], doc="tracking_id as in the file (str or int)")
+    cls = property(lambda self: int(self.file.cls[self.idx]))
+    score = property(lambda self: float(self.file.score[self.idx]))
+    xy = property(lambda self: (float(self.file.xy[self.idx, 0]), float(self.file.xy[self.idx, 1])))
+    probs = property(lambda self: self.file.probs[self.idx], doc="[K]")
 
     @property
     def modes(self) -> np.ndarray:
         """[K, T, 2] global xy (parses every entry's modes of a lazily read file)."""
         return self.file.modes[self.idx]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, PredEntry) and other.file is self.file and other.idx == self.idx
+
+    def __hash__(self) -> int:
+        return hash((id(self.file), self.idx))
+
+    def __repr__(self) -> str:
+        return f"PredEntry(idx={self.idx}, sample={self.sample!r}, track_id={self.track_id!r}, score={self.score})"
+
+
+class _Entries(Sequence):
+    """``PredictionFile.entries``: the entry views, made on access."""
+
+    def __init__(self, file: "PredictionFile"):
+        self._file = file
+
+    def __len__(self) -> int:
+        return len(self._file.score)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [PredEntry(self._file, j) for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(i)
+        return PredEntry(self._file, int(i) % n)
 
 
 @dataclass
@@ -57,7 +93,6 @@ class PredictionFile:
     dt: float
     horizon: int  # T steps
     k: int
-    entries: list[PredEntry]
     _modes: np.ndarray | None  # [N, K, T, 2] once every row is parsed
     probs: np.ndarray  # [N, K]
     score: np.ndarray  # [N] tracking_score
@@ -67,6 +102,8 @@ class PredictionFile:
     scene: np.ndarray  # [N] int64 scene index in gt.scenes
     frame: np.ndarray  # [N] int64 keyframe index in its scene
     track: np.ndarray  # [N] int64 code of tracking_id (equal ids, equal codes; "1" and 1 differ)
+    ids: list  # [N] tracking_id as in the file
+    tokens: list[str]  # gt.sample_tokens (sample_pos indexes it)
     _texts: ModeTexts | ModeArray | None = field(default=None, repr=False)
     _refs: np.ndarray | None = field(default=None, repr=False)  # [N] row -> reference into _texts
     _buf: np.ndarray | None = field(default=None, repr=False)  # [N, K, T, 2] rows parsed so far
@@ -75,10 +112,15 @@ class PredictionFile:
     _have_top: np.ndarray | None = field(default=None, repr=False)  # [N] bool
 
     @property
+    def entries(self) -> Sequence[PredEntry]:
+        """Every entry (views), in split-sample order, file order within a sample."""
+        return _Entries(self)
+
+    @property
     def modes(self) -> np.ndarray:
         """[N, K, T, 2] every entry's modes."""
         if self._modes is None:
-            self._modes = self.modes_of(np.arange(len(self.entries)))
+            self._modes = self.modes_of(np.arange(len(self.score)))
             self._texts = self._buf = self._top_buf = None
         return self._modes
 
@@ -88,7 +130,7 @@ class PredictionFile:
 
     def _lazy(self) -> None:
         if self._buf is None:
-            n = len(self.entries)
+            n = len(self.score)
             self._buf = np.empty((n, self.k, self.horizon, 2))
             self._top_buf = np.empty((n, self.horizon, 2))
             self._have = np.zeros(n, dtype=bool)
@@ -99,6 +141,8 @@ class PredictionFile:
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         if self._modes is not None:
             return self._modes[rows]
+        if isinstance(self._texts, ModeArray):
+            return self._texts.parse(self._refs[rows])
         self._lazy()
         todo = np.unique(rows[~self._have[rows]])
         if len(todo):
@@ -112,6 +156,8 @@ class PredictionFile:
         top = self.top_mode_index(rows)
         if self._modes is not None:
             return self._modes[rows, top]
+        if isinstance(self._texts, ModeArray):
+            return self._texts.parse_mode(self._refs[rows], top)
         self._lazy()
         todo = np.unique(rows[~(self._have[rows] | self._have_top[rows])])
         if len(todo):
@@ -128,6 +174,11 @@ def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True) -> Pred
     """:func:`parse_predictions` of the file at ``path``: its modes from its binary companion when that is
     valid (:mod:`.prediction_sidecar`; ``use_sidecar``), else read with the fast ``modes`` reader
     (:mod:`.prediction_json`: modes parsed on demand). Same values and errors either way."""
+    with paused_gc():
+        return _load_predictions(path, gt, use_sidecar)
+
+
+def _load_predictions(path, gt: GroundTruth, use_sidecar: bool) -> PredictionFile:
     side = read_sidecar(path) if use_sidecar else None
     if side is not None:
         try:
@@ -145,7 +196,10 @@ def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True) -> Pred
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
                       _texts: ModeTexts | ModeArray | None = None) -> PredictionFile:
-    """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named."""
+    """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named.
+
+    With ``_texts`` (:func:`load_predictions` only), ``data`` is a cut document whose entries' ``modes``
+    are the references ``0 .. N-1`` in file order (checked by :func:`.prediction_json.ref_shape`)."""
     if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or not isinstance(data.get("results"), dict):
         raise SubmissionError(f"{source}: expected {{'meta': {{'dt', 'horizon', 'k'}}, 'results': {{sample_token: [...]}}}}")
     meta = data["meta"]
@@ -159,81 +213,102 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         raise SubmissionError(f"{source}: meta.horizon and meta.k must be positive integers, got {T!r}, {K!r}")
     results = data["results"]
     check_sample_tokens(results, gt, source)
-    pos = {s.token: (si, fi) for si, sc in enumerate(gt.scenes) for fi, s in enumerate(sc.samples)}
-    flat: list[tuple[str, dict]] = []
-    for token in gt.sample_tokens:
-        items = results[token]
+    tokens = gt.sample_tokens
+    groups = [results[t] for t in tokens]
+    for token, items in zip(tokens, groups):
         if not isinstance(items, list):
             raise SubmissionError(f"{source}: results[{token!r}] must be a list")
         if len(items) > MAX_BOXES_PER_SAMPLE:
             raise SubmissionError(f"{source}: sample {token!r} has {len(items)} entries; at most {MAX_BOXES_PER_SAMPLE}")
-        flat.extend((token, e) for e in items)
+    counts = np.fromiter(map(len, groups), dtype=np.int64, count=len(groups))
+    flat = list(chain.from_iterable(groups))
+    sample_pos = np.repeat(np.arange(len(tokens), dtype=np.int64), counts)
     if _texts is not None and (_texts.k, _texts.horizon) != (K, T):
         _texts = None
     try:
-        modes, probs, xy, cls, score, ids = _batch(flat, K, T, _texts is not None)
+        refs = _file_order_rows(results, tokens, counts) if _texts is not None else None
+        modes, probs, xy, cls, score, ids = _batch(flat, sample_pos, K, T, refs)
     except (ValueError, TypeError, KeyError, AttributeError):
         if _texts is not None:  # load_predictions re-reads the file plainly to name the bad entry
             raise SubmissionError(f"{source}: malformed entries")
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
-    entries = []
-    sample_pos, scene, frame = [], [], []
-    for p, token in enumerate(gt.sample_tokens):
-        si, fi = pos[token]
-        k = len(results[token])
-        sample_pos += [p] * k
-        scene += [si] * k
-        frame += [fi] * k
-    codes: dict = {}
-    track = [codes.setdefault((type(t), t), len(codes)) for t in ids]
-    as_int = lambda v: np.array(v, dtype=np.int64).reshape(len(flat))  # noqa: E731
-    pf = PredictionFile(float(meta["dt"]), T, K, entries, None if _texts is not None else modes, probs,
-                        np.array(score, dtype=np.float64).reshape(-1), as_int(cls),
-                        np.array(xy, dtype=np.float64).reshape(-1, 2), as_int(sample_pos), as_int(scene),
-                        as_int(frame), as_int(track), _texts=_texts, _refs=modes if _texts is not None else None)
-    for n, (token, _) in enumerate(flat):
-        entries.append(PredEntry(n, token, frame[n], scene[n], ids[n], cls[n], score[n], (xy[n][0], xy[n][1]), probs[n], pf))
-    return pf
+    scene_of, frame_of = _positions(gt)
+    code = {t: i for i, t in enumerate(dict.fromkeys(ids))}  # "1" and 1 are different keys (bools are refused)
+    track = np.fromiter(map(code.__getitem__, ids), dtype=np.int64, count=len(ids))
+    return PredictionFile(float(meta["dt"]), T, K, None if _texts is not None else modes, probs, score, cls, xy,
+                          sample_pos, scene_of[sample_pos], frame_of[sample_pos], track, ids, tokens,
+                          _texts=_texts, _refs=refs)
+
+
+def _positions(gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
+    """(scene index, keyframe index in its scene) of each split sample, [S] int64 each."""
+    pos = {s.token: (si, fi) for si, sc in enumerate(gt.scenes) for fi, s in enumerate(sc.samples)}
+    arr = np.array([pos[t] for t in gt.sample_tokens], dtype=np.int64).reshape(-1, 2)
+    return arr[:, 0], arr[:, 1]
+
+
+def _file_order_rows(results: dict, tokens: list[str], counts: np.ndarray) -> np.ndarray:
+    """[N] reference (file-order index among the entries with ``modes``) of each entry in split-sample order."""
+    split = set(tokens)
+    start, n = {}, 0
+    for token, items in results.items():
+        start[token] = n
+        n += len(items) if token in split else sum(1 for e in items if isinstance(e, dict) and "modes" in e)
+    first = np.array([start[t] for t in tokens], dtype=np.int64)
+    offset = np.cumsum(counts) - counts  # where each sample's entries begin in split order
+    return np.repeat(first - offset, counts) + np.arange(int(counts.sum()), dtype=np.int64)
 
 
 _FIELDS = frozenset(("tracking_id", "tracking_name", "tracking_score", "translation", "modes", "probs"))
+_COLUMNS = itemgetter("tracking_id", "tracking_name", "tracking_score", "translation", "probs")
+_CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
+_ID_TYPES = frozenset((str, int))
 
 
-def _batch(flat: list[tuple[str, dict]], K: int, T: int, refs: bool):
-    """All entries converted at once; raises ValueError on anything :func:`_find_bad_entry` would name.
-    With ``refs`` every ``modes`` is a :mod:`.prediction_json` reference and "modes" here is their [N] indices."""
-    if not all(type(e) is dict and _FIELDS <= e.keys() for _, e in flat):
-        raise ValueError
+def _batch(flat: list[dict], sample_pos: np.ndarray, K: int, T: int, refs: np.ndarray | None):
+    """All entries converted at once; raises ValueError (or TypeError, KeyError) on anything
+    :func:`_find_bad_entry` would name. With ``refs`` the modes are not read here (they are references)."""
     n = len(flat)
-    if refs:
-        if not all(is_ref(e["modes"]) for _, e in flat):
-            raise ValueError
-        modes = np.array([ref_index(e["modes"]) for _, e in flat], dtype=np.int64).reshape(n)
-    else:
-        modes = np.array([e["modes"] for _, e in flat], dtype=np.float64).reshape(n, K, T, 2)
-    probs = np.array([e["probs"] for _, e in flat], dtype=np.float64).reshape(n, K)
-    if any(len(e["translation"]) not in (2, 3) for _, e in flat):
+    if not all(type(e) is dict and _FIELDS <= e.keys() for e in flat):
         raise ValueError
-    xy = np.array([e["translation"][:2] for _, e in flat], dtype=np.float64).reshape(n, 2)
-    np.array([e["translation"] for _, e in flat if len(e["translation"]) == 3], dtype=np.float64)
-    score = np.array([e["tracking_score"] for _, e in flat], dtype=np.float64).reshape(n)
-    for arr in (modes, probs, xy, score):
-        if not np.isfinite(arr).all():
-            raise ValueError
-    cls = [TRACKING_CLASSES.index(e["tracking_name"]) for _, e in flat]
-    ids = [e["tracking_id"] for _, e in flat]
-    if not all(type(t) in (str, int) for t in ids):
+    ids, names, scores, trans, probs = (list(c) for c in zip(*map(_COLUMNS, flat))) if n else ([],) * 5
+    modes = None
+    if refs is None:
+        modes = np.array([e["modes"] for e in flat], dtype=np.float64)
+        if modes.shape != (n, K, T, 2):
+            if n or modes.size:
+                raise ValueError
+            modes = modes.reshape(n, K, T, 2)
+    probs = _rows(probs, n, K)
+    try:
+        xyz = _rows(trans, n, 3)
+        xy = xyz[:, :2]
+    except ValueError:  # some translations have 2 numbers
+        if any(len(t) not in (2, 3) for t in trans):
+            raise
+        xy = _rows([t[:2] for t in trans], n, 2)
+        xyz = np.array([t for t in trans if len(t) == 3], dtype=np.float64)
+    score = np.array(scores, dtype=np.float64)
+    if score.shape != (n,):
         raise ValueError
-    seen: set = set()
-    for (token, _), t in zip(flat, ids):
-        if (token, t) in seen:
+    for arr in (modes, probs, xyz, xy, score):
+        if arr is not None and not np.isfinite(arr).all():
             raise ValueError
-        seen.add((token, t))
-    for (_, e) in flat:  # nested lists of the right total size but wrong nesting
-        if (not refs and len(e["modes"]) != K) or len(e["probs"]) != K:
-            raise ValueError
-    return modes, probs, xy.tolist(), cls, score.tolist(), ids
+    cls = np.fromiter(map(_CLASS_INDEX.__getitem__, names), dtype=np.int64, count=n)
+    if not set(map(type, ids)) <= _ID_TYPES:
+        raise ValueError
+    if len(set(zip(sample_pos.tolist(), ids))) != n:  # a tracking_id twice in one sample
+        raise ValueError
+    return modes, probs, np.ascontiguousarray(xy), cls, score, ids
+
+
+def _rows(values: list, n: int, width: int) -> np.ndarray:
+    """[n, width] float64 of ``n`` lists of ``width`` numbers; ValueError on any other shape."""
+    arr = np.array(values, dtype=np.float64)
+    if arr.shape != (n, width) and not (n == 0 and arr.size == 0):
+        raise ValueError
+    return arr.reshape(n, width)
 
 
 def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str) -> None:
@@ -279,63 +354,83 @@ def match_entries(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...])
 
     Returns (entry, matched GT annotation token or None) for every entry of the evaluated classes,
     in descending-score order (ties: sample order, class index, file order), and the number of
-    evaluated GT boxes. Per sample, one [P, G] distance matrix; only the greedy walk over the
-    candidate GT boxes within 2 m (nearest first, lower GT index among equal distances) is Python.
-    """
+    evaluated GT boxes (:func:`_match` with entry views)."""
+    ranked, ann, n_gt = _match(pf, gt, classes)
+    return [(PredEntry(pf, i), a) for i, a in zip(ranked.tolist(), ann)], n_gt
+
+
+def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tuple[np.ndarray, list[str | None], int]:
+    """:func:`match_entries` as rows: (ranked rows [M] int64, their GT annotation or None [M], evaluated GT boxes).
+
+    Candidates for all samples at once: every (entry, GT box) pair of one sample and class closer than
+    2 m (``np.hypot``, as one [P, G] matrix per sample would give), sorted by the entry's rank in its
+    sample (descending score, class, file order), then distance, then the GT box's index in its sample;
+    only the greedy walk over these candidates (the first untaken GT box of each entry) is Python."""
     wanted = np.zeros(len(TRACKING_CLASSES), dtype=bool)
     wanted[[TRACKING_CLASSES.index(c) for c in classes]] = True
-    samples = gt.samples
-    split_samples = [samples[t] for t in gt.sample_tokens]
-    n_gt = sum(int(wanted[s.cls].sum()) for s in split_samples)
+    g_pos, g_idx, g_cls, g_xy, g_ann = gt.split_boxes()
+    g_keep = wanted[g_cls]
+    n_gt = int(g_keep.sum())
     sel = np.flatnonzero(wanted[pf.cls])
     ann_of: dict[int, str] = {}
-    if len(sel):
-        pos = pf.sample_pos[sel]
-        bounds = np.flatnonzero(np.diff(pos)) + 1
-        for rows in np.split(sel, bounds):
-            s = split_samples[int(pf.sample_pos[rows[0]])]
-            if not len(s.cls):
-                continue
-            d = np.hypot(s.xyz[None, :, 0] - pf.xy[rows, None, 0], s.xyz[None, :, 1] - pf.xy[rows, None, 1])
-            d[pf.cls[rows, None] != s.cls[None, :]] = np.inf
-            near = d < MATCH_DIST_M
-            has = near.any(axis=1)
-            if not has.any():
-                continue
-            rank = np.lexsort((rows, pf.cls[rows], -pf.score[rows]))
-            rank = rank[has[rank]]
-            order = np.argsort(np.where(near, d, np.inf), axis=1, kind="stable")
-            n_near = near.sum(axis=1)
-            taken: set[int] = set()
-            for r in rank.tolist():
-                for j in order[r, : n_near[r]].tolist():
-                    if j not in taken:
-                        taken.add(j)
-                        ann_of[int(rows[r])] = s.ann[j]
-                        break
+    if len(sel) and n_gt:
+        n_cls = len(TRACKING_CLASSES)
+        g_rows = np.flatnonzero(g_keep)
+        g_key = g_pos[g_rows] * n_cls + g_cls[g_rows]
+        g_order = g_rows[np.argsort(g_key, kind="stable")]  # by (sample, class), then index in the sample
+        g_sorted = g_pos[g_order] * n_cls + g_cls[g_order]
+        p_key = pf.sample_pos[sel] * n_cls + pf.cls[sel]
+        lo = np.searchsorted(g_sorted, p_key, side="left")
+        n_cand = np.searchsorted(g_sorted, p_key, side="right") - lo
+        p = np.repeat(sel, n_cand)  # every (entry, GT box of its sample and class) pair
+        start = np.cumsum(n_cand) - n_cand
+        g = g_order[np.repeat(lo - start, n_cand) + np.arange(len(p))]
+        d = np.hypot(g_xy[g, 0] - pf.xy[p, 0], g_xy[g, 1] - pf.xy[p, 1])
+        near = d < MATCH_DIST_M
+        p, g, d = p[near], g[near], d[near]
+        if len(p):
+            rank = np.empty(len(pf.score), dtype=np.int64)  # an entry's rank among its sample's entries
+            in_rank = np.lexsort((sel, pf.cls[sel], -pf.score[sel], pf.sample_pos[sel]))
+            rank[sel[in_rank]] = np.arange(len(sel))
+            walk = np.lexsort((g_idx[g], d, rank[p]))
+            last, taken = -1, set()
+            for pi, gi in zip(p[walk].tolist(), g[walk].tolist()):
+                if pi != last and gi not in taken:
+                    taken.add(gi)
+                    ann_of[pi] = g_ann[gi]
+                    last = pi
     ranked = sel[np.lexsort((sel, pf.cls[sel], pf.sample_pos[sel], -pf.score[sel]))]
-    entries = pf.entries
-    return [(entries[i], ann_of.get(i)) for i in ranked.tolist()], n_gt
+    get = ann_of.get
+    return ranked, [get(i) for i in ranked.tolist()], n_gt
 
 
 def recall_threshold(matched: list[tuple[PredEntry, str | None]], n_gt: int, tp_recall: float) -> float | None:
     """Lowest score to keep so that the recall of the kept detections first reaches ``tp_recall``.
 
     None when that recall is never reached (then every detection is kept)."""
+    return _recall_threshold(np.array([e.score for e, _ in matched], dtype=np.float64),
+                             np.array([a is not None for _, a in matched], dtype=bool), n_gt, tp_recall)
+
+
+def _recall_threshold(score: np.ndarray, hit: np.ndarray, n_gt: int, tp_recall: float) -> float | None:
+    """:func:`recall_threshold` of the ranked detections' scores [M] and whether each is matched [M]."""
     if n_gt == 0:
         return None
-    tp = 0
-    for e, ann in matched:
-        if ann is not None:
-            tp += 1
-            if tp / n_gt >= tp_recall:
-                return e.score
-    return None
+    reached = np.flatnonzero(hit & (np.cumsum(hit) / n_gt >= tp_recall))
+    return float(score[reached[0]]) if len(reached) else None
+
+
+def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance over the last axis (size 2), bit for bit ``np.linalg.norm(a - b, axis=-1)`` (which
+    sums x*x + y*y in that order), without its temporaries; [...]."""
+    d = a - b
+    x, y = d[..., 0], d[..., 1]
+    return np.sqrt(x * x + y * y)
 
 
 def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: tuple[int, ...]) -> dict[str, np.ndarray]:
     """Per-agent minADE/minFDE/MR/MRFDE over the top-k modes. modes [P, K, S, 2], probs [P, K], future [P, S, 2]."""
-    err = np.linalg.norm(modes - future[:, None], axis=-1)  # [P, K, S]
+    err = _dist(modes, future[:, None])  # [P, K, S]
     ade = np.mean(err, axis=-1)
     fde = err[..., -1]
     miss = (np.max(err, axis=-1) >= MISS_TOLERANCE_M).astype(np.float64)
@@ -353,9 +448,19 @@ def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: t
 def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: int) -> tuple[float, int]:
     """Mean ADE between the top-1 modes of one track in consecutive keyframes over their ``steps - 1``
     overlapping steps (frame t-1 predicts t..t+steps-1, frame t predicts t+1..t+steps); (value, pairs)."""
-    idx = np.array([e.idx for e in entries], dtype=np.int64)
+    return _temporal_consistency(pf, np.array([e.idx for e in entries], dtype=np.int64), steps)
+
+
+def _temporal_consistency(pf: PredictionFile, idx: np.ndarray, steps: int) -> tuple[float, int]:
+    """:func:`temporal_consistency` of the rows ``idx`` [n]."""
+    return _tc_of(_tc_modes(pf, idx), steps)
+
+
+def _tc_modes(pf: PredictionFile, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The top-1 modes [M, T, 2] of each consecutive pair of one track among the rows ``idx`` (previous frame,
+    current frame); None when there is no such pair."""
     if not len(idx):
-        return float("nan"), 0
+        return None
     n_frames = int(pf.frame.max()) + 2
     n_tracks = int(pf.track.max()) + 1
     key = (pf.scene[idx] * n_frames + pf.frame[idx]) * n_tracks + pf.track[idx]
@@ -365,34 +470,50 @@ def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: in
     at = np.minimum(np.searchsorted(sorted_key, want), len(key) - 1)
     has_prev = (sorted_key[at] == want) & (pf.frame[idx] > 0)
     if not has_prev.any():
-        return float("nan"), 0
+        return None
     prev_idx = idx[order[at[has_prev]]]
-    cur_idx = idx[has_prev]
-    best = pf.top_mode_of(np.concatenate([prev_idx, cur_idx]))  # [2M, T, 2]
-    a = best[: len(prev_idx), 1:steps]
-    b = best[len(prev_idx):, : steps - 1]
-    per_pair = np.mean(np.linalg.norm(a - b, axis=-1), axis=-1)
-    return float(np.mean(per_pair)), len(cur_idx)
+    best = pf.top_mode_of(np.concatenate([prev_idx, idx[has_prev]]))  # [2M, T, 2]
+    return best[: len(prev_idx)], best[len(prev_idx):]
+
+
+def _tc_of(pairs: tuple[np.ndarray, np.ndarray] | None, steps: int) -> tuple[float, int]:
+    """(tc over the first ``steps`` steps, number of pairs) of :func:`_tc_modes`' pairs."""
+    if pairs is None:
+        return float("nan"), 0
+    prev, cur = pairs
+    per_pair = np.mean(_dist(prev[:, 1:steps], cur[:, : steps - 1]), axis=-1)
+    return float(np.mean(per_pair)), len(cur)
 
 
 def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...] = TRACKING_CLASSES,
                         tp_recall: float | None = None, horizons_s: tuple[int, ...] = HORIZONS_S,
                         ks: tuple[int, ...] = TOP_K) -> tuple[dict[str, float], dict[int, list[tuple[PredEntry, str]]]]:
     """Metric dict (DESIGN.md keys) and, per horizon, the scored (entry, GT annotation) pairs."""
-    matched, n_gt = match_entries(pf, gt, classes)
+    with paused_gc():
+        return _evaluate_prediction(pf, gt, classes, tp_recall, horizons_s, ks)
+
+
+def _evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...], tp_recall: float | None,
+                         horizons_s: tuple[int, ...], ks: tuple[int, ...]):
+    ranked, ann, n_gt = _match(pf, gt, classes)
+    hit = np.fromiter((a is not None for a in ann), dtype=bool, count=len(ann))
     out: dict[str, float] = {"pred_gt_boxes": float(n_gt)}
-    kept_all = [e for e, _ in matched]
+    kept_all = ranked
     if tp_recall is not None:
-        thr = recall_threshold(matched, n_gt, tp_recall)
+        thr = _recall_threshold(pf.score[ranked], hit, n_gt, tp_recall)
         out["pred_score_threshold"] = float("nan") if thr is None else thr
         if thr is not None:
-            matched = [(e, a) for e, a in matched if e.score >= thr]
-        kept_all = [e for e, a in matched if a is not None]
+            keep = pf.score[ranked] >= thr
+            ranked, hit = ranked[keep], hit[keep]
+            ann = [a for a, k in zip(ann, keep.tolist()) if k]
+        kept_all = ranked[hit]
+    scored_rows = ranked[hit]
+    scored_ann = [a for a in ann if a is not None]
     pairs_by_h: dict[int, list[tuple[PredEntry, str]]] = {}
-    scored = [(e, ann) for e, ann in matched if ann is not None]
     fut_xy = fut_t = None
-    if horizons_s and scored:
-        fut_xy, fut_t = _futures([ann for _, ann in scored], gt, max(horizons_s))
+    tc_pairs = False  # not computed yet (None: there is no pair)
+    if horizons_s and len(scored_rows):
+        fut_xy, fut_t = _futures(scored_ann, gt, max(horizons_s))
     for h in horizons_s:
         steps = int(round(h / DT_S))
         names = [f"{m}_k{k}_{h}s" for m in ("minade", "minfde", "mr", "mrfde") for k in ks]
@@ -404,29 +525,43 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
             out[f"pred_short_future_{h}s"] = 0.0
             continue
         limit = h + 0.15
-        if scored and fut_t.shape[1] >= steps:
+        if len(scored_rows) and fut_t.shape[1] >= steps:
             full = np.flatnonzero((fut_t[:, :steps] < limit).all(axis=1))
         else:
             full = np.zeros(0, dtype=np.int64)
-        pairs = [scored[i] for i in full.tolist()]
-        skipped = len(scored) - len(pairs)
-        pairs_by_h[h] = pairs
-        out[f"pred_pairs_{h}s"] = float(len(pairs))
-        out[f"pred_short_future_{h}s"] = float(skipped)
-        if pairs:
-            idx = [e.idx for e, _ in pairs]
+        idx = scored_rows[full]
+        pairs_by_h[h] = _Pairs(pf, idx, [scored_ann[i] for i in full.tolist()])
+        out[f"pred_pairs_{h}s"] = float(len(idx))
+        out[f"pred_short_future_{h}s"] = float(len(scored_rows) - len(idx))
+        if len(idx):
             modes = pf.modes_of(idx)[:, :, :steps]
-            probs = pf.probs[idx]
-            per_agent = topk_metrics(modes, probs, fut_xy[full, :steps], ks)
+            per_agent = topk_metrics(modes, pf.probs[idx], fut_xy[full, :steps], ks)
             for m in ("minade", "minfde", "mr", "mrfde"):
                 for k in ks:
                     out[f"{m}_k{k}_{h}s"] = float(np.mean(per_agent[f"{m}_k{k}"]))
         else:
             for n in names:
                 out[n] = float("nan")
-        out[f"tc_{h}s"], n_tc = temporal_consistency(pf, kept_all, steps)
+        if tc_pairs is False:
+            tc_pairs = _tc_modes(pf, kept_all)
+        out[f"tc_{h}s"], n_tc = _tc_of(tc_pairs, steps)
         out[f"tc_pairs_{h}s"] = float(n_tc)
     return out, pairs_by_h
+
+
+class _Pairs(Sequence):
+    """The scored (entry view, GT annotation token) pairs of one horizon, made on access."""
+
+    def __init__(self, pf: PredictionFile, rows: np.ndarray, anns: list[str]):
+        self._pf, self._rows, self._anns = pf, rows.tolist(), anns
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [(PredEntry(self._pf, r), a) for r, a in zip(self._rows[i], self._anns[i])]
+        return PredEntry(self._pf, self._rows[i]), self._anns[i]
 
 
 def _futures(anns: list[str], gt: GroundTruth, seconds: int) -> tuple[np.ndarray, np.ndarray]:

@@ -95,14 +95,6 @@ class ModeTexts:
         return arr
 
 
-def is_ref(value: object) -> bool:
-    return type(value) is str and value.startswith(_REF)
-
-
-def ref_index(value: str) -> int:
-    return int(value[len(_REF):])
-
-
 def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | None]:
     """The prediction file at ``path`` and, when the fast path applies, its :class:`ModeTexts`: then every
     entry's ``modes`` is a reference string (:func:`ref_index`) into them; else the plain parse and None."""

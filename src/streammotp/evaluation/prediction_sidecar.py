@@ -53,11 +53,11 @@ class ModeArray:
         self.modes = modes
         self.k, self.horizon = int(modes.shape[1]), int(modes.shape[2])
 
-    def parse(self, refs: list[int]) -> np.ndarray:
-        """[n, K, T, 2] modes of the given references."""
+    def parse(self, refs) -> np.ndarray:
+        """[n, K, T, 2] modes of the given references (ints)."""
         return self.modes[refs]
 
-    def parse_mode(self, refs: list[int], mode: list[int]) -> np.ndarray:
+    def parse_mode(self, refs, mode) -> np.ndarray:
         """[n, T, 2] mode ``mode[j]`` of reference ``refs[j]``."""
         return self.modes[refs, mode]
 

@@ -29,6 +29,19 @@ def _r(x: float, nd: int = 4) -> float:
     return round(float(x), nd)
 
 
+def prediction_entry(tracking_id: str, tracking_name: str, score: float, xyz, modes: np.ndarray, probs) -> dict:
+    """One ``predictions.json`` entry as motp-eval writes it: modes [K, T, 2] rounded to 1 mm, probabilities
+    and score to 1e-5, translation to 0.1 mm."""
+    return {
+        "tracking_id": tracking_id,
+        "tracking_name": tracking_name,
+        "tracking_score": _r(score, 5),
+        "translation": [_r(v) for v in xyz],
+        "modes": np.round(modes, 3).tolist(),
+        "probs": [_r(p, 5) for p in probs],
+    }
+
+
 class ResultsCollector:
     """Accumulates one split's results; ids are made unique per scene by a scene prefix."""
 
@@ -75,15 +88,8 @@ class ResultsCollector:
                 "tracking_score": _r(score, 5),
             })
             if boxes.modes is not None and (pred_mask is None or pred_mask[i]):
-                m = np.asarray(boxes.modes[i])[:, : self.horizon_steps]
-                pred.append({
-                    "tracking_id": tid,
-                    "tracking_name": TRACKING_CLASSES[c],
-                    "tracking_score": _r(score, 5),
-                    "translation": [_r(v) for v in boxes.xyz[i]],
-                    "modes": np.round(m, 3).tolist(),
-                    "probs": [_r(p, 5) for p in boxes.probs[i]],
-                })
+                pred.append(prediction_entry(tid, TRACKING_CLASSES[c], score, boxes.xyz[i],
+                                             np.asarray(boxes.modes[i])[:, : self.horizon_steps], boxes.probs[i]))
         self.tracking[sample_token] = trk
         self.predictions[sample_token] = pred
 
