@@ -3,6 +3,7 @@ PredictHelper futures, plus the rules the devkit has no class for (matching, ski
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -165,3 +166,49 @@ def test_bad_prediction_files_name_the_entry(gt, preds, mutate, message):
     mutate(data["results"], token)
     with pytest.raises(SubmissionError, match=message.replace("(", r"\(").replace("[", r"\[")):
         parse_predictions(data, gt)
+
+
+def _plain_greedy(pf, gt, classes):
+    """The matching rule written out per sample: entries by descending score (class, file order on ties), each
+    taking the nearest untaken GT box of its class closer than 2 m (the lower GT index among equal distances)."""
+    wanted = {TRACKING_CLASSES.index(c) for c in classes}
+    samples = gt.samples
+    out = {}
+    for pos, token in enumerate(gt.sample_tokens):
+        s = samples[token]
+        rows = [r for r in np.flatnonzero(pf.sample_pos == pos).tolist() if int(pf.cls[r]) in wanted]
+        rows.sort(key=lambda r: (-pf.score[r], pf.cls[r], r))
+        taken = set()
+        for r in rows:
+            cand = []
+            for j in range(len(s.ann)):
+                d = float(np.hypot(s.xyz[j, 0] - pf.xy[r, 0], s.xyz[j, 1] - pf.xy[r, 1]))
+                if int(s.cls[j]) == int(pf.cls[r]) and d < 2.0 and j not in taken:
+                    cand.append((d, j))
+            if cand:
+                j = min(cand)[1]
+                taken.add(j)
+                out[r] = s.ann[j]
+    return out
+
+
+def test_matching_equals_the_plain_greedy_rule(gt, preds):
+    """Contended GT boxes: copies of entries 0.3-1.5 m off, some with equal scores, some exactly on a box."""
+    rng = np.random.default_rng(11)
+    data = json.loads(json.dumps(preds))
+    for token, entries in data["results"].items():
+        extra = []
+        for e in entries[: len(entries) // 2]:
+            c = dict(e, tracking_id=f"{e['tracking_id']}-copy")
+            shift = rng.uniform(0.3, 1.5) * np.array([np.cos(1.0), np.sin(1.0)])
+            c["translation"] = [e["translation"][0] + shift[0], e["translation"][1] + shift[1], e["translation"][2]]
+            c["tracking_score"] = e["tracking_score"] if rng.random() < 0.3 else float(rng.random())
+            extra.append(c)
+        entries.extend(extra)
+    pf = parse_predictions(data, gt)
+    for classes in (TRACKING_CLASSES, VEHICLE_CLASSES):
+        matched, n_gt = match_entries(pf, gt, classes)
+        ours = {e.idx: a for e, a in matched if a is not None}
+        assert ours == _plain_greedy(pf, gt, classes) and len(ours) > 100
+        scores = [e.score for e, _ in matched]
+        assert scores == sorted(scores, reverse=True)

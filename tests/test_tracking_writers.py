@@ -52,3 +52,24 @@ def test_a_sample_is_added_once_and_classes_are_checked():
     bad.cls[:] = 9
     with pytest.raises(ValueError, match="class index 9"):
         col.add("s2", "s0", bad)
+
+
+def test_prediction_file_has_a_valid_companion(tmp_path):
+    """motp-eval's writer puts the binary companion beside predictions.json: modes as the JSON's 1 mm numbers."""
+    from streammotp.evaluation.prediction_sidecar import read_sidecar, sidecar_path
+
+    col = ResultsCollector(horizon_steps=3, num_modes=2)
+    col.add("s1", "s0", _boxes(5))
+    col.add("s2", "s0", _boxes(4, seed=2))
+    col.ensure_samples(["s1", "s2", "s3"])
+    _, pred = col.write(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "predictions.json", "predictions.json.sidecar.npz", "tracking_results.json"]
+    assert sidecar_path(pred).is_file()
+    doc, modes = read_sidecar(pred)
+    data = json.loads(pred.read_text())
+    assert doc["meta"] == data["meta"] and list(doc["results"]) == ["s1", "s2", "s3"]
+    flat = np.array([e["modes"] for v in data["results"].values() for e in v])
+    assert flat.shape == (9, 2, 3, 2)
+    np.testing.assert_array_equal(modes.modes, flat)
+    np.testing.assert_array_equal(flat, np.round(flat, 3))

@@ -38,21 +38,23 @@ def _as_data(obj: str | Path | dict) -> tuple[Any, str]:
 
 def score(dataroot: str | Path, version: str, split: str, results: str | Path | dict,
           predictions: str | Path | dict | None = None, *, tp_recall: float | None = None,
-          classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None) -> dict[str, float]:
+          classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None,
+          use_sidecar: bool = True) -> dict[str, float]:
     """Tracking metrics of ``results`` (a nuScenes tracking submission: path or parsed dict) and, with
     ``predictions``, the prediction metrics; keys as DESIGN.md's metric table.
 
     ``classes`` restricts the *prediction* metrics (e.g. ``VEHICLE_CLASSES`` for the paper's
     Setting 2; tracking always covers the 7 classes, as the devkit does). ``tp_recall`` (e.g. 0.6)
     keeps, for prediction, only detections above the score threshold reaching that recall.
-    ``gt`` reuses an already loaded :class:`GroundTruth` of the same split.
+    ``gt`` reuses an already loaded :class:`GroundTruth` of the same split. ``use_sidecar``: read a
+    prediction file's modes from its valid binary companion (:mod:`.prediction_sidecar`), same values.
     Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
     """
     with paused_gc():
-        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt)
+        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar)
 
 
-def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt) -> dict[str, float]:
+def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar) -> dict[str, float]:
     if gt is None:
         gt = load_ground_truth(dataroot, version, split)
     data, source = _as_data(results)
@@ -62,7 +64,7 @@ def _score(dataroot, version, split, results, predictions, tp_recall, classes, g
         if isinstance(predictions, dict):
             pf = parse_predictions(predictions, gt, "predictions")
         else:
-            pf = load_predictions(predictions, gt)
+            pf = load_predictions(predictions, gt, use_sidecar=use_sidecar)
         pm, _ = evaluate_prediction(pf, gt, classes=tuple(classes or TRACKING_CLASSES), tp_recall=tp_recall)
         out.update(pm)
     return out

@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--classes", type=_parse_classes, default=TRACKING_CLASSES,
                    help="classes of the prediction metrics: 'all' (default), 'vehicle' (paper Setting 2) or a comma list")
     p.add_argument("--json", action="store_true", help="print one JSON line with the metric keys")
+    p.add_argument("--no-sidecar", dest="use_sidecar", action="store_false",
+                   help="read the prediction JSON even where its binary companion (P.json.sidecar.npz, written by "
+                        "motp-eval) is valid: for files of unknown origin (the companion is trusted, not re-checked)")
     return p
 
 
@@ -69,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         metrics = score(args.dataroot, args.version, args.split, args.results, args.predictions,
-                        tp_recall=args.tp_recall, classes=args.classes)
+                        tp_recall=args.tp_recall, classes=args.classes, use_sidecar=args.use_sidecar)
     except ValueError as e:
         print(f"motp-score: error: {e}", file=sys.stderr)
         return 2

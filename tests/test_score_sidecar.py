@@ -1,0 +1,185 @@
+"""The binary companion of a prediction file (predictions.json.sidecar.npz): same results as the JSON
+alone, ignored when stale or broken, its NaN refused, written atomically beside the JSON."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from score_fixtures import VERSION, GTTables, build_score_root, make_predictions, make_submission
+from streammotp.evaluation import SubmissionError, score
+from streammotp.evaluation.cli import main as score_main
+from streammotp.evaluation.gt import GroundTruth
+from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
+from streammotp.evaluation.prediction_sidecar import ModeArray, read_sidecar, sidecar_path, write_prediction_file
+from streammotp.nusc.classes import VEHICLE_CLASSES
+
+pytestmark = [pytest.mark.shared]
+SCENES = ["scene-0103", "scene-0916"]
+
+
+@pytest.fixture(scope="module")
+def root(mini_dataroot, tmp_path_factory):
+    return build_score_root(mini_dataroot, tmp_path_factory.mktemp("score_sidecar") / "root")
+
+
+@pytest.fixture(scope="module")
+def gt(root):
+    return GroundTruth.load(root, VERSION, "two")
+
+
+@pytest.fixture(scope="module")
+def preds(root):
+    """Modes rounded to 1 mm, as motp-eval writes them."""
+    data = make_predictions(GTTables(root), SCENES, seed=5)
+    for entries in data["results"].values():
+        for e in entries:
+            e["modes"] = np.round(np.asarray(e["modes"]), 3).tolist()
+    return data
+
+
+def _dump(metrics: dict) -> str:
+    return json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in metrics.items()},
+                      sort_keys=True)
+
+
+def _results(pf, gt) -> list[str]:
+    out = []
+    for kwargs in ({}, {"classes": VEHICLE_CLASSES, "tp_recall": 0.6}, {"horizons_s": (3,)}):
+        m, pairs = evaluate_prediction(pf, gt, **kwargs)
+        out.append(_dump(m))
+        out.append(json.dumps({h: [(e.idx, a) for e, a in v] for h, v in pairs.items()}))
+    return out
+
+
+def _edit_first_mode_number(path, same_size: bool) -> None:
+    """Change the first number of the first ``modes`` array in the file: its last digit, or append a digit."""
+    data = path.read_bytes()
+    i = data.index(b'"modes": [[[') + len(b'"modes": [[[')
+    j = min(data.index(b",", i), data.index(b"]", i))
+    last = data[j - 1:j]
+    new = (b"7" if last != b"7" else b"3") if same_size else last + b"1"
+    path.write_bytes(data[:j - 1] + new + data[j:])
+
+
+@pytest.fixture()
+def written(tmp_path, preds):
+    return write_prediction_file(tmp_path / "predictions.json", preds)
+
+
+def test_companion_path_equals_json_path(written, gt, preds, capsys):
+    side = read_sidecar(written)
+    assert side is not None and isinstance(side[1], ModeArray)
+    fast = load_predictions(written, gt)
+    assert isinstance(fast._texts, ModeArray)  # the companion was used
+    json_only = load_predictions(written, gt, use_sidecar=False)
+    assert not isinstance(json_only._texts, ModeArray)
+    plain = parse_predictions(json.loads(written.read_text()), gt)
+    assert _results(fast, gt) == _results(json_only, gt) == _results(plain, gt)
+    np.testing.assert_array_equal(fast.modes, plain.modes)
+    np.testing.assert_array_equal(fast.probs, plain.probs)
+    assert capsys.readouterr().err == ""
+
+
+def test_score_api_and_cli_read_the_companion_or_not(root, written, gt, tmp_path, capsys):
+    sub = make_submission(GTTables(root), SCENES, seed=2, noise=0.2, score="const")
+    res = tmp_path / "results.json"
+    res.write_text(json.dumps(sub))
+    a = score(root, VERSION, "two", str(res), str(written), gt=gt)
+    b = score(root, VERSION, "two", str(res), str(written), gt=gt, use_sidecar=False)
+    assert _dump(a) == _dump(b) and a["pred_pairs_3s"] > 50
+    # The companion is trusted, not re-checked: a forged one with the right digest changes the numbers,
+    # which --no-sidecar (files of unknown origin) does not read.
+    arrays = dict(np.load(sidecar_path(written)))
+    arrays["modes"] = arrays["modes"] + 5.0
+    np.savez(sidecar_path(written), **arrays)
+    args = ["--dataroot", str(root), "--version", VERSION, "--split", "two", "--results", str(res),
+            "--predictions", str(written), "--json"]
+    capsys.readouterr()
+    assert score_main(args) == 0
+    forged = json.loads(capsys.readouterr().out)
+    assert score_main([*args, "--no-sidecar"]) == 0
+    honest = json.loads(capsys.readouterr().out)
+    assert honest["minade_k6_3s"] == pytest.approx(b["minade_k6_3s"], abs=0) != forged["minade_k6_3s"]
+
+
+@pytest.mark.parametrize("same_size", [True, False])
+def test_json_edited_after_writing_ignores_the_companion(written, gt, capsys, same_size):
+    before = next(e for v in json.loads(written.read_text())["results"].values() for e in v)["modes"][0][0][0]
+    _edit_first_mode_number(written, same_size)
+    edited = load_predictions(written, gt)
+    err = capsys.readouterr().err
+    assert f"ignoring {sidecar_path(written)}" in err and err.count("\n") == 1
+    assert ("SHA-256 differs" if same_size else "size differs") in err
+    assert not isinstance(edited._texts, ModeArray)
+    plain = parse_predictions(json.loads(written.read_text()), gt)
+    assert _results(edited, gt) == _results(load_predictions(written, gt, use_sidecar=False), gt) == _results(plain, gt)
+    np.testing.assert_array_equal(edited.modes, plain.modes)
+    after = next(e for v in json.loads(written.read_text())["results"].values() for e in v)["modes"][0][0][0]
+    assert after != before and edited.modes_of([0])[0].tolist() == plain.modes[0].tolist()
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "npy", "format", "members", "shape"])
+def test_broken_companion_is_ignored(written, gt, capsys, damage):
+    side = sidecar_path(written)
+    expected = _results(load_predictions(written, gt, use_sidecar=False), gt)
+    if damage == "truncated":
+        side.write_bytes(side.read_bytes()[: side.stat().st_size // 2])
+    elif damage == "garbage":
+        side.write_bytes(b"\x93NUMPY not really" * 100)
+    elif damage == "npy":
+        with open(side, "wb") as f:
+            np.save(f, np.zeros(3))
+    else:
+        arrays = dict(np.load(side))
+        if damage == "format":
+            arrays["format"] = np.int64(99)
+        elif damage == "members":
+            arrays["extra"] = np.zeros(1)
+        else:
+            arrays["modes"] = arrays["modes"][:, :, :-1]
+        np.savez(side, **arrays)
+    pf = load_predictions(written, gt)
+    err = capsys.readouterr().err
+    assert f"ignoring {side}" in err and err.count("\n") == 1
+    assert not isinstance(pf._texts, ModeArray)
+    assert _results(pf, gt) == expected
+
+
+def test_nan_in_companion_modes_names_the_entry(written, gt):
+    side = sidecar_path(written)
+    arrays = dict(np.load(side))
+    doc = json.loads(written.read_text())
+    token, i = next((t, i) for t, v in doc["results"].items() for i, _ in enumerate(v) if i == 1)
+    n = 0
+    for t, v in doc["results"].items():  # the file-order index of that entry's modes
+        if t == token:
+            n += i
+            break
+        n += len(v)
+    arrays["modes"][n, 2, 3, 1] = np.nan
+    np.savez(side, **arrays)
+    with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 1: modes has NaN or infinite values \(in its companion"):
+        load_predictions(written, gt)
+
+
+def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds, gt):
+    path = write_prediction_file(tmp_path / "predictions.json", preds)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json", "predictions.json.sidecar.npz"]
+    assert json.loads(path.read_text()) == preds
+    doc, modes = read_sidecar(path)
+    flat = [e["modes"] for v in preds["results"].values() for e in v]
+    np.testing.assert_array_equal(modes.modes, np.array(flat))
+    bad = json.loads(json.dumps(preds))
+    token, entries = next((t, v) for t, v in bad["results"].items() if v)
+    entries[0]["modes"] = entries[0]["modes"][:-1]  # K-1 modes: the fast reader refuses it
+    write_prediction_file(path, bad)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json"]
+    with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 0: modes must have shape"):
+        load_predictions(path, gt)
+    with pytest.raises(ValueError):
+        write_prediction_file(path, {"meta": {}, "results": {"x": [{"modes": [[[float("nan"), 0.0]]]}]}})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json"]  # nothing half-written
