@@ -126,3 +126,27 @@ def test_server_store_run_roundtrip(mlflow_server, tmp_path, monkeypatch):
     client = ms.connect(store)
     _exercise(client, store, "server")
     assert not (tmp_path / "mlflow.db").exists()
+
+
+_CONNECT_AT = """
+import sys, time
+from streammotp.engine import mlflow_store as ms
+root, start = sys.argv[1], float(sys.argv[2])
+time.sleep(max(0.0, start - time.time()))
+store = ms.resolve_store(root)
+ms.experiment_id(ms.connect(store), store, "race")
+print("ok")
+"""
+
+
+def test_fresh_local_store_opened_by_processes_at_once(tmp_path):
+    """Four real processes open a fresh sqlite store at the same instant (two trainings started
+    together, a parallel sweep): schema creation is serialised, so every one of them succeeds."""
+    env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+    env["MLFLOW_DISABLE_TELEMETRY"] = "true"
+    start = time.time() + 8.0  # after every interpreter has imported mlflow
+    procs = [subprocess.Popen([sys.executable, "-c", _CONNECT_AT, str(tmp_path), str(start)], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    results = [p.communicate(timeout=180) for p in procs]
+    failed = [err[-1500:] for p, (out, err) in zip(procs, results) if p.returncode != 0 or "ok" not in out]
+    assert not failed, failed[0]

@@ -19,6 +19,7 @@ Small API shared by ``motp-train``, ``motp-eval`` and ``motp-runs``:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -125,11 +126,19 @@ def connect(store: TrackingStore, timeout_s: float = 5.0):
             raise TrackingUnreachable(f"the MLflow store folder {db.parent} is not writable")
     from mlflow.tracking import MlflowClient
 
-    client = MlflowClient(tracking_uri=uri)
-    try:
-        client.search_experiments(max_results=1)
-    except Exception as err:  # noqa: BLE001 - any failure here means the store is unusable
-        raise TrackingUnreachable(f"MLflow tracking store {uri} does not answer: {err}") from err
+    # The first access of a fresh sqlite store creates its schema; two processes doing that at once (a
+    # parallel sweep, two trainings started together) fail with "table experiments already exists".
+    lock = contextlib.nullcontext()
+    if uri.startswith("sqlite:"):
+        import filelock
+
+        lock = filelock.FileLock(uri[len("sqlite:///"):] + ".lock")
+    with lock:
+        client = MlflowClient(tracking_uri=uri)
+        try:
+            client.search_experiments(max_results=1)
+        except Exception as err:  # noqa: BLE001 - any failure here means the store is unusable
+            raise TrackingUnreachable(f"MLflow tracking store {uri} does not answer: {err}") from err
     return client
 
 
