@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from torch import Tensor, nn
 
 from .config import ModelConfig
-from .layers import AttentionBlock, gather, neighbours
+from .layers import AttentionBlock, gather, neighbours, square_distances
 from .objects import Objects
 from .stpe import STPE, stpe_hidden_dim
 
@@ -24,8 +24,9 @@ class NeighbourSet:
     delta: Tensor | None
 
 
-def neighbour_set(q: Objects, k: Objects, stpe: STPE | None, cfg: ModelConfig) -> NeighbourSet:
-    idx, valid = neighbours(q.xy, k.xy, k.mask, cfg.neighbours, cfg.radius)
+def neighbour_set(q: Objects, k: Objects, d2: Tensor, stpe: STPE | None, cfg: ModelConfig) -> NeighbourSet:
+    """Neighbours of ``q`` among ``k`` from their squared distances ``d2 [B, Q, S]``."""
+    idx, valid = neighbours(d2, k.mask, cfg.neighbours, cfg.radius)
     valid = valid & q.mask.unsqueeze(-1)
     delta = None
     if stpe is not None:
@@ -63,9 +64,11 @@ class Interaction(nn.Module):
 
     def neighbour_sets(self, det: Objects, trk: Objects) -> dict[str, NeighbourSet]:
         """'dt': proposals <- tracklets, 'td', 'dd', 'tt' likewise."""
-        c = self.cfg
-        return {"dt": neighbour_set(det, trk, self.stpe, c), "td": neighbour_set(trk, det, self.stpe, c),
-                "dd": neighbour_set(det, det, self.stpe, c), "tt": neighbour_set(trk, trk, self.stpe, c)}
+        c, st = self.cfg, self.stpe
+        d2 = square_distances(det.xy, trk.xy)
+        return {"dt": neighbour_set(det, trk, d2, st, c), "td": neighbour_set(trk, det, d2.transpose(1, 2), st, c),
+                "dd": neighbour_set(det, det, square_distances(det.xy, det.xy), st, c),
+                "tt": neighbour_set(trk, trk, square_distances(trk.xy, trk.xy), st, c)}
 
     def forward(self, f_det: Tensor, f_trk: Tensor, sets: dict[str, NeighbourSet]) -> tuple[Tensor, Tensor]:
         for layer in self.layers:

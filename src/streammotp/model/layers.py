@@ -16,7 +16,7 @@ class MLP(nn.Sequential):
         mods: list[nn.Module] = []
         d = d_in
         for _ in range(layers - 1):
-            mods += [nn.Linear(d, hidden), nn.ReLU()]
+            mods += [nn.Linear(d, hidden), nn.ReLU(inplace=True)]
             d = hidden
         mods.append(nn.Linear(d, d_out))
         super().__init__(*mods)
@@ -37,20 +37,27 @@ def gather(x: Tensor, idx: Tensor) -> Tensor:
     return x.reshape(b * s, *x.shape[2:]).index_select(0, flat).view(b, q, k, *x.shape[2:])
 
 
-def neighbours(
-    q_xy: Tensor, k_xy: Tensor, k_mask: Tensor, k: int, radius: float | None
-) -> tuple[Tensor, Tensor]:
+def square_distances(q_xy: Tensor, k_xy: Tensor) -> Tensor:
+    """``[B, Q, S]`` squared distances between ``q_xy [B, Q, 2]`` and ``k_xy [B, S, 2]``, in their dtype
+    (float64 global coordinates). The two axes are kept apart: a reduction over a last axis of 2 is
+    several times slower on CPU than the two products it sums."""
+    dx = q_xy[..., 0].unsqueeze(-1) - k_xy[..., 0].unsqueeze(-2)
+    dy = q_xy[..., 1].unsqueeze(-1) - k_xy[..., 1].unsqueeze(-2)
+    return dx * dx + dy * dy
+
+
+@torch.no_grad()
+def neighbours(d2: Tensor, k_mask: Tensor, k: int, radius: float | None) -> tuple[Tensor, Tensor]:
     """Indices ``[B, Q, kk]`` of the ``kk = min(k, S)`` nearest valid keys of each query, and their validity.
 
-    ``q_xy [B, Q, 2]``, ``k_xy [B, S, 2]`` (float64), ``k_mask [B, S]``. Only the distance matrix is
+    ``d2 [B, Q, S]`` (:func:`square_distances`), ``k_mask [B, S]``. Only the distance matrix is
     quadratic (scalars); everything downstream is ``Q * kk``. Keys beyond ``radius`` are invalid.
     """
-    d2 = (q_xy.unsqueeze(2) - k_xy.unsqueeze(1)).square().sum(-1)
     d2 = d2.masked_fill(~k_mask.unsqueeze(1), math.inf)
-    kk = min(k, k_xy.shape[1])
+    kk = min(k, d2.shape[-1])
     if kk == 0:
-        shape = (*q_xy.shape[:2], 0)
-        return torch.zeros(shape, dtype=torch.long, device=q_xy.device), torch.zeros(shape, dtype=torch.bool)
+        shape = (*d2.shape[:2], 0)
+        return torch.zeros(shape, dtype=torch.long, device=d2.device), torch.zeros(shape, dtype=torch.bool)
     dist, idx = torch.topk(d2, kk, dim=-1, largest=False)
     valid = torch.isfinite(dist)
     if radius is not None:
@@ -73,33 +80,87 @@ class MaskedAttention(nn.Module):
         self.kv = nn.Linear(dim, 2 * dim)
         self.out = nn.Linear(dim, dim)
 
-    def forward(self, q: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
+    def forward(self, q: Tensor, kv: Tensor, valid: Tensor | None) -> Tensor:
         return self.attend_projected(q, self.kv(kv), valid)
 
-    def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor, rel: Tensor | None = None,
+    def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor | None, rel: Tensor | None = None,
                          rel_weight: Tensor | None = None) -> Tensor:
         """``rel [..., S, H]`` with ``rel_weight [2D, H]``: keys/values are ``kv + rel @ rel_weight.T``,
         applied without building that ``[..., S, 2D]`` sum: the key part is folded into the queries
         (q . W_k r = (W_k^T q) . r) and the value part applied after pooling (sum w W_v r = W_v sum w r),
-        which costs ``heads * H`` per (query, key) instead of ``H * 2D``."""
+        which costs ``heads * H`` per (query, key) instead of ``H * 2D``. ``valid=None``: every key valid.
+
+        Scores are laid out ``[..., G, h, S]``; one query takes an elementwise product (no batched
+        matmul of 1-row matrices, no head-major copy of the keys), and the STPE terms fold queries and
+        heads into one matrix dimension (no copy of ``rel`` per head or per query).
+        """
         h = self.heads
         *lead, g, d = q.shape
         s = kv.shape[-2]
         c = d // h
-        qh = self.q(q).view(*lead, g, h, c)
+        qh = self.q(q).view(*lead, g, h, c) * (1.0 / math.sqrt(c))
         k, v = kv.view(*lead, s, 2, h, c).unbind(-3)
-        scores = torch.einsum("...ghc,...shc->...hgs", qh, k)
+        if g == 1:
+            scores = (qh * k).sum(-1).transpose(-1, -2).unsqueeze(-3)
+        else:
+            scores = torch.matmul(qh.transpose(-2, -3), k.permute(*range(len(lead)), -2, -1, -3)).transpose(-2, -3)
         if rel is not None:
             w_k, w_v = rel_weight.view(2, h, c, -1).unbind(0)
-            scores = scores + torch.einsum("...hgr,...sr->...hgs", torch.einsum("...ghc,hcr->...hgr", qh, w_k), rel)
-        scores = scores / math.sqrt(c)
-        m = valid.unsqueeze(-2).unsqueeze(-2)
-        w = torch.softmax(scores.masked_fill(~m, _NEG), dim=-1) * m
-        out = torch.einsum("...hgs,...shc->...ghc", w, v)
+            q_rel = torch.einsum("...ghc,hcr->...ghr", qh, w_k).reshape(*lead, g * h, -1)
+            scores = scores + torch.matmul(q_rel, rel.transpose(-1, -2)).view(*lead, g, h, s)
+        w = masked_softmax(scores, None if valid is None else valid.unsqueeze(-2).unsqueeze(-2))  # [..., G, h, S]
+        if g == 1:
+            out = (w.squeeze(-3).transpose(-1, -2).unsqueeze(-1) * v).sum(-3).unsqueeze(-3)
+        else:
+            out = torch.matmul(w.transpose(-2, -3), v.transpose(-2, -3)).transpose(-2, -3)  # [..., G, h, c]
         if rel is not None:
-            out = out + torch.einsum("...hgr,hcr->...ghc", torch.einsum("...hgs,...sr->...hgr", w, rel), w_v)
-        out = out.reshape(*lead, g, d)
-        return self.out(out) * valid.any(-1, keepdim=True).unsqueeze(-1).to(out.dtype)
+            pooled = torch.matmul(w.reshape(*lead, g * h, s), rel).view(*lead, g, h, -1)
+            out = out + torch.einsum("...ghr,hcr->...ghc", pooled, w_v)
+        out = self.out(out.reshape(*lead, g, d))
+        if valid is None:
+            return out
+        return out * valid.any(-1, keepdim=True).unsqueeze(-1).to(out.dtype)
+
+
+    def attend_gathered(self, q: Tensor, x: Tensor, valid: Tensor, rel: Tensor | None = None,
+                        rel_weight: Tensor | None = None) -> Tensor:
+        """``attend_projected(q, self.kv(x), ...)`` with the key/value projection moved off the keys:
+        q . (W_k x_j + b_k) = (W_k^T q) . x_j + const (softmax drops the constant) and
+        sum_j w_j (W_v x_j + b_v) = W_v (sum_j w_j x_j) + b_v. For ``x [..., S, D]`` gathered per query
+        (neighbours: ``S`` rows per query) it reads ``D`` floats per key instead of projected ``2D``, and
+        every product is a batched matmul over queries x heads; ``valid`` must mark a key per query
+        that has any (others are zeroed, as in ``attend_projected``)."""
+        h = self.heads
+        *lead, g, d = q.shape
+        s = x.shape[-2]
+        c = d // h
+        w_k, w_v = self.kv.weight.view(2, h, c, d).unbind(0)
+        b_v = self.kv.bias.view(2, h, c)[1]
+        qh = self.q(q).view(*lead, g, h, c) * (1.0 / math.sqrt(c))
+        qk = torch.einsum("...ghc,hcd->...ghd", qh, w_k).reshape(*lead, g * h, d)
+        scores = torch.matmul(qk, x.transpose(-1, -2))  # [..., G*h, S]
+        if rel is not None:
+            rw_k, rw_v = rel_weight.view(2, h, c, -1).unbind(0)
+            q_rel = torch.einsum("...ghc,hcr->...ghr", qh, rw_k).reshape(*lead, g * h, -1)
+            scores = scores + torch.matmul(q_rel, rel.transpose(-1, -2))
+        w = masked_softmax(scores, valid.unsqueeze(-2))
+        out = torch.einsum("...ghd,hcd->...ghc", torch.matmul(w, x).view(*lead, g, h, d), w_v) + b_v
+        if rel is not None:
+            out = out + torch.einsum("...ghr,hcr->...ghc", torch.matmul(w, rel).view(*lead, g, h, -1), rw_v)
+        out = self.out(out.reshape(*lead, g, d))
+        return out * valid.any(-1, keepdim=True).unsqueeze(-1).to(out.dtype)
+
+
+def masked_softmax(scores: Tensor, valid: Tensor | None) -> Tensor:
+    """Softmax over the last dimension with invalid entries (``valid`` broadcasts, False) at zero weight; a slice with
+    no valid entry is all zeros. Written out because torch's CPU softmax is ~5x slower on the short
+    (6-16 keys) dimensions of neighbour and mode attention."""
+    if valid is not None:
+        scores = scores.masked_fill(~valid, _NEG)
+    e = torch.exp(scores - scores.amax(-1, keepdim=True))
+    if valid is not None:
+        e = e * valid
+    return e / e.sum(-1, keepdim=True).clamp_min(1e-30)
 
 
 class AttentionBlock(nn.Module):
@@ -120,14 +181,17 @@ class AttentionBlock(nn.Module):
         x = x + a
         return x + self.ff(self.norm_ff(x)) if self.ff is not None else x
 
-    def forward(self, x: Tensor, kv: Tensor, valid: Tensor) -> Tensor:
+    def forward(self, x: Tensor, kv: Tensor, valid: Tensor | None) -> Tensor:
         return self._finish(x, self.attn(self.norm_q(x), self.norm_kv(kv), valid))
 
     def forward_neighbours(self, x: Tensor, src: Tensor, idx: Tensor, valid: Tensor, rel: Tensor | None) -> Tensor:
         """``x [B, Q, G, D]`` attends to rows ``idx [B, Q, k]`` of ``src [B, S, D]`` with keys/values
         W(LN(F_j) + delta_ij): ``src`` is projected once (``S`` rows), then gathered, plus the
         projected STPE hidden ``rel [B, Q, k, H]``; equal to projecting the ``Q * k`` gathered rows."""
-        kv = gather(self.attn.kv(self.norm_kv(src)), idx)
         w_rel = self.rel.weight if rel is not None and self.rel is not None else None
-        return self._finish(x, self.attn.attend_projected(self.norm_q(x), kv, valid, rel if w_rel is not None else None,
-                                                          w_rel))
+        rel = rel if w_rel is not None else None
+        if x.shape[-2] == 1:
+            out = self.attn.attend_gathered(self.norm_q(x), gather(self.norm_kv(src), idx), valid, rel, w_rel)
+        else:
+            out = self.attn.attend_projected(self.norm_q(x), gather(self.attn.kv(self.norm_kv(src)), idx), valid, rel, w_rel)
+        return self._finish(x, out)

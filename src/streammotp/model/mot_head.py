@@ -34,10 +34,17 @@ def log_sinkhorn(scores: Tensor, row_mask: Tensor, col_mask: Tensor, iters: int)
     u = torch.zeros_like(log_mu)
     v = torch.zeros_like(log_nu)
     for _ in range(iters):
-        u = log_mu - torch.logsumexp(z + v.unsqueeze(1), dim=2)
-        v = log_nu - torch.logsumexp(z + u.unsqueeze(2), dim=1)
+        u = log_mu - _logsumexp(z + v.unsqueeze(1), dim=2)
+        v = log_nu - _logsumexp(z + u.unsqueeze(2), dim=1)
     plan = z + u.unsqueeze(2) + v.unsqueeze(1) - norm[:, None, None]
     return plan.masked_fill(~valid, -math.inf)
+
+
+def _logsumexp(x: Tensor, dim: int) -> Tensor:
+    """logsumexp of finite ``x`` (masked entries are -1e9, never -inf): torch.logsumexp's handling of
+    infinite maxima costs four extra passes, and Sinkhorn calls this 2 * iters times per frame."""
+    m = x.amax(dim, keepdim=True)
+    return torch.log(torch.exp(x - m).sum(dim)) + m.squeeze(dim)
 
 
 def _full_mask(row_mask: Tensor, col_mask: Tensor) -> Tensor:

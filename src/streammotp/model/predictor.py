@@ -59,7 +59,7 @@ class DecoderLayer(nn.Module):
         q = self.ctx_attn.forward_neighbours(q, ctx, ctx_idx, ctx_valid, ctx_rel)
         if self.aux_attn is not None and aux is not None:
             q = self.aux_attn(q, aux, aux_valid)
-        q = self.self_attn(q, q, torch.ones(q.shape[:-1], dtype=torch.bool, device=q.device))
+        q = self.self_attn(q, q, None)
         out = self.head(q)
         gmm = out[..., :-1].unflatten(-1, (self.horizon, GMM_DIMS))
         c = self.cfg
