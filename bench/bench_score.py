@@ -10,7 +10,13 @@ GT cache folder of its own, cold (first run: the tables are parsed and the cache
 (the cache of the unchanged dataroot read, as in every later scoring); a last row runs the whole
 ``motp-score --results --predictions`` against both devkit processes together.
 
-    python -m bench bench_score [--scenes=10] [--split=synth_val]
+The prediction file is written as motp-eval writes it: entries rounded by the collector's
+``prediction_entry`` (modes to 1 mm) and written by ``write_prediction_file``, binary companion
+(``predictions.json.sidecar.npz``) included; the JSON-only rows score a copy of the same JSON in a
+folder without companion. Timed processes run with Python's bytecode cache on (as in any install;
+a warm-up import compiles our modules first, the devkit's are compiled by pip).
+
+    python -m bench bench_score [--scenes=10] [--split=synth_val] [--only=prediction]
 
 The submission is made from GT with noise, dropped boxes, id switches, duplicates and random
 per-track scores (so all 40 recall thresholds are distinct, as with a real tracker).
@@ -84,6 +90,7 @@ t0 = time.perf_counter()
 m, _ = evaluate_prediction(pf, gt)
 out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}
 out['scoring_s'] = time.perf_counter() - t0
+out['modes_from'] = 'companion' if type(pf._texts).__name__ == 'ModeArray' else 'json'
 print(json.dumps(out))
 """
 
@@ -115,9 +122,15 @@ def _cpu_children() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore", **extra)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
 def _timed(cmd: list[str], **extra_env: str) -> tuple[float, float, dict]:
     """Wall and CPU seconds of one whole process, and the JSON of its last output line."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONWARNINGS="ignore", **extra_env)
+    env = _env(**extra_env)
     c0, t0 = _cpu_children(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     dt, dc = time.perf_counter() - t0, _cpu_children() - c0
@@ -139,17 +152,33 @@ def _same(a: dict, b: dict, keys) -> list[tuple[str, float, float]]:
     return bad
 
 
+def _motp_eval_file(preds: dict, path: Path) -> Path:
+    """``preds`` written as motp-eval writes its prediction file (collector rounding, writer, companion)."""
+    import numpy as np
+
+    from streammotp.evaluation.prediction_sidecar import write_prediction_file
+    from streammotp.tracking.writers import prediction_entry
+
+    doc = {"meta": dict(preds["meta"]), "results": {
+        token: [prediction_entry(e["tracking_id"], e["tracking_name"], e["tracking_score"], e["translation"],
+                                 np.asarray(e["modes"]), e["probs"]) for e in entries]
+        for token, entries in preds["results"].items()}}
+    return write_prediction_file(path, doc)
+
+
 def main(argv: list[str]) -> int:
     scenes = int(_opt(argv, "scenes", "10"))
     split = _opt(argv, "split", "synth_val")
+    with_tracking = _opt(argv, "only", "all") != "prediction"
     root = HERE / "results" / f"synth-score-{scenes}"
     _synth(root, scenes)
     sys.path.insert(0, str(ROOT / "tests"))
     from score_fixtures import GTTables, make_predictions, make_submission
 
     from streammotp.evaluation.gt import GroundTruth
-    from streammotp.evaluation.prediction import parse_predictions
+    from streammotp.evaluation.prediction import load_predictions
     from streammotp.evaluation.prediction_format import to_devkit
+    from streammotp.evaluation.prediction_sidecar import sidecar_path
     from streammotp.evaluation.splits import scenes_of_split
 
     names = list(scenes_of_split(root, VERSION, split))
@@ -158,14 +187,20 @@ def main(argv: list[str]) -> int:
     preds = make_predictions(tables, names, seed=0)
     n_samples = len(sub["results"])
     n_boxes = sum(len(v) for v in sub["results"].values())
+    n_entries = sum(len(v) for v in preds["results"].values())
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        res_path, pred_path = tmp / "results.json", tmp / "predictions.json"
+        res_path = tmp / "results.json"
         res_path.write_text(json.dumps(sub))
-        pred_path.write_text(json.dumps(preds))
-        pred_bytes = pred_path.stat().st_size
+        (tmp / "eval").mkdir()
+        pred_path = _motp_eval_file(preds, tmp / "eval" / "predictions.json")
+        json_only = tmp / "json-only" / "predictions.json"
+        json_only.parent.mkdir()
+        shutil.copyfile(pred_path, json_only)
+        side = sidecar_path(pred_path)
+        pred_bytes, side_bytes = pred_path.stat().st_size, side.stat().st_size
         gt = GroundTruth.load(root, VERSION, split)  # no cache: the timed processes must not find one of ours
-        pf = parse_predictions(preds, gt)
+        pf = load_predictions(json_only, gt)  # the JSON as scoring reads it
         dk_paths, n_pairs = [], {}
         for h in (3, 6):
             p = tmp / f"devkit_{h}s.json"
@@ -175,57 +210,88 @@ def main(argv: list[str]) -> int:
             dk_paths.append(str(p))
         py = sys.executable
         motp_score = str(Path(py).with_name("motp-score"))
+        subprocess.run([py, "-c", "import streammotp.evaluation.cli, streammotp.evaluation.prediction"],
+                       check=True, env=_env(), cwd=ROOT)  # bytecode of our modules, as after an install
         ours_cmd = [motp_score, "--dataroot", str(root), "--version", VERSION, "--split", split,
                     "--results", str(res_path), "--json"]
         load0 = os.getloadavg()[0]
         # Ours runs with a GT cache folder of its own: first cold (the cache is built: tables parsed as
         # without a cache), then warm (the cache of an unchanged dataroot is read, as every later scoring).
         cache = {"STREAMMOTP_SCORE_CACHE": str(tmp / "gt-cache")}
-        pred_cmd = [py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(pred_path)]
+
+        def pred_cmd(path: Path) -> list[str]:
+            return [py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(path)]
+
         full_cmd = [*ours_cmd, "--predictions", str(pred_path)]
-        tp_cold, cp_cold, pours_cold = _timed(pred_cmd, **cache)
-        tp_ours, cp_ours, pours = _timed(pred_cmd, **cache)
+        pred_runs = {}
+        for name, path in (("companion", pred_path), ("json", json_only)):
+            shutil.rmtree(tmp / "gt-cache", ignore_errors=True)
+            pred_runs[name, "cold"] = _timed(pred_cmd(path), **cache)
+            pred_runs[name, "warm"] = _timed(pred_cmd(path), **cache)
         tp_dk, cp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
-        shutil.rmtree(tmp / "gt-cache")
-        t_cold, c_cold, ours_cold = _timed(ours_cmd, **cache)
-        t_ours, c_ours, ours = _timed(ours_cmd, **cache)
-        tf_ours, cf_ours, full = _timed(full_cmd, **cache)
-        t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
-    s_ours, s_dk = pours.pop("scoring_s"), pdk.pop("scoring_s")
-    pours_cold.pop("scoring_s")
-    bad_t = _same(ours, dk, TRACK_KEYS) + _same(ours_cold, dk, TRACK_KEYS) + _same(full, dk, TRACK_KEYS)
-    bad_p = _same(pours, pdk, sorted(pdk)) + _same(pours_cold, pdk, sorted(pdk)) + _same(full, pdk, sorted(pdk))
+        if with_tracking:
+            shutil.rmtree(tmp / "gt-cache")
+            t_cold, c_cold, ours_cold = _timed(ours_cmd, **cache)
+            t_ours, c_ours, ours = _timed(ours_cmd, **cache)
+            tf_ours, cf_ours, full = _timed(full_cmd, **cache)
+            t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
+    s_dk = pdk.pop("scoring_s")
+    s_ours = pred_runs["companion", "warm"][2]["scoring_s"]
+    read_from = {key: run[2].pop("modes_from") for key, run in pred_runs.items()}
+    for run in pred_runs.values():
+        run[2].pop("scoring_s")
+    bad_t, bad_p = [], []
+    if with_tracking:
+        bad_t = _same(ours, dk, TRACK_KEYS) + _same(ours_cold, dk, TRACK_KEYS) + _same(full, dk, TRACK_KEYS)
+        bad_p = _same(full, pdk, sorted(pdk))
+    for run in pred_runs.values():
+        bad_p += _same(run[2], pdk, sorted(pdk))
+    wrong_source = [key for key, src in read_from.items() if src != key[0]]
     rows = [
-        ("tracking, GT cache cold", t_cold, t_dk, c_cold, c_dk, not bad_t),
-        ("tracking, GT cache warm", t_ours, t_dk, c_ours, c_dk, not bad_t),
-        ("prediction, GT cache cold", tp_cold, tp_dk, cp_cold, cp_dk, not bad_p),
-        ("prediction, GT cache warm", tp_ours, tp_dk, cp_ours, cp_dk, not bad_p),
-        ("motp-score --predictions, warm (devkit: both)", tf_ours, t_dk + tp_dk, cf_ours, c_dk + cp_dk, not (bad_t or bad_p)),
-    ]
-    print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, {n_boxes} submitted boxes; "
-          f"load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
-    print(f"{'task':<48}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}{'devkit cpu s':>13}"
-          f"{'cpu x':>8}  identical")
-    for name, a, b, ca, cb, ok in rows:
-        print(f"{name:<48}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
+        ("tracking, GT cache cold", "results.json", t_cold, t_dk, c_cold, c_dk, not bad_t),
+        ("tracking, GT cache warm", "results.json", t_ours, t_dk, c_ours, c_dk, not bad_t),
+    ] if with_tracking else []
+    for (name, state), (t, c, _) in pred_runs.items():
+        label = "with companion" if name == "companion" else "JSON only"
+        src = f"{'eval' if name == 'companion' else 'json-only'}/predictions.json ({read_from[name, state]})"
+        rows.append((f"prediction, {label}, GT cache {state}", src, t, tp_dk, c, cp_dk, not bad_p))
+    if with_tracking:
+        rows.append(("motp-score --predictions, warm (devkit: both)", "eval/predictions.json", tf_ours, t_dk + tp_dk,
+                     cf_ours, c_dk + cp_dk, not (bad_t or bad_p)))
+    print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, "
+          f"{n_boxes} submitted boxes, {n_entries} prediction entries (K=6, T=12; JSON {pred_bytes / 1e6:.1f} MB, "
+          f"companion {side_bytes / 1e6:.1f} MB); load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
+    print(f"{'task':<48}{'ours read':<38}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}"
+          f"{'devkit cpu s':>13}{'cpu x':>8}  identical")
+    for name, src, a, b, ca, cb, ok in rows:
+        print(f"{name:<48}{src:<38}{a:>12.2f}{b:>14.2f}{b / a:>7.1f}x{ca:>12.2f}{cb:>13.2f}{cb / ca:>7.1f}x  {ok}")
+    print("devkit read: the challenge-format export of the scored pairs (devkit_3s.json, devkit_6s.json) and the tables")
     print(f"prediction metrics alone (tables loaded, pairs known): ours {s_ours:.3f} s, devkit loop {s_dk:.3f} s, "
           f"{s_dk / s_ours:.1f}x (ours also matches detections to GT and computes tc and MRFDE)")
     if bad_t or bad_p:
         print(f"DIFFERENT VALUES: tracking {bad_t} prediction {bad_p}")
+    if wrong_source:
+        print(f"WRONG MODES SOURCE: {wrong_source} ({read_from})")
+    pred_json = {}
+    for (name, state), (t, c, _) in pred_runs.items():
+        pred_json[f"{name}_{state}"] = {"ours_s": t, "ours_cpu_s": c, "speedup": tp_dk / t, "cpu_speedup": cp_dk / c,
+                                         "modes_from": read_from[name, state]}
+    if not with_tracking:
+        print("(--only=prediction: tracking rows skipped, bench/results/score.json left as it was)")
+        return 0 if not (bad_p or wrong_source) else 1
     result = {
         "scenes": scenes, "split": split, "samples": n_samples, "boxes": n_boxes, "cpu_threads": 1,
-        "prediction_file_bytes": pred_bytes, "load_average": [load0, os.getloadavg()[0]],
+        "prediction_entries": n_entries, "prediction_file_bytes": pred_bytes, "companion_bytes": side_bytes,
+        "load_average": [load0, os.getloadavg()[0]],
         "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "ours_cpu_s": c_ours,
                      "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"],
                      "cold_ours_s": t_cold, "cold_ours_cpu_s": c_cold, "cold_cpu_speedup": c_dk / c_cold},
-        "prediction": {"ours_s": tp_ours, "devkit_s": tp_dk, "speedup": tp_dk / tp_ours, "ours_cpu_s": cp_ours,
-                       "devkit_cpu_s": cp_dk, "cpu_speedup": cp_dk / cp_ours, "identical": not bad_p,
-                       "cold_ours_s": tp_cold, "cold_ours_cpu_s": cp_cold, "cold_cpu_speedup": cp_dk / cp_cold,
-                       "metrics_only_ours_s": s_ours, "metrics_only_devkit_s": s_dk,
-                       **n_pairs},
+        "prediction": {"devkit_s": tp_dk, "devkit_cpu_s": cp_dk, "identical": not bad_p, **pred_json,
+                       "ours_s": pred_runs["companion", "warm"][0], "speedup": tp_dk / pred_runs["companion", "warm"][0],
+                       "metrics_only_ours_s": s_ours, "metrics_only_devkit_s": s_dk, **n_pairs},
         "motp_score_with_predictions": {"ours_s": tf_ours, "ours_cpu_s": cf_ours, "devkit_s": t_dk + tp_dk,
                                         "devkit_cpu_s": c_dk + cp_dk, "cpu_speedup": (c_dk + cp_dk) / cf_ours},
     }
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "score.json").write_text(json.dumps(result, indent=2))
-    return 0 if not (bad_t or bad_p) else 1
+    return 0 if not (bad_t or bad_p or wrong_source) else 1

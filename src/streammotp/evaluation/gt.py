@@ -8,6 +8,7 @@ filtered as nuscenes-devkit 1.2.0's ``filter_eval_boxes`` does (class range, poi
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,9 @@ from streammotp.nusc.classes import (
     TRACKING_CLASSES,
     category_to_tracking_name,
 )
+
+
+_LAZY_LINKS = ("ann_next", "ann_xy", "ann_sample", "ann_instance", "sample_timestamp")
 
 
 class DatarootError(ValueError):
@@ -68,6 +72,28 @@ class GroundTruth:
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
 
     FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`future_table` is built for it
+
+    def __getstate__(self) -> dict:
+        """Pickled (the on-disk GT cache) with the annotation links as one nested pickle, unpickled on first
+        use: scoring reads :meth:`future_table` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
+        entries would be most of a cache read."""
+        state = dict(self.__dict__)
+        links = {k: state.pop(k) for k in _LAZY_LINKS if k in state}
+        if links:
+            state["_links_pickle"] = pickle.dumps(links, protocol=pickle.HIGHEST_PROTOCOL)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    def __getattr__(self, name: str):
+        """Only for attributes not set: the links of an unpickled GT, restored when first read."""
+        blob = self.__dict__.get("_links_pickle") if name in _LAZY_LINKS else None
+        if blob is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self.__dict__.update(pickle.loads(blob))
+        del self.__dict__["_links_pickle"]
+        return self.__dict__[name]
 
     @property
     def samples(self) -> dict[str, SampleGT]:

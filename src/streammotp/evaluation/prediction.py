@@ -260,8 +260,7 @@ def _file_order_rows(results: dict, tokens: list[str], counts: np.ndarray) -> np
     return np.repeat(first - offset, counts) + np.arange(int(counts.sum()), dtype=np.int64)
 
 
-_FIELDS = frozenset(("tracking_id", "tracking_name", "tracking_score", "translation", "modes", "probs"))
-_COLUMNS = itemgetter("tracking_id", "tracking_name", "tracking_score", "translation", "probs")
+_COLUMNS = itemgetter("tracking_id", "tracking_name", "tracking_score", "translation", "probs", "modes")
 _CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
 _ID_TYPES = frozenset((str, int))
 
@@ -270,12 +269,12 @@ def _batch(flat: list[dict], sample_pos: np.ndarray, K: int, T: int, refs: np.nd
     """All entries converted at once; raises ValueError (or TypeError, KeyError) on anything
     :func:`_find_bad_entry` would name. With ``refs`` the modes are not read here (they are references)."""
     n = len(flat)
-    if not all(type(e) is dict and _FIELDS <= e.keys() for e in flat):
-        raise ValueError
-    ids, names, scores, trans, probs = (list(c) for c in zip(*map(_COLUMNS, flat))) if n else ([],) * 5
-    modes = None
-    if refs is None:
-        modes = np.array([e["modes"] for e in flat], dtype=np.float64)
+    # KeyError for a missing field, TypeError for an entry that is not an object
+    ids, names, scores, trans, probs, modes = (list(c) for c in zip(*map(_COLUMNS, flat))) if n else ([],) * 6
+    if refs is not None:
+        modes = None
+    else:
+        modes = np.array(modes, dtype=np.float64)
         if modes.shape != (n, K, T, 2):
             if n or modes.size:
                 raise ValueError
@@ -424,8 +423,9 @@ def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Euclidean distance over the last axis (size 2), bit for bit ``np.linalg.norm(a - b, axis=-1)`` (which
     sums x*x + y*y in that order), without its temporaries; [...]."""
     d = a - b
-    x, y = d[..., 0], d[..., 1]
-    return np.sqrt(x * x + y * y)
+    np.multiply(d, d, out=d)
+    s = d[..., 0] + d[..., 1]
+    return np.sqrt(s, out=s)
 
 
 def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: tuple[int, ...]) -> dict[str, np.ndarray]:

@@ -155,7 +155,7 @@ def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
             return _note(side, f"format {fmt.tolist()!r}, expected {FORMAT}")
         if size.shape != () or size.dtype.kind != "i" or int(size) != path.stat().st_size:
             return _note(side, "written for another version of the JSON: size differs")
-        if digest.dtype != np.uint8 or digest.tobytes() != _digest(path):
+        if digest.dtype != np.uint8 or digest.shape != (32,) or digest.tobytes() != _digest(path):
             return _note(side, "written for another version of the JSON: SHA-256 differs")
         skeleton, modes = z["skeleton"], z["modes"]
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
