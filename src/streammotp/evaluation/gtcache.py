@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
-import tempfile
 from pathlib import Path
 
 from streammotp.evaluation import boxfilter, gt as gt_module, splits
@@ -87,6 +86,8 @@ def load_cached(dataroot: str | Path, version: str, split: str) -> GroundTruth:
 
 
 def _write_atomic(path: Path, obj: object) -> None:
+    import tempfile  # only when writing: a cache hit should not pay for its import
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)

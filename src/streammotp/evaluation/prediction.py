@@ -110,6 +110,7 @@ class PredictionFile:
     _have: np.ndarray | None = field(default=None, repr=False)  # [N] bool
     _top_buf: np.ndarray | None = field(default=None, repr=False)  # [N, T, 2] top modes parsed so far
     _have_top: np.ndarray | None = field(default=None, repr=False)  # [N] bool
+    _top: np.ndarray | None = field(default=None, repr=False)  # [N] top_mode_index of every row, once asked
 
     @property
     def entries(self) -> Sequence[PredEntry]:
@@ -126,7 +127,9 @@ class PredictionFile:
 
     def top_mode_index(self, rows: np.ndarray) -> np.ndarray:
         """The devkit's top-1 mode of each row (``np.flip(argsort(p))``: ties go to the highest index); [n]."""
-        return np.flip(self.probs[rows].argsort(axis=-1), axis=-1)[:, 0]
+        if self._top is None:
+            self._top = np.flip(self.probs.argsort(axis=-1), axis=-1)[:, 0]
+        return self._top[rows]
 
     def _lazy(self) -> None:
         if self._buf is None:
@@ -260,7 +263,7 @@ def _file_order_rows(results: dict, tokens: list[str], counts: np.ndarray) -> np
     return np.repeat(first - offset, counts) + np.arange(int(counts.sum()), dtype=np.int64)
 
 
-_COLUMNS = itemgetter("tracking_id", "tracking_name", "tracking_score", "translation", "probs", "modes")
+_COLUMNS = tuple(map(itemgetter, ("tracking_id", "tracking_name", "tracking_score", "translation", "probs", "modes")))
 _CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
 _ID_TYPES = frozenset((str, int))
 
@@ -270,7 +273,7 @@ def _batch(flat: list[dict], sample_pos: np.ndarray, K: int, T: int, refs: np.nd
     :func:`_find_bad_entry` would name. With ``refs`` the modes are not read here (they are references)."""
     n = len(flat)
     # KeyError for a missing field, TypeError for an entry that is not an object
-    ids, names, scores, trans, probs, modes = (list(c) for c in zip(*map(_COLUMNS, flat))) if n else ([],) * 6
+    ids, names, scores, trans, probs, modes = (list(map(get, flat)) for get in _COLUMNS)
     if refs is not None:
         modes = None
     else:
@@ -371,6 +374,7 @@ def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tup
     g_keep = wanted[g_cls]
     n_gt = int(g_keep.sum())
     sel = np.flatnonzero(wanted[pf.cls])
+    ranked = sel[np.lexsort((sel, pf.cls[sel], pf.sample_pos[sel], -pf.score[sel]))]
     ann_of: dict[int, str] = {}
     if len(sel) and n_gt:
         n_cls = len(TRACKING_CLASSES)
@@ -388,9 +392,8 @@ def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tup
         near = d < MATCH_DIST_M
         p, g, d = p[near], g[near], d[near]
         if len(p):
-            rank = np.empty(len(pf.score), dtype=np.int64)  # an entry's rank among its sample's entries
-            in_rank = np.lexsort((sel, pf.cls[sel], -pf.score[sel], pf.sample_pos[sel]))
-            rank[sel[in_rank]] = np.arange(len(sel))
+            rank = np.empty(len(pf.score), dtype=np.int64)  # by sample, then as ranked (score, class, file order)
+            rank[ranked[np.argsort(pf.sample_pos[ranked], kind="stable")]] = np.arange(len(sel))
             walk = np.lexsort((g_idx[g], d, rank[p]))
             last, taken = -1, set()
             for pi, gi in zip(p[walk].tolist(), g[walk].tolist()):
@@ -398,7 +401,6 @@ def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tup
                     taken.add(gi)
                     ann_of[pi] = g_ann[gi]
                     last = pi
-    ranked = sel[np.lexsort((sel, pf.cls[sel], pf.sample_pos[sel], -pf.score[sel]))]
     get = ann_of.get
     return ranked, [get(i) for i in ranked.tolist()], n_gt
 

@@ -26,7 +26,6 @@ import hashlib
 import json
 import os
 import sys
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -141,6 +140,8 @@ def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
     side = sidecar_path(path)
     if _orjson is None or not side.is_file():
         return None
+    import zipfile  # np.load imports it for an .npz anyway; a JSON without companion does not need it
+
     try:
         z = np.load(side, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
