@@ -35,16 +35,18 @@ def empty_state(batch: int, slots: int, cfg: ModelConfig, device: torch.device |
 def reset_state(state: TensorDictBase | None, is_init: Tensor, batch: int, slots: int,
                 cfg: ModelConfig) -> TensorDict:
     """The state to use at this frame: cleared where ``is_init [B, 1]`` (or when absent)."""
-    fresh = empty_state(batch, slots, cfg, device=is_init.device)
     if state is None:
-        return fresh
+        return empty_state(batch, slots, cfg, device=is_init.device)
     missing = [k for k in STATE_KEYS if k not in state.keys()]
     if missing:
         raise KeyError(f"model state is missing state/{missing[0]} (see docs/KEYS.md)")
-    if state.get("mem").shape[-2:] != fresh.get("mem").shape[-2:] or state.get("mem_id").shape[-1] != slots:
+    if state.get("mem").shape[-2:] != (cfg.memory_len, cfg.dim) or state.get("mem_id").shape[-1] != slots:
         raise ValueError(f"state/mem has shape {tuple(state.get('mem').shape)}; expected "
                          f"[B, {slots}, {cfg.memory_len}, {cfg.dim}] (memory_len, dim or max_objects changed?)")
     init = is_init.reshape(batch).bool()
+    if not init.any():
+        return TensorDict({k: state.get(k) for k in STATE_KEYS}, batch_size=[batch])
+    fresh = empty_state(batch, slots, cfg, device=is_init.device)
     out = {}
     for k in STATE_KEYS:
         v, z = state.get(k), fresh.get(k)

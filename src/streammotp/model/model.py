@@ -6,6 +6,8 @@ and then run the writer; training runs both with ``det/id = det/gt_inst``. Batch
 """
 
 
+import math
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -18,7 +20,7 @@ from .geometry import rotate
 from .interaction import Interaction
 from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
 from .mot_head import MOTHead, hard_association
-from .objects import Objects, read_objects
+from .objects import Objects, read_objects, scatter_slots, take_slots, valid_slots
 from .predictor import AuxiliaryTokens, GMMPredictor
 
 FRAME_KEYS = [
@@ -86,13 +88,23 @@ class StreamMOTPCore(TensorDictModuleBase):
         state = reset_state(td.get("state", None), is_init, b, n, cfg)
         td.set("state", state)
 
+        # Compact the slots: the model runs on valid objects only; outputs are scattered back.
+        det_idx, trk_idx = valid_slots(det.mask), valid_slots(trk.mask)
+        det_slots, trk_slots = n, trk.mask.shape[1]
+        hist = [td.get(("trk", k)) for k in ("hist_xy", "hist_yaw", "hist_t", "hist_mask")]
+        trk_id = td.get(("trk", "id")).long()
+        if det_idx is not None:
+            det = det.take(det_idx)
+        if trk_idx is not None:
+            trk = trk.take(trk_idx)
+            hist = [take_slots(h, trk_idx) for h in hist]
+            trk_id = take_slots(trk_id, trk_idx)
+
         f_det = self.encoder.encode_proposals(det)
-        f_trk = self.encoder.encode_tracklets(trk, td.get(("trk", "hist_xy")).to(torch.float64),
-                                              td.get(("trk", "hist_yaw")).to(torch.float64),
-                                              td.get(("trk", "hist_t")).to(torch.float64),
-                                              td.get(("trk", "hist_mask")).bool())
+        f_trk = self.encoder.encode_tracklets(trk, hist[0].to(torch.float64), hist[1].to(torch.float64),
+                                              hist[2].to(torch.float64), hist[3].bool())
         if self.memory is not None:
-            mem, mem_mask, mem_ego, mem_t = read_memory(state, td.get(("trk", "id")).long(), trk.mask)
+            mem, mem_mask, mem_ego, mem_t = read_memory(state, trk_id, trk.mask)
             keep = td.get("mem_keep_prob", None)
             if self.training and keep is not None:
                 p = keep.float().reshape(-1)[0] if keep.numel() == 1 else keep.float().reshape(b, 1, 1)
@@ -116,18 +128,34 @@ class StreamMOTPCore(TensorDictModuleBase):
             mapped, mass = map_tracklet_predictions(pred_trk[..., 1:, :2], trk, det, assoc, ego[:, :2])
             aux = self.aux_tokens(mapped, mass)
             aux_valid = (mass > 1e-6).unsqueeze(-1).expand(*aux.shape[:-1])
-            td.set(("out", "pred_trk"), pred_trk)
-            td.set(("out", "prob_trk"), _probs(logit_trk, trk.mask))
+            td.set(("out", "pred_trk"), scatter_slots(pred_trk, trk_idx, trk_slots))
+            td.set(("out", "prob_trk"), scatter_slots(_probs(logit_trk, trk.mask), trk_idx, trk_slots))
         dd = sets["dd"]
         pred_det, logit_det = self.det_pred(c_det, dd.idx, dd.valid, dd.delta, self.anchors, det.mask,
                                             aux, aux_valid)
-        td.set(("out", "affinity"), aff)
-        td.set(("out", "log_plan"), log_plan)
-        td.set(("out", "uncertainty"), unc)
-        td.set(("out", "pred_det"), pred_det)
-        td.set(("out", "prob_det"), _probs(logit_det, det.mask))
-        td.set(("out", "feat_det"), c_det)
+        td.set(("out", "affinity"), _scatter_pairs(aff, trk_idx, det_idx, trk_slots, det_slots, 0.0))
+        td.set(("out", "log_plan"), _scatter_pairs(log_plan, trk_idx, det_idx, trk_slots, det_slots, -math.inf, bins=True))
+        td.set(("out", "uncertainty"), _scatter_pairs(unc, trk_idx, det_idx, trk_slots, det_slots, 0.0, bins=True))
+        td.set(("out", "pred_det"), scatter_slots(pred_det, det_idx, det_slots))
+        td.set(("out", "prob_det"), scatter_slots(_probs(logit_det, det.mask), det_idx, det_slots))
+        td.set(("out", "feat_det"), scatter_slots(c_det, det_idx, det_slots))
         return td
+
+
+def _scatter_pairs(x: Tensor, rows: Tensor | None, cols: Tensor | None, m: int, n: int, fill: float,
+                   bins: bool = False) -> Tensor:
+    """A compacted pair matrix ``[B, M'(+1), N'(+1)]`` back to ``[B, M(+1), N(+1)]`` (``bins``: the last
+    row and column are the dustbins and stay last)."""
+    extra = 1 if bins else 0
+    if rows is not None:
+        if bins:
+            rows = torch.cat([rows, torch.full_like(rows[:, :1], m)], 1)
+        x = scatter_slots(x, rows, m + extra, fill)
+    if cols is not None:
+        if bins:
+            cols = torch.cat([cols, torch.full_like(cols[:, :1], n)], 1)
+        x = scatter_slots(x.transpose(1, 2), cols, n + extra, fill).transpose(1, 2)
+    return x
 
 
 def _probs(logit: Tensor, mask: Tensor) -> Tensor:

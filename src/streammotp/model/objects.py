@@ -20,6 +20,10 @@ class Objects:
     cls: Tensor    # int64 [B, S]
     score: Tensor  # float32 [B, S]
 
+    def take(self, idx: Tensor) -> "Objects":
+        """The slots ``idx [B, S']`` of every field (see :func:`valid_slots`)."""
+        return Objects(**{f: take_slots(getattr(self, f), idx) for f in self.__dataclass_fields__})
+
     @property
     def pose(self) -> Tensor:
         """``[B, S, 3]`` float64 (x, y, yaw)."""
@@ -51,3 +55,31 @@ def read_objects(td: TensorDictBase, prefix: str) -> Objects:
         cls=_get(td, prefix, "cls").long(),
         score=_get(td, prefix, "score").float(),
     )
+
+
+def valid_slots(mask: Tensor) -> Tensor | None:
+    """``[B, S']`` indices of the valid slots of ``mask [B, S]``, in slot order, padded with invalid
+    ones to the largest valid count ``S'`` of the batch (at least 1); None when that is ``S`` already.
+
+    The model runs on these compacted slots: padding costs nothing and changes no output (every
+    masked slot's outputs are zeros, its plan entries -inf), so online frames padded to a fixed
+    capacity cost what their real objects cost."""
+    s = mask.shape[1]
+    keep = max(int(mask.sum(1).max()), 1) if mask.numel() else 1
+    if keep >= s:
+        return None
+    return torch.argsort((~mask).to(torch.int8), dim=1, stable=True)[:, :keep]
+
+
+def take_slots(x: Tensor, idx: Tensor) -> Tensor:
+    """Rows ``idx [B, S']`` of ``x [B, S, ...]`` -> ``[B, S', ...]``."""
+    return torch.gather(x, 1, idx.view(*idx.shape, *([1] * (x.dim() - 2))).expand(*idx.shape, *x.shape[2:]))
+
+
+def scatter_slots(x: Tensor, idx: Tensor | None, slots: int, fill: float = 0.0) -> Tensor:
+    """Inverse of :func:`take_slots`: ``x [B, S', ...]`` placed at rows ``idx`` of a ``[B, slots, ...]``
+    tensor filled with ``fill`` (``idx=None``: ``x`` as is)."""
+    if idx is None:
+        return x
+    out = x.new_full((x.shape[0], slots, *x.shape[2:]), fill)
+    return out.scatter(1, idx.view(*idx.shape, *([1] * (x.dim() - 2))).expand_as(x), x)
