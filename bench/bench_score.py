@@ -5,7 +5,8 @@ Tracking: ``motp-score --json`` vs a process running ``TrackingEval(...).main()`
 scoring the prediction file with ``streammotp.evaluation`` vs one running the devkit's MinADEK /
 MinFDEK / MissRateTopK loop over ``PredictHelper.get_future_for_agent`` on the challenge-format
 export of the same pairs (the devkit has no detection matching). Values are checked identical
-(counts exactly, the rest within 1e-6) and the ratio is measured in the same run. Ours runs with a
+(counts exactly, the rest within 1e-6) and the ratio is measured in the same run (the median of a few
+runs per process: one 2-core machine shared with other work is noisy). Ours runs with a
 GT cache folder of its own, cold (first run: the tables are parsed and the cache written) and warm
 (the cache of the unchanged dataroot read, as in every later scoring); a last row runs the whole
 ``motp-score --results --predictions`` against both devkit processes together.
@@ -40,6 +41,8 @@ ROOT = HERE.parent
 VERSION = "v1.0-trainval"
 TRACK_KEYS = ("amota", "amotp", "mota", "motar", "motp", "recall", "faf", "ids", "frag", "tp", "fp", "fn", "mt", "ml")
 COUNT_KEYS = {"ids", "frag", "tp", "fp", "fn", "mt", "ml"}
+REPEATS = 5  # our processes (< 1 s each): the run of median wall time is reported
+DEVKIT_REPEATS = 3  # the devkit's prediction process (~6 s); its tracking process (~100 s) runs once
 
 _DEVKIT_TRACKING = """
 import json, sys, tempfile
@@ -139,6 +142,20 @@ def _timed(cmd: list[str], **extra_env: str) -> tuple[float, float, dict]:
     return dt, dc, json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _median_run(cmd: list[str], repeats: int, before=None, **extra_env: str) -> tuple[float, float, dict]:
+    """:func:`_timed` ``repeats`` times (``before()`` ahead of each run): the run of median wall time. Every
+    run's output must be the same (timing fields aside)."""
+    runs = []
+    for _ in range(repeats):
+        if before is not None:
+            before()
+        runs.append(_timed(cmd, **extra_env))
+    strip = [{k: v for k, v in out.items() if not k.endswith("_s")} for _, _, out in runs]
+    if any(x != strip[0] for x in strip):
+        raise RuntimeError(f"{cmd[:3]}: runs disagree: {strip}")
+    return sorted(runs, key=lambda r: r[0])[len(runs) // 2]
+
+
 def _same(a: dict, b: dict, keys) -> list[tuple[str, float, float]]:
     bad = []
     for k in keys:
@@ -223,17 +240,18 @@ def main(argv: list[str]) -> int:
             return [py, "-c", _OURS_PREDICTION, str(root), VERSION, split, str(path)]
 
         full_cmd = [*ours_cmd, "--predictions", str(pred_path)]
+        def cold() -> None:
+            shutil.rmtree(tmp / "gt-cache", ignore_errors=True)
+
         pred_runs = {}
         for name, path in (("companion", pred_path), ("json", json_only)):
-            shutil.rmtree(tmp / "gt-cache", ignore_errors=True)
-            pred_runs[name, "cold"] = _timed(pred_cmd(path), **cache)
-            pred_runs[name, "warm"] = _timed(pred_cmd(path), **cache)
-        tp_dk, cp_dk, pdk = _timed([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths])
+            pred_runs[name, "cold"] = _median_run(pred_cmd(path), REPEATS, cold, **cache)
+            pred_runs[name, "warm"] = _median_run(pred_cmd(path), REPEATS, **cache)
+        tp_dk, cp_dk, pdk = _median_run([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths], DEVKIT_REPEATS)
         if with_tracking:
-            shutil.rmtree(tmp / "gt-cache")
-            t_cold, c_cold, ours_cold = _timed(ours_cmd, **cache)
-            t_ours, c_ours, ours = _timed(ours_cmd, **cache)
-            tf_ours, cf_ours, full = _timed(full_cmd, **cache)
+            t_cold, c_cold, ours_cold = _median_run(ours_cmd, REPEATS, cold, **cache)
+            t_ours, c_ours, ours = _median_run(ours_cmd, REPEATS, **cache)
+            tf_ours, cf_ours, full = _median_run(full_cmd, REPEATS, **cache)
             t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
     s_dk = pdk.pop("scoring_s")
     s_ours = pred_runs["companion", "warm"][2]["scoring_s"]
@@ -261,6 +279,7 @@ def main(argv: list[str]) -> int:
     print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, "
           f"{n_boxes} submitted boxes, {n_entries} prediction entries (K=6, T=12; JSON {pred_bytes / 1e6:.1f} MB, "
           f"companion {side_bytes / 1e6:.1f} MB); load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
+    print(f"median of {REPEATS} runs of ours, {DEVKIT_REPEATS} of the devkit's prediction process, 1 of its tracking process")
     print(f"{'task':<48}{'ours read':<38}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}"
           f"{'devkit cpu s':>13}{'cpu x':>8}  identical")
     for name, src, a, b, ca, cb, ok in rows:
@@ -281,6 +300,7 @@ def main(argv: list[str]) -> int:
         return 0 if not (bad_p or wrong_source) else 1
     result = {
         "scenes": scenes, "split": split, "samples": n_samples, "boxes": n_boxes, "cpu_threads": 1,
+        "repeats": {"ours": REPEATS, "devkit_prediction": DEVKIT_REPEATS, "devkit_tracking": 1},
         "prediction_entries": n_entries, "prediction_file_bytes": pred_bytes, "companion_bytes": side_bytes,
         "load_average": [load0, os.getloadavg()[0]],
         "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "ours_cpu_s": c_ours,

@@ -180,6 +180,13 @@ def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json"]
     with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 0: modes must have shape"):
         load_predictions(path, gt)
+    flat_modes = json.loads(json.dumps(preds))  # K x 2T numbers per mode: the right count, the wrong nesting
+    token, entries = next((t, v) for t, v in flat_modes["results"].items() if v)
+    entries[0]["modes"] = [sum(m, []) for m in entries[0]["modes"]]
+    write_prediction_file(path, flat_modes)
+    assert not sidecar_path(path).exists()
+    with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 0: modes must have shape"):
+        load_predictions(path, gt)
     with pytest.raises(ValueError):
         write_prediction_file(path, {"meta": {}, "results": {"x": [{"modes": [[[float("nan"), 0.0]]]}]}})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json"]  # nothing half-written

@@ -106,6 +106,13 @@ def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | 
 
 
 def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | None:
+    cut = read_cut(data, source)
+    return None if cut is None else cut[1:]
+
+
+def read_cut(data: bytes, source: str) -> tuple[bytes, dict[str, Any], ModeTexts] | None:
+    """The fast read of the prediction file bytes ``data``: the cut text (:func:`cut_modes`), its parse and
+    the checked :class:`ModeTexts`; None where the fast path does not apply (see the module docstring)."""
     cut = cut_modes(data)
     if cut is None:
         return None
@@ -126,7 +133,7 @@ def _read_fast(data: bytes, source: str) -> tuple[dict[str, Any], ModeTexts] | N
     where = [f"{source}: sample {token!r} entry {i}"
              for token, entries in doc["results"].items() for i, e in enumerate(entries)
              if isinstance(e, dict) and "modes" in e]
-    return doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)
+    return skeleton, doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)
 
 
 def cut_modes(data: bytes) -> tuple[bytes, list[tuple[int, int]]] | None:

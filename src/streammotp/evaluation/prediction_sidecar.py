@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from streammotp.evaluation.prediction_json import ModeTexts, cut_modes, ref_shape
+from streammotp.evaluation.prediction_json import read_cut, ref_shape
 from streammotp.evaluation.submission import SubmissionError
 
 try:
@@ -75,23 +75,15 @@ def _digest(path: Path) -> bytes:
 def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
     """The companion arrays of the JSON bytes ``data``; None when the fast reader does not apply to them
     (then scoring reads the JSON and names what is wrong)."""
-    cut = cut_modes(data)
+    cut = read_cut(data, "")  # the checks of the JSON-only path: a companion only where it would apply
     if cut is None:
         return None
-    skeleton, spans = cut
+    skeleton, _, texts = cut
+    n, k, horizon = len(texts.spans), texts.k, texts.horizon
+    modes = np.empty((n, k, horizon, 2))
     try:
-        doc = _orjson.loads(skeleton)
-    except _orjson.JSONDecodeError:
-        return None
-    shape = ref_shape(doc, len(spans))
-    if shape is None:
-        return None
-    k, horizon = shape
-    texts = ModeTexts(data, spans, [f"entry {i}" for i in range(len(spans))], k, horizon, False)
-    modes = np.empty((len(spans), k, horizon, 2))
-    try:
-        for a in range(0, len(spans), _CHUNK):  # bounded memory: a list of Python floats takes 4x its array
-            modes[a:a + _CHUNK] = texts.parse(list(range(a, min(a + _CHUNK, len(spans)))))
+        for a in range(0, n, _CHUNK):  # bounded memory: a list of Python floats takes 4x its array
+            modes[a:a + _CHUNK] = texts.parse(list(range(a, min(a + _CHUNK, n))))
     except SubmissionError:
         return None
     return {"format": np.int64(FORMAT), "json_sha256": np.frombuffer(hashlib.sha256(data).digest(), np.uint8),
