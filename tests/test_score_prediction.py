@@ -157,6 +157,11 @@ def test_score_api_with_predictions(score_root, tables, preds):
     (lambda r, t: r[t][0].__setitem__("probs", [1.0]), "probs must have k=6"),
     (lambda r, t: r.__setitem__("nosuchtoken", []), "unknown sample token 'nosuchtoken'"),
     (lambda r, t: r.pop(t), "is missing"),
+    (lambda r, t: r[t][1].__setitem__("tracking_id", r[t][0]["tracking_id"]), "entry 1: tracking_id"),
+    (lambda r, t: r[t][0].__setitem__("tracking_id", True), "tracking_id must be a string or an integer"),
+    (lambda r, t: r[t][0].__setitem__("modes", [sum(m, []) for m in r[t][0]["modes"]]), "modes must have shape"),
+    (lambda r, t: r[t][0].__setitem__("tracking_score", [0.5]), "must be numeric"),
+    (lambda r, t: r[t][0].__setitem__("translation", [1.0, 2.0, 3.0, 4.0]), "translation must have 2 or 3"),
 ])
 def test_bad_prediction_files_name_the_entry(gt, preds, mutate, message):
     import copy
@@ -166,6 +171,21 @@ def test_bad_prediction_files_name_the_entry(gt, preds, mutate, message):
     mutate(data["results"], token)
     with pytest.raises(SubmissionError, match=message.replace("(", r"\(").replace("[", r"\[")):
         parse_predictions(data, gt)
+
+
+def test_ids_of_both_types_and_2d_translations_are_accepted(gt, preds):
+    """"7" and 7 are different track ids (as in the tracking submission); translation may omit z."""
+    import copy
+
+    data = copy.deepcopy(preds)
+    token = next(t for t, v in data["results"].items() if len(v) >= 3)
+    entries = data["results"][token]
+    entries[0]["tracking_id"], entries[1]["tracking_id"] = "7", 7
+    entries[2]["translation"] = entries[2]["translation"][:2]
+    pf = parse_predictions(data, gt)
+    row = int(np.flatnonzero(pf.sample_pos == gt.sample_tokens.index(token))[0])
+    assert pf.ids[row:row + 2] == ["7", 7] and pf.track[row] != pf.track[row + 1]
+    np.testing.assert_array_equal(pf.xy[row + 2], entries[2]["translation"])
 
 
 def _plain_greedy(pf, gt, classes):

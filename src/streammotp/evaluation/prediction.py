@@ -230,15 +230,13 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         _texts = None
     try:
         refs = _file_order_rows(results, tokens, counts) if _texts is not None else None
-        modes, probs, xy, cls, score, ids = _batch(flat, sample_pos, K, T, refs)
+        modes, probs, xy, cls, score, ids, track = _batch(flat, sample_pos, K, T, refs)
     except (ValueError, TypeError, KeyError, AttributeError):
         if _texts is not None:  # load_predictions re-reads the file plainly to name the bad entry
             raise SubmissionError(f"{source}: malformed entries")
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
     scene_of, frame_of = _positions(gt)
-    code = {t: i for i, t in enumerate(dict.fromkeys(ids))}  # "1" and 1 are different keys (bools are refused)
-    track = np.fromiter(map(code.__getitem__, ids), dtype=np.int64, count=len(ids))
     return PredictionFile(float(meta["dt"]), T, K, None if _texts is not None else modes, probs, score, cls, xy,
                           sample_pos, scene_of[sample_pos], frame_of[sample_pos], track, ids, tokens,
                           _texts=_texts, _refs=refs)
@@ -300,9 +298,11 @@ def _batch(flat: list[dict], sample_pos: np.ndarray, K: int, T: int, refs: np.nd
     cls = np.fromiter(map(_CLASS_INDEX.__getitem__, names), dtype=np.int64, count=n)
     if not set(map(type, ids)) <= _ID_TYPES:
         raise ValueError
-    if len(set(zip(sample_pos.tolist(), ids))) != n:  # a tracking_id twice in one sample
+    code = {t: i for i, t in enumerate(dict.fromkeys(ids))}  # "1" and 1 are different keys (bools are refused)
+    track = np.fromiter(map(code.__getitem__, ids), dtype=np.int64, count=n)
+    if len(np.unique(sample_pos * max(len(code), 1) + track)) != n:  # a tracking_id twice in one sample
         raise ValueError
-    return modes, probs, np.ascontiguousarray(xy), cls, score, ids
+    return modes, probs, np.ascontiguousarray(xy), cls, score, ids, track
 
 
 def _rows(values: list, n: int, width: int) -> np.ndarray:
