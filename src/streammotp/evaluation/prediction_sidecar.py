@@ -91,9 +91,11 @@ def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
 
 
 def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+    """``write(f)`` into a temp file of its own beside ``path`` (concurrent writers do not share one), fsync,
+    rename over ``path``: readers see the old file or the new one, never a part."""
+    tmp = path.with_name(f"{path.name}.{os.getpid()}-{os.urandom(4).hex()}.tmp")
     try:
-        with open(tmp, "wb") as f:
+        with open(tmp, "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -130,7 +132,7 @@ def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
     valid companion are NaN or infinite."""
     path = Path(path)
     side = sidecar_path(path)
-    if _orjson is None or not side.is_file():
+    if _orjson is None or not side.is_file() or not path.is_file():
         return None
     import zipfile  # np.load imports it for an .npz anyway; a JSON without companion does not need it
 
