@@ -190,3 +190,23 @@ def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds,
     with pytest.raises(ValueError):
         write_prediction_file(path, {"meta": {}, "results": {"x": [{"modes": [[[float("nan"), 0.0]]]}]}})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json"]  # nothing half-written
+
+
+def test_companion_for_an_existing_file(tmp_path, preds, gt):
+    """``python -m streammotp.evaluation.prediction_sidecar P.json`` adds the companion to a file from elsewhere."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "theirs.json"
+    path.write_text(json.dumps(preds, indent=1))  # another writer's layout
+    proc = subprocess.run([sys.executable, "-m", "streammotp.evaluation.prediction_sidecar", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == str(sidecar_path(path))
+    with_companion = load_predictions(path, gt)
+    assert isinstance(with_companion._texts, ModeArray)
+    assert _results(with_companion, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"meta": {"dt": 0.5, "horizon": 2, "k": 1}, "results": {"x": [{"modes": 3}]}}))
+    proc = subprocess.run([sys.executable, "-m", "streammotp.evaluation.prediction_sidecar", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1 and "no companion" in proc.stderr and not sidecar_path(bad).exists()

@@ -112,13 +112,49 @@ def write_prediction_file(path: str | Path, doc: dict[str, Any], *, sidecar: boo
     path = Path(path)
     data = json.dumps(doc, allow_nan=False).encode()
     _write_atomic(path, lambda f: f.write(data))
+    _write_sidecar(path, data if sidecar else None)
+    return path
+
+
+def write_sidecar(path: str | Path) -> Path | None:
+    """Write (or replace) the companion of the existing prediction file at ``path``; its path, or None
+    (and no companion left) when the file does not allow one. For files from elsewhere that are scored
+    often: the companion is then trusted as this call's output."""
+    path = Path(path)
+    return _write_sidecar(path, path.read_bytes())
+
+
+def _write_sidecar(path: Path, data: bytes | None) -> Path | None:
     side = sidecar_path(path)
-    arrays = build_sidecar(data) if sidecar else None
+    arrays = build_sidecar(data) if data is not None else None
     if arrays is None:
         side.unlink(missing_ok=True)
-    else:
-        _write_atomic(side, lambda f: np.savez(f, **arrays))
-    return path
+        return None
+    _write_atomic(side, lambda f: np.savez(f, **arrays))
+    return side
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m streammotp.evaluation.prediction_sidecar P.json ...``: write each file's companion."""
+    paths = sys.argv[1:] if argv is None else argv
+    if not paths:
+        print("usage: python -m streammotp.evaluation.prediction_sidecar PREDICTIONS.json ...", file=sys.stderr)
+        return 2
+    status = 0
+    for p in paths:
+        try:
+            side = write_sidecar(p)
+        except OSError as e:
+            print(f"{p}: {e}", file=sys.stderr)
+            status = 1
+            continue
+        if side is None:
+            print(f"{p}: no companion (not a prediction file the fast reader takes; motp-score reads the JSON "
+                  "and names what is wrong)", file=sys.stderr)
+            status = 1
+        else:
+            print(side)
+    return status
 
 
 def _note(side: Path, why: str) -> None:
@@ -183,3 +219,7 @@ def _where(doc: dict, ref: int, path: Path) -> str:
                     return f"{path}: sample {token!r} entry {i}"
                 n += 1
     return f"{path}: modes #{ref}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
