@@ -7,6 +7,7 @@ per neighbour set and shared by the layers. Memory is ``O((M + N) * k * D)``.
 
 from dataclasses import dataclass
 
+import torch
 from torch import Tensor, nn
 
 from .config import ModelConfig
@@ -22,16 +23,6 @@ class NeighbourSet:
     idx: Tensor
     valid: Tensor
     delta: Tensor | None
-
-
-def neighbour_set(q: Objects, k: Objects, d2: Tensor, stpe: STPE | None, cfg: ModelConfig) -> NeighbourSet:
-    """Neighbours of ``q`` among ``k`` from their squared distances ``d2 [B, Q, S]``."""
-    idx, valid = neighbours(d2, k.mask, cfg.neighbours, cfg.radius)
-    valid = valid & q.mask.unsqueeze(-1)
-    delta = None
-    if stpe is not None:
-        delta = stpe(q.pose.unsqueeze(2), q.t.unsqueeze(2), gather(k.pose, idx), gather(k.t, idx))
-    return NeighbourSet(idx, valid, delta)
 
 
 class InteractionLayer(nn.Module):
@@ -63,12 +54,31 @@ class Interaction(nn.Module):
         self.cfg = cfg
 
     def neighbour_sets(self, det: Objects, trk: Objects) -> dict[str, NeighbourSet]:
-        """'dt': proposals <- tracklets, 'td', 'dd', 'tt' likewise."""
-        c, st = self.cfg, self.stpe
+        """'dt': proposals <- tracklets, 'td', 'dd', 'tt' likewise. The STPE of all four sets is one
+        call over their pairs concatenated (the pairs are few; per-call overhead is what costs)."""
+        c = self.cfg
         d2 = square_distances(det.xy, trk.xy)
-        return {"dt": neighbour_set(det, trk, d2, st, c), "td": neighbour_set(trk, det, d2.transpose(1, 2), st, c),
-                "dd": neighbour_set(det, det, square_distances(det.xy, det.xy), st, c),
-                "tt": neighbour_set(trk, trk, square_distances(trk.xy, trk.xy), st, c)}
+        pairs = {"dt": (det, trk, d2), "td": (trk, det, d2.transpose(1, 2)),
+                 "dd": (det, det, square_distances(det.xy, det.xy)), "tt": (trk, trk, square_distances(trk.xy, trk.xy))}
+        found = {}
+        for name, (q, k, d) in pairs.items():
+            idx, valid = neighbours(d, k.mask, c.neighbours, c.radius)
+            found[name] = (idx, valid & q.mask.unsqueeze(-1))
+        deltas: dict[str, Tensor] = {}
+        if self.stpe is not None:
+            poses = {id(det): det.pose, id(trk): trk.pose}
+            by_k: dict[int, list[str]] = {}
+            for name, (idx, _) in found.items():
+                by_k.setdefault(idx.shape[-1], []).append(name)
+            for names in by_k.values():
+                q_pose = torch.cat([poses[id(pairs[n][0])] for n in names], 1).unsqueeze(2)
+                q_t = torch.cat([pairs[n][0].t for n in names], 1).unsqueeze(2)
+                k_pose = torch.cat([gather(poses[id(pairs[n][1])], found[n][0]) for n in names], 1)
+                k_t = torch.cat([gather(pairs[n][1].t, found[n][0]) for n in names], 1)
+                sizes = [found[n][0].shape[1] for n in names]
+                for n, delta in zip(names, self.stpe(q_pose, q_t, k_pose, k_t).split(sizes, dim=1)):
+                    deltas[n] = delta
+        return {n: NeighbourSet(idx, valid, deltas.get(n)) for n, (idx, valid) in found.items()}
 
     def forward(self, f_det: Tensor, f_trk: Tensor, sets: dict[str, NeighbourSet]) -> tuple[Tensor, Tensor]:
         for layer in self.layers:
