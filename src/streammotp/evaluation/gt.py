@@ -70,12 +70,13 @@ class GroundTruth:
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
     _future: tuple | None = field(default=None, repr=False, compare=False)
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
+    _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
-    FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`future_table` is built for it
+    FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`box_futures` (and :meth:`future_table`) are built for it
 
     def __getstate__(self) -> dict:
         """Pickled (the on-disk GT cache) with the annotation links as one nested pickle, unpickled on first
-        use: scoring reads :meth:`future_table` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
+        use: scoring reads :meth:`box_futures` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
         entries would be most of a cache read."""
         state = dict(self.__dict__)
         links = {k: state.pop(k) for k in _LAZY_LINKS if k in state}
@@ -155,6 +156,23 @@ class GroundTruth:
                                 + [np.zeros((0, 2))])
             self._boxes = (pos, idx, cls, np.ascontiguousarray(xy), [a for s in split for a in s.ann])
         return self._boxes
+
+    def box_futures(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`future_chain` (``FUTURE_SECONDS``) of every split box, in :meth:`split_boxes` order, built once
+        (and cached on disk with the GT): xy [B, 2*FUTURE_SECONDS, 2], elapsed s [B, 2*FUTURE_SECONDS], +inf
+        where the chain is shorter. What prediction scoring reads (no token lookups)."""
+        if self._box_futures is None:
+            n = int(2 * self.FUTURE_SECONDS)
+            anns = self.split_boxes()[4]
+            xy = np.full((len(anns), n, 2), np.inf)
+            times = np.full((len(anns), n), np.inf)
+            for i, tok in enumerate(anns):
+                cxy, ct = self.future_chain(tok, self.FUTURE_SECONDS)
+                if ct:
+                    xy[i, : len(ct)] = cxy
+                    times[i, : len(ct)] = ct
+            self._box_futures = (xy, times)
+        return self._box_futures
 
     def future_xy(self, ann_token: str, seconds: float) -> np.ndarray:
         """GT future of an annotation as ``PredictHelper.get_future_for_agent(..., in_agent_frame=False)``.

@@ -78,8 +78,8 @@ def load_cached(dataroot: str | Path, version: str, split: str) -> GroundTruth:
     except (OSError, EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, ImportError):
         pass
     gt = GroundTruth.load(dataroot, version, split)
-    gt.future_table()  # the vectorised prediction metrics use these: build them once, with the cache
-    gt.split_boxes()
+    gt.split_boxes()  # the vectorised prediction metrics read these: build them once, with the cache
+    gt.box_futures()
     if _identity(root, version, split) == key:  # tables unchanged while we read them
         _write_atomic(path, (key, gt))
     return gt

@@ -357,12 +357,14 @@ def match_entries(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...])
     Returns (entry, matched GT annotation token or None) for every entry of the evaluated classes,
     in descending-score order (ties: sample order, class index, file order), and the number of
     evaluated GT boxes (:func:`_match` with entry views)."""
-    ranked, ann, n_gt = _match(pf, gt, classes)
+    ranked, _, ann, n_gt = _match(pf, gt, classes)
     return [(PredEntry(pf, i), a) for i, a in zip(ranked.tolist(), ann)], n_gt
 
 
-def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tuple[np.ndarray, list[str | None], int]:
-    """:func:`match_entries` as rows: (ranked rows [M] int64, their GT annotation or None [M], evaluated GT boxes).
+def _match(pf: PredictionFile, gt: GroundTruth,
+           classes: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str | None], int]:
+    """:func:`match_entries` as rows: (ranked rows [M] int64, their GT box in :meth:`GroundTruth.split_boxes`
+    or -1 [M], its annotation token or None [M], evaluated GT boxes).
 
     Candidates for all samples at once: every (entry, GT box) pair of one sample and class closer than
     2 m (``np.hypot``, as one [P, G] matrix per sample would give), sorted by the entry's rank in its
@@ -375,7 +377,7 @@ def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tup
     n_gt = int(g_keep.sum())
     sel = np.flatnonzero(wanted[pf.cls])
     ranked = sel[np.lexsort((sel, pf.cls[sel], pf.sample_pos[sel], -pf.score[sel]))]
-    ann_of: dict[int, str] = {}
+    box_of: dict[int, int] = {}
     if len(sel) and n_gt:
         n_cls = len(TRACKING_CLASSES)
         g_rows = np.flatnonzero(g_keep)
@@ -399,10 +401,12 @@ def _match(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...]) -> tup
             for pi, gi in zip(p[walk].tolist(), g[walk].tolist()):
                 if pi != last and gi not in taken:
                     taken.add(gi)
-                    ann_of[pi] = g_ann[gi]
+                    box_of[pi] = gi
                     last = pi
-    get = ann_of.get
-    return ranked, [get(i) for i in ranked.tolist()], n_gt
+    box = np.full(len(pf.score), -1, dtype=np.int64)
+    box[list(box_of)] = list(box_of.values())
+    box = box[ranked]
+    return ranked, box, [g_ann[b] if b >= 0 else None for b in box.tolist()], n_gt
 
 
 def recall_threshold(matched: list[tuple[PredEntry, str | None]], n_gt: int, tp_recall: float) -> float | None:
@@ -497,8 +501,8 @@ def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str,
 
 def _evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...], tp_recall: float | None,
                          horizons_s: tuple[int, ...], ks: tuple[int, ...]):
-    ranked, ann, n_gt = _match(pf, gt, classes)
-    hit = np.fromiter((a is not None for a in ann), dtype=bool, count=len(ann))
+    ranked, box, ann, n_gt = _match(pf, gt, classes)
+    hit = box >= 0
     out: dict[str, float] = {"pred_gt_boxes": float(n_gt)}
     kept_all = ranked
     if tp_recall is not None:
@@ -506,16 +510,16 @@ def _evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str
         out["pred_score_threshold"] = float("nan") if thr is None else thr
         if thr is not None:
             keep = pf.score[ranked] >= thr
-            ranked, hit = ranked[keep], hit[keep]
+            ranked, hit, box = ranked[keep], hit[keep], box[keep]
             ann = [a for a, k in zip(ann, keep.tolist()) if k]
         kept_all = ranked[hit]
-    scored_rows = ranked[hit]
+    scored_rows, scored_box = ranked[hit], box[hit]
     scored_ann = [a for a in ann if a is not None]
     pairs_by_h: dict[int, list[tuple[PredEntry, str]]] = {}
     fut_xy = fut_t = None
     tc_pairs = False  # not computed yet (None: there is no pair)
     if horizons_s and len(scored_rows):
-        fut_xy, fut_t = _futures(scored_ann, gt, max(horizons_s))
+        fut_xy, fut_t = _futures(scored_box, scored_ann, gt, max(horizons_s))
     for h in horizons_s:
         steps = int(round(h / DT_S))
         names = [f"{m}_k{k}_{h}s" for m in ("minade", "minfde", "mr", "mrfde") for k in ks]
@@ -566,13 +570,13 @@ class _Pairs(Sequence):
         return PredEntry(self._pf, self._rows[i]), self._anns[i]
 
 
-def _futures(anns: list[str], gt: GroundTruth, seconds: int) -> tuple[np.ndarray, np.ndarray]:
-    """``gt.future_chain(ann, seconds)`` of each annotation as arrays (xy [n, S, 2], elapsed s [n, S]; +inf
-    where the chain is shorter); from the GT's precomputed table when ``seconds`` is what it was built for."""
+def _futures(boxes: np.ndarray, anns: list[str], gt: GroundTruth, seconds: int) -> tuple[np.ndarray, np.ndarray]:
+    """``gt.future_chain(ann, seconds)`` of each split box [n] (annotation ``anns[i]``) as arrays (xy [n, S, 2],
+    elapsed s [n, S]; +inf where the chain is shorter); from the GT's precomputed table when ``seconds`` is
+    what it was built for."""
     if seconds == gt.FUTURE_SECONDS:
-        row_of, xy, times = gt.future_table()
-        rows = [row_of[a] for a in anns]
-        return xy[rows], times[rows]
+        xy, times = gt.box_futures()
+        return xy[boxes], times[boxes]
     n = max(int(2 * seconds), 0)
     xy = np.full((len(anns), n, 2), np.inf)
     times = np.full((len(anns), n), np.inf)
