@@ -210,3 +210,13 @@ def test_companion_for_an_existing_file(tmp_path, preds, gt):
     proc = subprocess.run([sys.executable, "-m", "streammotp.evaluation.prediction_sidecar", str(bad)],
                           capture_output=True, text=True)
     assert proc.returncode == 1 and "no companion" in proc.stderr and not sidecar_path(bad).exists()
+
+
+def test_a_file_without_entries_has_a_companion_too(tmp_path, gt):
+    doc = {"meta": {"dt": 0.5, "horizon": 12, "k": 6}, "results": {t: [] for t in gt.sample_tokens}}
+    path = write_prediction_file(tmp_path / "predictions.json", doc)
+    assert read_sidecar(path)[1].modes.shape == (0, 6, 12, 2)
+    pf = load_predictions(path, gt)
+    assert isinstance(pf._texts, ModeArray)
+    assert _results(pf, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt)
+    assert evaluate_prediction(pf, gt)[0]["pred_pairs_3s"] == 0

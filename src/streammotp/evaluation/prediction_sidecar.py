@@ -203,7 +203,7 @@ def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
     shape = ref_shape(doc, len(modes))
     if shape is None or shape != modes.shape[1:3]:
         return _note(side, f"modes {list(modes.shape)} do not fit the skeleton's entries and meta")
-    bad = ~np.isfinite(modes.reshape(len(modes), -1)).all(axis=1)
+    bad = ~np.isfinite(modes).all(axis=(1, 2, 3))
     if bad.any():
         raise SubmissionError(f"{_where(doc, int(np.argmax(bad)), path)}: modes has NaN or infinite values "
                               f"(in its companion {side.name})")
