@@ -220,3 +220,18 @@ def test_a_file_without_entries_has_a_companion_too(tmp_path, gt):
     assert isinstance(pf._texts, ModeArray)
     assert _results(pf, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt)
     assert evaluate_prediction(pf, gt)[0]["pred_pairs_3s"] == 0
+
+
+def test_entries_of_samples_outside_the_split_and_shuffled_order(tmp_path, gt, preds):
+    """A custom split allows samples of other scenes: their entries come first in the file (and the split's
+    samples in reverse order), so reference order and scoring order differ; every path agrees."""
+    other = sorted(gt.all_sample_tokens - set(gt.sample_tokens))[0]
+    first = next(v for v in preds["results"].values() if len(v) >= 2)
+    doc = {"meta": preds["meta"], "results": {other: json.loads(json.dumps(first[:2]))}}
+    doc["results"].update(reversed(list(preds["results"].items())))
+    path = write_prediction_file(tmp_path / "predictions.json", doc)
+    fast = load_predictions(path, gt)
+    assert isinstance(fast._texts, ModeArray) and fast._refs[0] != 0
+    plain = parse_predictions(json.loads(path.read_text()), gt)
+    assert _results(fast, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt) == _results(plain, gt)
+    np.testing.assert_array_equal(fast.modes, plain.modes)
