@@ -3,8 +3,9 @@ at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 C
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
 ``python -m bench bench_model [--quick] [--threads=1,2] [--dim=64 --heads=4]``; writes bench/results/model.json
-(``model_dim64.json`` for another width). ``--widths``: only the online step, 1 thread, of the default
-width and of the demo width (conf/demo.yaml) side by side in one run -> bench/results/model_widths.json.
+(``model_dim64.json`` for another width). ``--widths``: only the online step, 1 thread, of the default,
+``model=streammotp_deep`` and the demo's size (conf/demo.yaml) side by side in one run ->
+bench/results/model_widths.json.
 """
 
 import json
@@ -95,13 +96,25 @@ def _calibration() -> dict:
     return {"loadavg_1m": os.getloadavg()[0], "cpus": os.cpu_count(), "matmul_gflops_1thread": gflops}
 
 
-DEMO_WIDTH = {"dim": 64, "heads": 4, "num_layers": 1, "pred_layers": 1, "neighbours": 8}  # conf/demo.yaml
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def named_widths() -> dict[str, dict]:
+    """Model overrides of the sizes the project names: the default, ``model=streammotp_deep`` and the demo's."""
+    import yaml
+
+    deep = yaml.safe_load((CONF / "model" / "streammotp_deep.yaml").read_text())
+    demo = yaml.safe_load((CONF / "demo.yaml").read_text())["overrides"]
+    return {"default": {},
+            "deep": {k: v for k, v in deep.items() if k not in ("defaults", "name")},
+            "demo": {k[len("model."):]: yaml.safe_load(v) for k, v in (o.split("=", 1) for o in demo)
+                     if k.startswith("model.")}}
 
 
 def compare_widths(calib: dict, sizes: list[int]) -> int:
-    """Online step (eval, no grad, 1 thread) of the default and the demo width, interleaved per size."""
+    """Online step (eval, no grad, 1 thread) of the named sizes, interleaved per object count."""
     torch.set_num_threads(1)
-    widths = {"default": {}, "demo": DEMO_WIDTH}
+    widths = named_widths()
     models = {}
     for name, w in widths.items():
         torch.manual_seed(0)
@@ -118,10 +131,11 @@ def compare_widths(calib: dict, sizes: list[int]) -> int:
         rows.append(row)
         print(f"N={n:4d}  " + "  ".join(f"{k} {v:7.1f}" for k, v in row.items() if k != "objects"), flush=True)
     params = {name: m.num_parameters for name, m in models.items()}
-    print(f"\n{'objects':>7} {'default ms':>11} {'demo ms':>9}   (default: conf/model/streammotp.yaml, "
-          f"{params['default']} params; demo: {DEMO_WIDTH}, {params['demo']} params)")
+    print(f"\n{'objects':>7} " + " ".join(f"{name + ' ms':>11}" for name in widths))
     for r in rows:
-        print(f"{r['objects']:>7} {r['default_step_ms']:>11.1f} {r['demo_step_ms']:>9.1f}")
+        print(f"{r['objects']:>7} " + " ".join(f"{r[name + '_step_ms']:>11.1f}" for name in widths))
+    for name, w in widths.items():
+        print(f"  {name}: {w or 'conf/model/streammotp.yaml'}, {params[name]} parameters")
     out = RESULTS.with_name("model_widths.json")
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"widths": widths, "params": params, "machine": calib, "rows": rows}, indent=2))

@@ -12,8 +12,9 @@ KEYS = ["affinity", "log_plan", "uncertainty", "pred_det", "prob_det", "pred_trk
 
 
 def _outputs(stpe: bool, window):
+    """Two interaction and two decoder layers: the refinement from the previous layer's endpoints is covered too."""
     torch.manual_seed(0)
-    model = build_model(ModelConfig(dim=32, heads=4, num_layers=1, pred_layers=1, num_modes=3, stpe=stpe)).eval()
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=2, pred_layers=2, num_modes=3, stpe=stpe)).eval()
     with torch.no_grad():
         return rollout(model, window)
 

@@ -1,13 +1,16 @@
 # StreamMOTP (paper section III). Fields of streammotp.model.config.ModelConfig; lengths in m, times in s.
+# The paper gives no widths. This default runs one online step at 200 objects within 50 ms on one CPU core
+# (bench/bench_model.py); model=streammotp_deep (8 heads, 16 neighbours, 2 decoder layers) is ~1.7x slower
+# and was no better in a 3-epoch A/B on the synthetic default (README, "Model sizes").
 name: streammotp
 dim: 128              # D, latent width
-heads: 8
+heads: 4
 num_layers: 2         # L interaction layers (Eq. 5), each cross- then self-attention, both branches
 ffn_mult: 2
-neighbours: 16        # top-k neighbours per attention (memory N*k, not N^2)
+neighbours: 8         # top-k neighbours per attention (memory N*k, not N^2)
 radius: 50.0          # neighbours farther than this are ignored (null: top-k only)
 num_modes: 6          # K
-pred_layers: 2        # decoder layers of each GMM predictor (Eq. 7-9)
+pred_layers: 1        # decoder layers of each GMM predictor (Eq. 7-9); >1 refines from the previous layer's endpoints
 history_len: ${oc.select:data.history_len,4}   # Th
 future_len: ${oc.select:data.future_len,12}    # Tf (tracklet branch predicts Tf+1)
 num_classes: 7

@@ -9,13 +9,13 @@ class ModelConfig:
     """Hyper-parameters of the model. Lengths in metres, times in seconds."""
 
     dim: int = 128
-    heads: int = 8
+    heads: int = 4
     num_layers: int = 2
     ffn_mult: int = 2
-    neighbours: int = 16
+    neighbours: int = 8
     radius: float | None = 50.0
     num_modes: int = 6
-    pred_layers: int = 2
+    pred_layers: int = 1
     history_len: int = 4
     future_len: int = 12
     num_classes: int = 7
