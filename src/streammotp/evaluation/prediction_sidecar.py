@@ -17,7 +17,9 @@ A companion is used only when readable, of this format and its digest equals the
 is ignored with one line on stderr and the JSON is read. It is trusted as the writer's output: the
 digest proves it belongs to *this* JSON, not that its arrays are the JSON's numbers (anyone can write
 a companion with the right digest). To score files of unknown origin, pass ``use_sidecar=False``
-(``motp-score --no-sidecar``) or delete the companions.
+(``motp-score --no-sidecar``) or delete the companions. A companion is written only where the
+JSON-only fast reader applies too (same nesting and number checks), so both paths accept the same files.
+``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
 """
 
 from __future__ import annotations
