@@ -85,7 +85,8 @@ class MaskedAttention(nn.Module):
 
     def attend_projected(self, q: Tensor, kv: Tensor, valid: Tensor | None, rel: Tensor | None = None,
                          rel_weight: Tensor | None = None) -> Tensor:
-        """``rel [..., S, H]`` with ``rel_weight [2D, H]``: keys/values are ``kv + rel @ rel_weight.T``,
+        """``q [..., G, D]`` may lack leading dims of ``kv`` (queries shared by every item, projected once).
+        ``rel [..., S, H]`` with ``rel_weight [2D, H]``: keys/values are ``kv + rel @ rel_weight.T``,
         applied without building that ``[..., S, 2D]`` sum: the key part is folded into the queries
         (q . W_k r = (W_k^T q) . r) and the value part applied after pooling (sum w W_v r = W_v sum w r),
         which costs ``heads * H`` per (query, key) instead of ``H * 2D``. ``valid=None``: every key valid.
@@ -95,10 +96,13 @@ class MaskedAttention(nn.Module):
         heads into one matrix dimension (no copy of ``rel`` per head or per query).
         """
         h = self.heads
-        *lead, g, d = q.shape
+        qp = self.q(q)
+        if qp.dim() < kv.dim():  # queries shared by every item (e.g. the K anchor queries): project once
+            qp = qp.expand(*kv.shape[:-2], *qp.shape[-2:])
+        *lead, g, d = qp.shape
         s = kv.shape[-2]
         c = d // h
-        qh = self.q(q).view(*lead, g, h, c) * (1.0 / math.sqrt(c))
+        qh = qp.view(*lead, g, h, c) * (1.0 / math.sqrt(c))
         k, v = kv.view(*lead, s, 2, h, c).unbind(-3)
         if g == 1:
             scores = (qh * k).sum(-1).transpose(-1, -2).unsqueeze(-3)

@@ -52,7 +52,7 @@ class DecoderLayer(nn.Module):
 
     def forward(self, h: Tensor, prev_end: Tensor, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor,
                 ctx_rel: Tensor | None, aux: Tensor | None, aux_valid: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
-        """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]`` (or ``[K, 2]``: the anchors), context rows ``ctx_idx [B, A, c]`` of
+        """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]`` (first layer: ``[K, D]``, ``[K, 2]``), context rows ``ctx_idx [B, A, c]`` of
         ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``."""
         q = h + self.pos(prev_end)
         # STPE of the context tokens is per (agent, token): shared by the K queries.
@@ -85,10 +85,11 @@ class GMMPredictor(nn.Module):
         """Context features ``ctx [B, A, D]``, each agent's context tokens = its neighbours ``ctx_idx
         [B, A, c]`` (itself included) with STPE hidden ``ctx_rel``; ``anchors [K, 2]`` -> gmm
         ``[B, A, K, T, 5]``, logits ``[B, A, K]``."""
-        b, a = ctx.shape[:2]
         anchors = anchors.to(ctx.dtype)
-        h = (self.intention + self.anchor_enc(anchors)).expand(b, a, -1, -1)
-        end = anchors  # [K, 2]: the first layer encodes the K anchors once, not once per agent
+        # The first layer's queries are the same K for every agent ([K, D]): they are normalised and
+        # projected once; its context attention makes them per agent ([B, A, K, D]).
+        h = self.intention + self.anchor_enc(anchors)
+        end = anchors
         if aux_valid is not None:
             aux_valid = aux_valid & agent_mask.unsqueeze(-1)
         ctx_valid = ctx_valid & agent_mask.unsqueeze(-1)
