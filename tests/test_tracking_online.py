@@ -185,3 +185,27 @@ def test_env_refuses_to_run_without_state_primers(store):
     env = SceneReplayEnv(frames)
     td = env.reset()
     assert torch.equal(td["det", "xyz"], frames[0]["det", "xyz"])
+
+
+def test_greedy_above_is_descending_one_to_one_with_flat_order_ties():
+    """greedy_above == the rule it documents, taken literally: visit every entry by descending score
+    (ties in row-major order), keep it when >= threshold and its row and column are unused."""
+    from streammotp.tracking.association import greedy_above
+
+    rng = np.random.default_rng(0)
+    for i in range(200):
+        n, m = (int(v) for v in rng.integers(1, 25, 2))
+        score = rng.random((n, m))
+        score[rng.random((n, m)) < 0.3] = -1.0
+        if i % 2:
+            score = np.round(score, 1)  # many ties
+        entries = sorted(((-score[r, c], r * m + c) for r in range(n) for c in range(m)))
+        used_r, used_c, want = set(), set(), []
+        for neg, f in entries:
+            r, c = divmod(f, m)
+            if -neg >= 0.2 and r not in used_r and c not in used_c:
+                used_r.add(r)
+                used_c.add(c)
+                want.append((r, c))
+        rows, cols = greedy_above(score, 0.2)
+        assert list(zip(rows.tolist(), cols.tolist())) == want

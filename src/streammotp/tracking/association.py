@@ -40,14 +40,14 @@ def greedy_above(score: np.ndarray, threshold: float) -> tuple[np.ndarray, np.nd
     n, m = score.shape
     if n == 0 or m == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    flat = np.argsort(-score, axis=None, kind="stable")
+    # Only entries above the threshold can match: sort those (row-major order, so a stable sort keeps
+    # ties in flat-index order, as a stable sort of the whole matrix would).
+    cand_r, cand_c = np.nonzero(score >= threshold)
+    order = np.argsort(-score[cand_r, cand_c], kind="stable")
     used_r = np.zeros(n, bool)
     used_c = np.zeros(m, bool)
     rows, cols = [], []
-    for f in flat:
-        r, c = divmod(int(f), m)
-        if score[r, c] < threshold:
-            break
+    for r, c in zip(cand_r[order].tolist(), cand_c[order].tolist()):
         if used_r[r] or used_c[c]:
             continue
         used_r[r] = used_c[c] = True
