@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from streammotp.evaluation.prediction_sidecar import sidecar_path
 from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
@@ -218,6 +219,8 @@ def evaluate_tracker(tracker, store, split: str, cfg: EvalConfig, out_dir: str |
     out = Path(out_dir)
     trk_path, pred_path = collector.write(out)
     files = {"tracking": trk_path, "predictions": pred_path}
+    if sidecar_path(pred_path).exists():  # logged with the JSON, so downloaded artifacts score as fast
+        files["predictions_sidecar"] = sidecar_path(pred_path)
     metrics: dict[str, float] = {"ms_per_frame": stats.ms_per_frame, **extra}
     try:
         if cfg.export_devkit:
