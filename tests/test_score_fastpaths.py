@@ -68,9 +68,9 @@ def test_gt_cache_hit_miss_and_invalidation(root, plain_gt, tmp_path, monkeypatc
     monkeypatch.setattr(GroundTruth, "load", refuse)
     hit = gtcache.load_cached(root, VERSION, "two")
     _same_gt(hit, plain_gt)
-    ids, xy, t = hit.future_table()
-    ids0, xy0, t0 = plain_gt.future_table()
-    assert ids == ids0 and np.array_equal(xy, xy0) and np.array_equal(t, t0)
+    xy, t = hit.box_futures()
+    xy0, t0 = plain_gt.box_futures()
+    assert np.array_equal(xy, xy0) and np.array_equal(t, t0)
 
     # A changed table (one split annotation loses its points: the point filter drops it) invalidates the cache.
     path = root / VERSION / "sample_annotation.json"

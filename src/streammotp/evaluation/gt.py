@@ -68,11 +68,10 @@ class GroundTruth:
     ann_sample: dict[str, str] = field(repr=False)  # annotation token -> sample token
     ann_instance: dict[str, str] = field(repr=False)  # annotation token -> instance token
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
-    _future: tuple | None = field(default=None, repr=False, compare=False)
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
     _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
-    FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`box_futures` (and :meth:`future_table`) are built for it
+    FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`box_futures` is built for it
 
     def __getstate__(self) -> dict:
         """Pickled (the on-disk GT cache) with the annotation links as one nested pickle, unpickled on first
@@ -124,23 +123,6 @@ class GroundTruth:
                 xy.append(self.ann_xy[tok])
                 times.append(elapsed)
         return xy, times
-
-    def future_table(self) -> tuple[dict[str, int], np.ndarray, np.ndarray]:
-        """Every split annotation's ``future_chain(ann, FUTURE_SECONDS)`` as arrays, built once (and cached on
-        disk with the GT): (annotation token -> row, xy [A, 2*FUTURE_SECONDS, 2], elapsed s [A, 2*FUTURE_SECONDS],
-        padded with +inf where the chain is shorter)."""
-        if self._future is None:
-            n = int(2 * self.FUTURE_SECONDS)
-            tokens = list(self.ann_next)
-            xy = np.full((len(tokens), n, 2), np.inf)
-            times = np.full((len(tokens), n), np.inf)
-            for i, tok in enumerate(tokens):
-                cxy, ct = self.future_chain(tok, self.FUTURE_SECONDS)
-                if ct:
-                    xy[i, : len(ct)] = cxy
-                    times[i, : len(ct)] = ct
-            self._future = ({t: i for i, t in enumerate(tokens)}, xy, times)
-        return self._future
 
     def split_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
         """Every split GT box flattened, built once: sample position in ``sample_tokens`` [B], index in its
