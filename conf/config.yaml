@@ -25,7 +25,7 @@ paths:
 
 hydra:
   run:
-    dir: ${paths.runs}/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: ${paths.runs}/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}   # microseconds: runs started together get their own
   sweep:
-    dir: ${paths.root}/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: ${paths.root}/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
     subdir: ${hydra.job.num}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 
 import pytest
 import torch
@@ -75,3 +76,13 @@ def test_resolve_checkpoint_paths(tmp_path):
         ck.resolve_checkpoint(tmp_path, which="best")
     with pytest.raises(ck.CheckpointError, match="does not exist"):
         ck.resolve_checkpoint(tmp_path / "nope" / "last.pt")
+
+
+def test_run_folder_is_claimed_once(tmp_path):
+    from streammotp.engine.rundir import MARKER, RunDirTaken, claim_run_dir
+
+    run = claim_run_dir(tmp_path / "runs" / "a")
+    assert (run / MARKER).read_text().startswith(f"pid {os.getpid()} ")
+    with pytest.raises(RunDirTaken, match=r"runs/a already holds another training run \(pid "):
+        claim_run_dir(tmp_path / "runs" / "a")
+    claim_run_dir(tmp_path / "runs" / "b")

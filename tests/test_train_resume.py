@@ -190,3 +190,15 @@ def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny
     assert run.info.status == "FINISHED" and run.data.params["train.log_every"] == "1"
     change = [v for k, v in run.data.tags.items() if k.startswith("streammotp.resume.")]
     assert change and '"train.log_every": ["1", "2"]' in change[0]
+
+
+def test_fresh_run_into_a_taken_run_folder_is_refused(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    """A second fresh run given the folder of an existing run (two runs started in the same instant,
+    or a reused hydra.run.dir) stops before training and leaves that run's checkpoint untouched."""
+    before = (reference / ck.LAST).read_bytes()
+    args = [a for a in _overrides(root, tiny_dataroot, tiny_gt_det, "intruder") if not a.startswith("hydra.run.dir=")]
+    res = _train([*args, f"hydra.run.dir={reference}"])
+    assert res.returncode != 0
+    out = res.stdout + res.stderr
+    assert "already holds another training run" in out and str(reference) in out
+    assert (reference / ck.LAST).read_bytes() == before

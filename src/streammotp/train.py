@@ -50,9 +50,10 @@ def _run_dir(cfg) -> Path:
 
         return Path(HydraConfig.get().runtime.output_dir)
     except Exception:  # noqa: BLE001
-        import time
+        from datetime import datetime
 
-        return Path(str(cfg.paths.runs)) / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S")
+        now = datetime.now()
+        return Path(str(cfg.paths.runs)) / now.strftime("%Y-%m-%d") / now.strftime("%H-%M-%S-%f")
 
 
 def merge_resume_config(saved: dict, cfg, overrides: list[str]):
@@ -95,6 +96,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.distributed import broadcast_object, init_distributed, shutdown
+    from streammotp.engine.rundir import RunDirTaken, claim_run_dir
     from streammotp.engine.signals import StopRequest
     from streammotp.engine.trainer import Trainer, TrainConfig
 
@@ -128,7 +130,16 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         cfg = merge_resume_config(saved_state["config"], cfg,
                                  _command_line_overrides() if overrides is None else list(overrides))
     else:
-        run_dir = broadcast_object(ctx, str(_run_dir(cfg)) if ctx.is_main else None)
+        claimed = None
+        if ctx.is_main:
+            try:
+                claimed = str(claim_run_dir(_run_dir(cfg)))
+            except RunDirTaken as err:
+                claimed = err
+        claimed = broadcast_object(ctx, claimed)
+        if isinstance(claimed, RunDirTaken):
+            raise claimed
+        run_dir = claimed
     run_dir = Path(run_dir)
     if ctx.is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
