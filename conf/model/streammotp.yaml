@@ -1,9 +1,9 @@
 # StreamMOTP (paper section III). Fields of streammotp.model.config.ModelConfig; lengths in m, times in s.
 # The paper gives no widths. This default runs one online step at 200 objects within 50 ms on one CPU core
-# (bench/bench_model.py); model=streammotp_deep (8 heads, 16 neighbours, 2 decoder layers) is ~1.7x slower
-# and was no better in a 3-epoch A/B on the synthetic default (README, "Model sizes").
+# (bench/bench_model.py); model=streammotp_deep (D = 128, 8 heads, 16 neighbours, 2 decoder layers) is ~2x
+# slower. 3-epoch A/B on the synthetic default: README, "Model sizes".
 name: streammotp
-dim: 128              # D, latent width
+dim: 96               # D, latent width
 heads: 4
 num_layers: 2         # L interaction layers (Eq. 5), each cross- then self-attention, both branches
 ffn_mult: 2

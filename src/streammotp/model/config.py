@@ -8,7 +8,7 @@ from typing import Any, Mapping
 class ModelConfig:
     """Hyper-parameters of the model. Lengths in metres, times in seconds."""
 
-    dim: int = 128
+    dim: int = 96
     heads: int = 4
     num_layers: int = 2
     ffn_mult: int = 2

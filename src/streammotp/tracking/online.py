@@ -115,10 +115,10 @@ class OnlineTracker:
         td.set("trk", bank_to_trk(bank, self.capacity))
         if state is not None:
             td.set("state", state)
-        td = self.model.associate(td.unsqueeze(0)).squeeze(0)
-        new_bank, det_id, boxes = self.update_bank(td, bank)
-        td.set(("det", "id"), det_id)
-        td = self.model.commit(td.unsqueeze(0)).squeeze(0)
+        td = self.model.associate(td.unsqueeze(0))  # the model's batch [1] is kept until the memory write
+        new_bank, det_id, boxes = self.update_bank(td[0], bank)
+        td.set(("det", "id"), det_id.unsqueeze(0))
+        td = self.model.commit(td).squeeze(0)
         return new_bank, td, boxes
 
     def update_bank(self, td: TensorDict, bank: TensorDict) -> tuple[TensorDict, torch.Tensor, TrackedBoxes]:
