@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from streammotp.evaluation.annotation_table import read_split_annotations
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
 from streammotp.evaluation.jsonio import read_json
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
@@ -195,6 +196,7 @@ class GroundTruth:
         split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
         sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
         in_split = set(sample_tokens)
+        tables["sample_annotation"] = read_split_annotations(root / version / "sample_annotation.json", in_split)
         anns_of: dict[str, list[dict]] = {}
         ann_next: dict[str, str] = {}
         ann_xy: dict[str, tuple[float, float]] = {}
@@ -254,7 +256,8 @@ def _read_tables(folder: Path) -> dict[str, list[dict]]:
     for name, path in zip(_TABLES, table_paths(folder)):
         if not path.is_file():
             raise DatarootError(f"missing table {path}")
-        out[name] = read_json(path)
+        if name != "sample_annotation":  # read per split by GroundTruth.load (annotation_table)
+            out[name] = read_json(path)
     return out
 
 

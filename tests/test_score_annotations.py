@@ -1,0 +1,42 @@
+"""sample_annotation.json read per split (evaluation.annotation_table): the same entries as parsing the
+whole table and filtering it, on real and synthetic tables and on shapes the fast cut must refuse."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from streammotp.evaluation.annotation_table import _cut, read_split_annotations
+from streammotp.evaluation.jsonio import read_json
+
+
+def _check_table(folder, fraction: int) -> None:
+    table = read_json(folder / "sample_annotation.json")
+    samples = read_json(folder / "sample.json")
+    wanted = {s["token"] for s in samples[::fraction]}
+    fast = _cut((folder / "sample_annotation.json").read_bytes(), wanted)
+    assert fast is not None, "the fast path should apply to a devkit-format table"
+    assert fast == [a for a in table if a["sample_token"] in wanted]
+
+
+@pytest.mark.shared
+def test_real_mini_table(mini_dataroot):
+    _check_table(mini_dataroot / "v1.0-mini", 3)
+
+
+def test_synthetic_table(synth_dataroot):
+    _check_table(synth_dataroot / "v1.0-trainval", 4)
+
+
+@pytest.mark.parametrize("rows", [
+    [{"token": "a", "sample_token": "s1", "x": {"nested": 1}}, {"token": "c", "sample_token": "s2"}],
+    [{"token": "b{", "sample_token": "s1", "name": "}"}, {"token": "c", "sample_token": "s2"}],
+    [{"token": "a", "name": "x}y", "sample_token": "s1"}],
+])
+def test_odd_shapes_give_the_same_entries(tmp_path, rows):
+    """Nested objects and braces inside strings: the cut refuses them (whole table parsed) or is exact."""
+    path = tmp_path / "sample_annotation.json"
+    path.write_text(json.dumps(rows, indent=1))
+    wanted = {"s1"}
+    assert read_split_annotations(path, wanted) == [r for r in rows if r["sample_token"] in wanted]
