@@ -158,3 +158,15 @@ def test_malformed_number_in_a_scored_mode_is_named(plain_gt, small_preds, tmp_p
     pf = load_predictions(path, plain_gt)
     with pytest.raises(SubmissionError, match="entry 0: modes has a malformed number"):
         pf.modes  # noqa: B018
+
+
+def test_box_futures_equal_each_box_future_chain(plain_gt):
+    """The vectorised futures of every split box equal the devkit-rule chain walked box by box."""
+    xy, times = plain_gt.box_futures()
+    n = xy.shape[1]
+    for i, tok in enumerate(plain_gt.split_boxes()[4]):
+        cxy, ct = plain_gt.future_chain(tok, plain_gt.FUTURE_SECONDS)
+        want_xy, want_t = np.full((n, 2), np.inf), np.full(n, np.inf)
+        if ct:
+            want_xy[: len(ct)], want_t[: len(ct)] = cxy, ct
+        assert np.array_equal(xy[i], want_xy) and np.array_equal(times[i], want_t), tok

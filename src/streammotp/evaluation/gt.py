@@ -145,15 +145,26 @@ class GroundTruth:
         (and cached on disk with the GT): xy [B, 2*FUTURE_SECONDS, 2], elapsed s [B, 2*FUTURE_SECONDS], +inf
         where the chain is shorter. What prediction scoring reads (no token lookups)."""
         if self._box_futures is None:
+            # future_chain for every box at once: one vectorised step along the `next` links per keyframe.
             n = int(2 * self.FUTURE_SECONDS)
+            limit = self.FUTURE_SECONDS + 0.15
+            tokens = list(self.ann_next)
+            row = {t: i for i, t in enumerate(tokens)}
+            nxt = np.array([row.get(self.ann_next[t], -1) for t in tokens] + [-1], dtype=np.int64)
+            stamp = np.array([self.sample_timestamp[self.ann_sample[t]] for t in tokens] + [0], dtype=np.int64)
+            pos = np.array([self.ann_xy[t] for t in tokens] + [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
             anns = self.split_boxes()[4]
+            cur = np.array([row[t] for t in anns], dtype=np.int64)
+            t0 = stamp[cur]
             xy = np.full((len(anns), n, 2), np.inf)
             times = np.full((len(anns), n), np.inf)
-            for i, tok in enumerate(anns):
-                cxy, ct = self.future_chain(tok, self.FUTURE_SECONDS)
-                if ct:
-                    xy[i, : len(ct)] = cxy
-                    times[i, : len(ct)] = ct
+            alive = np.ones(len(anns), dtype=bool)
+            for k in range(n):
+                cur = np.where(alive, nxt[cur], -1)
+                elapsed = np.abs(stamp[cur] - t0) / 1e6
+                alive &= (cur >= 0) & (elapsed < limit)  # the chain's times increase: the first miss ends it
+                xy[alive, k] = pos[cur[alive]]
+                times[alive, k] = elapsed[alive]
             self._box_futures = (xy, times)
         return self._box_futures
 
