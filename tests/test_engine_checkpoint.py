@@ -86,3 +86,24 @@ def test_run_folder_is_claimed_once(tmp_path):
     with pytest.raises(RunDirTaken, match=r"runs/a already holds another training run \(pid "):
         claim_run_dir(tmp_path / "runs" / "a")
     claim_run_dir(tmp_path / "runs" / "b")
+
+
+def test_run_folder_of_a_gone_claimant_without_checkpoint_is_claimed_again(tmp_path):
+    """A requeued job whose first attempt died before any checkpoint restarts in its own folder; once a
+    checkpoint exists the folder stays refused (only resume= continues it)."""
+    import socket
+    import subprocess
+    import sys
+
+    from streammotp.engine.rundir import MARKER, RunDirTaken, claim_run_dir
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / MARKER).write_text(f"pid {gone.stdout.strip()} on {socket.gethostname()} at 2026-01-01 00:00:00\n")
+    claim_run_dir(run)
+    assert (run / MARKER).read_text().startswith(f"pid {os.getpid()} ")
+    (run / MARKER).write_text(f"pid {gone.stdout.strip()} on {socket.gethostname()} at 2026-01-01 00:00:00\n")
+    (run / "last.pt").write_bytes(b"x")
+    with pytest.raises(RunDirTaken):
+        claim_run_dir(run)

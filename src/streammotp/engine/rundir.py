@@ -2,7 +2,10 @@
 
 Two trainings started in the same second (two shells, a job array) used to get the same Hydra run
 folder and overwrote each other's ``last.pt``; a resume would then continue the wrong run. The claim
-is an exclusively created marker file; resuming reuses the folder of the run it continues.
+is an exclusively created marker file; resuming reuses the folder of the run it continues. A folder
+whose claimant is gone (its process has ended on this host, or it ran on another host) and which
+holds no checkpoint is claimed again: a requeued job that died before its first checkpoint restarts
+in its own folder, and nothing is lost.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import time
 from pathlib import Path
 
 MARKER = ".streammotp-run"
+CHECKPOINTS = ("last.pt", "last.prev.pt", "best.pt")
 
 
 class RunDirTaken(RuntimeError):
@@ -28,8 +32,26 @@ def claim_run_dir(run_dir: str | Path) -> Path:
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except FileExistsError:
         owner = marker.read_text(errors="replace").strip() or "unknown"
-        raise RunDirTaken(f"run folder {run_dir} already holds another training run ({owner}); start this one "
-                          f"elsewhere (hydra.run.dir=...) or continue that one (resume=...)") from None
+        if any((run_dir / name).exists() for name in CHECKPOINTS) or _alive(owner):
+            raise RunDirTaken(f"run folder {run_dir} already holds another training run ({owner}); start this "
+                              f"one elsewhere (hydra.run.dir=...) or continue that one (resume=...)") from None
+        fd = os.open(marker, os.O_TRUNC | os.O_WRONLY)
     with os.fdopen(fd, "w") as f:
         f.write(f"pid {os.getpid()} on {socket.gethostname()} at {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
     return run_dir
+
+
+def _alive(owner: str) -> bool:
+    """Whether the claimant named by a marker (``pid N on HOST at ...``) still runs; unreadable: assume so."""
+    parts = owner.split()
+    if len(parts) < 4 or parts[0] != "pid" or parts[2] != "on" or not parts[1].isdigit():
+        return True
+    if parts[3] != socket.gethostname():
+        return False  # another host: a requeued job's earlier attempt; only a checkpoint protects the folder
+    try:
+        os.kill(int(parts[1]), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
