@@ -69,8 +69,9 @@ class MaskedAttention(nn.Module):
     """Multi-head attention of ``G`` queries over ``S`` per-item keys/values, with a key mask.
 
     ``q [..., G, D]``, ``kv [..., S, D]`` (already carrying any relative encoding), ``valid [..., S]``
-    -> ``[..., G, D]``. A query with no valid key gets a zero output (no NaN). ``attend_projected``
-    takes keys/values already projected (``[..., S, 2D]``), for neighbour attention.
+    (None: all valid) -> ``[..., G, D]``. A query with no valid key gets a zero output (no NaN).
+    ``attend_projected`` takes keys/values already projected (``[..., S, 2D]``, gathered neighbours of
+    several queries per item); ``attend_gathered`` takes them unprojected (one query per item).
     """
 
     def __init__(self, dim: int, heads: int):
@@ -124,7 +125,6 @@ class MaskedAttention(nn.Module):
         if valid is None:
             return out
         return out * valid.any(-1, keepdim=True).unsqueeze(-1).to(out.dtype)
-
 
     def attend_gathered(self, q: Tensor, x: Tensor, valid: Tensor, rel: Tensor | None = None,
                         rel_weight: Tensor | None = None) -> Tensor:
