@@ -15,8 +15,9 @@ import socket
 import time
 from pathlib import Path
 
+from streammotp.engine.checkpoint import BEST, LAST, PREVIOUS
+
 MARKER = ".streammotp-run"
-CHECKPOINTS = ("last.pt", "last.prev.pt", "best.pt")
 
 
 class RunDirTaken(RuntimeError):
@@ -32,7 +33,7 @@ def claim_run_dir(run_dir: str | Path) -> Path:
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     except FileExistsError:
         owner = marker.read_text(errors="replace").strip() or "unknown"
-        if any((run_dir / name).exists() for name in CHECKPOINTS) or _alive(owner):
+        if any((run_dir / name).exists() for name in (LAST, PREVIOUS, BEST)) or _alive(owner):
             raise RunDirTaken(f"run folder {run_dir} already holds another training run ({owner}); start this "
                               f"one elsewhere (hydra.run.dir=...) or continue that one (resume=...)") from None
         fd = os.open(marker, os.O_TRUNC | os.O_WRONLY)

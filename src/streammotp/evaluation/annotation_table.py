@@ -39,7 +39,7 @@ def read_split_annotations(path: str | Path, sample_tokens: set[str]) -> list[di
 
 
 def _cut(data: bytes, sample_tokens: set[str]) -> list[dict[str, Any]] | None:
-    if _orjson is None:
+    if _orjson is None or not _LIST_START.match(data):
         return None
     wanted = {t.encode() for t in sample_tokens}
     find, rfind = data.find, data.rfind
@@ -53,8 +53,6 @@ def _cut(data: bytes, sample_tokens: set[str]) -> list[dict[str, Any]] | None:
             return None  # two sample tokens in one object, or no closing brace
         parts.append(data[start:end + 1])
         last_end = end
-    if not _LIST_START.match(data):
-        return None
     try:
         entries = _orjson.loads(b"[" + b",".join(parts) + b"]")
     except _orjson.JSONDecodeError:

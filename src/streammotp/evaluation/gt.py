@@ -213,10 +213,8 @@ class GroundTruth:
         ann_xy: dict[str, tuple[float, float]] = {}
         ann_sample: dict[str, str] = {}
         ann_instance: dict[str, str] = {}
-        for a in tables["sample_annotation"]:
+        for a in tables["sample_annotation"]:  # the split's only: a track never leaves its scene
             st = a["sample_token"]
-            if st not in in_split:  # a track never leaves its scene: the split's annotations suffice
-                continue
             anns_of.setdefault(st, []).append(a)
             tok = a["token"]
             ann_next[tok] = a["next"]

@@ -66,14 +66,14 @@ class Interaction(nn.Module):
             found[name] = (idx, valid & q.mask.unsqueeze(-1))
         deltas: dict[str, Tensor] = {}
         if self.stpe is not None:
-            poses = {id(det): det.pose, id(trk): trk.pose}
+            pose = {"d": det.pose, "t": trk.pose}  # by the letters of a set's name: query's, then key's
             by_k: dict[int, list[str]] = {}
             for name, (idx, _) in found.items():
                 by_k.setdefault(idx.shape[-1], []).append(name)
             for names in by_k.values():
-                q_pose = torch.cat([poses[id(pairs[n][0])] for n in names], 1).unsqueeze(2)
+                q_pose = torch.cat([pose[n[0]] for n in names], 1).unsqueeze(2)
                 q_t = torch.cat([pairs[n][0].t for n in names], 1).unsqueeze(2)
-                k_pose = torch.cat([gather(poses[id(pairs[n][1])], found[n][0]) for n in names], 1)
+                k_pose = torch.cat([gather(pose[n[1]], found[n][0]) for n in names], 1)
                 k_t = torch.cat([gather(pairs[n][1].t, found[n][0]) for n in names], 1)
                 sizes = [found[n][0].shape[1] for n in names]
                 for n, delta in zip(names, self.stpe(q_pose, q_t, k_pose, k_t).split(sizes, dim=1)):

@@ -190,8 +190,10 @@ class AttentionBlock(nn.Module):
 
     def forward_neighbours(self, x: Tensor, src: Tensor, idx: Tensor, valid: Tensor, rel: Tensor | None) -> Tensor:
         """``x [B, Q, G, D]`` attends to rows ``idx [B, Q, k]`` of ``src [B, S, D]`` with keys/values
-        W(LN(F_j) + delta_ij): ``src`` is projected once (``S`` rows), then gathered, plus the
-        projected STPE hidden ``rel [B, Q, k, H]``; equal to projecting the ``Q * k`` gathered rows."""
+        W(LN(F_j) + delta_ij), ``delta`` the STPE hidden ``rel [B, Q, k, H]`` (folded, see
+        ``attend_projected``). One query per object (``G = 1``): the normalised rows are gathered and
+        projected through the query (``attend_gathered``); several: ``src`` is projected once (``S``
+        rows), then gathered. Both equal projecting the ``Q * k`` gathered rows."""
         w_rel = self.rel.weight if rel is not None and self.rel is not None else None
         rel = rel if w_rel is not None else None
         if x.shape[-2] == 1:
