@@ -16,12 +16,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from streammotp.evaluation.jsonio import orjson as _orjson
 from streammotp.evaluation.jsonio import read_json
-
-try:
-    import orjson as _orjson
-except ImportError:  # optional
-    _orjson = None
 
 _SAMPLE_TOKEN = re.compile(rb'"sample_token"\s*:\s*"([^"\\]*)"')
 _LIST_START = re.compile(rb"\s*\[")

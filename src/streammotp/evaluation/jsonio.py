@@ -6,17 +6,17 @@ import json
 from pathlib import Path
 from typing import Any
 
-try:
-    import orjson as _orjson
-except ImportError:  # optional
-    _orjson = None
+try:  # the one optional import of it, shared by the evaluation's readers (None when absent)
+    import orjson
+except ImportError:  # optional: without it the fast readers built on it step aside
+    orjson = None
 
 
 def read_json(path: str | Path) -> Any:
     data = Path(path).read_bytes()
-    if _orjson is not None:
+    if orjson is not None:
         try:
-            return _orjson.loads(data)
-        except _orjson.JSONDecodeError:
+            return orjson.loads(data)
+        except orjson.JSONDecodeError:
             pass  # e.g. NaN literals, which orjson refuses and json accepts: let json decide
     return json.loads(data)

@@ -24,12 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from streammotp.evaluation.jsonio import orjson as _orjson
 from streammotp.evaluation.submission import SubmissionError, load_json
-
-try:
-    import orjson as _orjson
-except ImportError:  # optional
-    _orjson = None
 
 _KEY = b'"modes"'
 _VALUE_START = re.compile(rb"\s*:\s*\[")

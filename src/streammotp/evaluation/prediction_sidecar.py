@@ -33,13 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from streammotp.evaluation.jsonio import orjson as _orjson
 from streammotp.evaluation.prediction_json import read_cut, ref_shape
 from streammotp.evaluation.submission import SubmissionError
-
-try:
-    import orjson as _orjson
-except ImportError:  # optional: without it no companion is written or read
-    _orjson = None
 
 SUFFIX = ".sidecar.npz"
 FORMAT = 1
