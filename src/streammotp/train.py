@@ -140,9 +140,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         if isinstance(claimed, RunDirTaken):
             raise claimed
         run_dir = claimed
-    run_dir = Path(run_dir)
-    if ctx.is_main:
-        run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = Path(run_dir)  # a resumed run's folder exists; a fresh one was made by its claim
 
     config_dict = OmegaConf.to_container(cfg, resolve=True)
     config_dict = {k: v for k, v in config_dict.items() if k != "hydra"}
