@@ -40,3 +40,21 @@ def test_odd_shapes_give_the_same_entries(tmp_path, rows):
     path.write_text(json.dumps(rows, indent=1))
     wanted = {"s1"}
     assert read_split_annotations(path, wanted) == [r for r in rows if r["sample_token"] in wanted]
+
+
+@pytest.mark.parametrize("text", [
+    '[{"token": "a", "sample_token": "\\u0073\\u0031"}, {"token": "b", "sample_token": "s1"}]',  # escaped
+    '[{"token": "a", "sample_token": "s22"}, {"token": "b", "sample_token": "s1"}, {"token": "c", "sample_token": ""}]',
+    '[{"token": "sample_token", "sample_token": "s1"}, {"token": "b", "sample_token": "s2"}]',  # the key as a value
+    '[{"token": "a", "sample_token": "s2", "sample_token": "s1"}, {"token": "b", "sample_token": "s1"}]',  # twice
+    '[{"token": "a", "sample_token": "s1"}, {"token": "b"}, {"token": "c", "sample_token": "s1"}]',  # one without
+    '[\n{\n"token": "a",\n"sample_token" :\t"s1"\n}\n]',
+    '[]',
+])
+def test_token_texts_give_the_same_entries(tmp_path, text):
+    """Escapes, tokens of other lengths, the key as a value, a key twice in an entry, an entry without it,
+    whitespace: the same entries as the whole table parsed and filtered (fast or plain path)."""
+    path = tmp_path / "sample_annotation.json"
+    path.write_text(text)
+    for wanted in ({"s1"}, {"s2", "s1"}, set()):
+        assert read_split_annotations(path, wanted) == [r for r in read_json(path) if r.get("sample_token") in wanted]

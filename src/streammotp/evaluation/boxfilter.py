@@ -71,16 +71,17 @@ class BikeRacks:
 
 
 def keep_mask(xyz: np.ndarray, cls: np.ndarray, num_pts: np.ndarray, ego_xyz: np.ndarray,
-              racks: BikeRacks) -> np.ndarray:
-    """Which boxes the evaluation keeps. xyz [n, 3], cls [n] class index, num_pts [n] (-1 = unknown); [n] bool."""
+              racks: BikeRacks | None) -> np.ndarray:
+    """Which boxes the evaluation keeps. xyz [n, 3], cls [n] class index, num_pts [n] (-1 = unknown), ego_xyz
+    [3] (one sample) or [n, 3] (each box's sample: then ``racks`` must be None, no rack in any); [n] bool."""
     if len(xyz) == 0:
         return np.zeros(0, dtype=bool)
-    dx = xyz[:, 0] - ego_xyz[0]
-    dy = xyz[:, 1] - ego_xyz[1]
+    dx = xyz[:, 0] - ego_xyz[..., 0]
+    dy = xyz[:, 1] - ego_xyz[..., 1]
     keep = np.sqrt(dx ** 2 + dy ** 2) < CLASS_RANGE[cls]
     keep &= num_pts != 0
     check = keep & _RACK_FILTERED[cls]
-    if check.any() and len(racks):
+    if racks is not None and len(racks) and check.any():
         idx = np.flatnonzero(check)
         keep[idx[racks.contains(xyz[idx])]] = False
     return keep

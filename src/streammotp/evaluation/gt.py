@@ -25,7 +25,8 @@ from streammotp.nusc.classes import (
 )
 
 
-_LAZY_LINKS = ("ann_next", "ann_xy", "ann_sample", "ann_instance", "sample_timestamp")
+_NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
+_LINK_DICTS = ("ann_next", "ann_xy", "ann_sample", "ann_instance")  # built from the links when first read
 
 
 class DatarootError(ValueError):
@@ -64,11 +65,8 @@ class GroundTruth:
     sample_tokens: list[str]  # split samples in sample-table order (the devkit's order)
     all_sample_tokens: frozenset[str]  # every sample of the dataroot (to tell 'unknown' from 'not in split')
     predefined: bool
-    ann_next: dict[str, str] = field(repr=False)  # annotation token -> next annotation token ('' = none)
-    ann_xy: dict[str, tuple[float, float]] = field(repr=False)  # annotation token -> global xy
-    ann_sample: dict[str, str] = field(repr=False)  # annotation token -> sample token
-    ann_instance: dict[str, str] = field(repr=False)  # annotation token -> instance token
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
+    _links: "AnnotationLinks | bytes" = field(repr=False, compare=False)  # the split's annotations (bytes: pickled)
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
     _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -79,21 +77,42 @@ class GroundTruth:
         use: scoring reads :meth:`box_futures` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
         entries would be most of a cache read."""
         state = dict(self.__dict__)
-        links = {k: state.pop(k) for k in _LAZY_LINKS if k in state}
-        if links:
-            state["_links_pickle"] = pickle.dumps(links, protocol=pickle.HIGHEST_PROTOCOL)
+        if isinstance(state["_links"], AnnotationLinks):
+            state["_links"] = pickle.dumps(state["_links"], protocol=pickle.HIGHEST_PROTOCOL)
+        for name in _LINK_DICTS:
+            state.pop(name, None)
         return state
 
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
+    @property
+    def links(self) -> "AnnotationLinks":
+        """Every annotation of the split's samples, as columns (unpickled on first use)."""
+        if isinstance(self._links, bytes):
+            self._links = pickle.loads(self._links)
+        return self._links
 
-    def __getattr__(self, name: str):
-        """Only for attributes not set: the links of an unpickled GT, restored when first read."""
-        blob = self.__dict__.get("_links_pickle") if name in _LAZY_LINKS else None
-        if blob is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self.__dict__.update(pickle.loads(blob))
-        del self.__dict__["_links_pickle"]
+    @property
+    def ann_next(self) -> dict[str, str]:
+        """Annotation token -> next annotation token ('' = none)."""
+        return self._link_dict("ann_next", lambda ln: dict(zip(ln.token, ln.next)))
+
+    @property
+    def ann_xy(self) -> dict[str, tuple[float, float]]:
+        """Annotation token -> global xy."""
+        return self._link_dict("ann_xy", lambda ln: dict(zip(ln.token, map(tuple, ln.xy.tolist()))))
+
+    @property
+    def ann_sample(self) -> dict[str, str]:
+        """Annotation token -> sample token."""
+        return self._link_dict("ann_sample", lambda ln: dict(zip(ln.token, ln.sample)))
+
+    @property
+    def ann_instance(self) -> dict[str, str]:
+        """Annotation token -> instance token."""
+        return self._link_dict("ann_instance", lambda ln: dict(zip(ln.token, ln.instance)))
+
+    def _link_dict(self, name: str, build) -> dict:
+        if name not in self.__dict__:
+            self.__dict__[name] = build(self.links)
         return self.__dict__[name]
 
     @property
@@ -148,11 +167,11 @@ class GroundTruth:
             # future_chain for every box at once: one vectorised step along the `next` links per keyframe.
             n = int(2 * self.FUTURE_SECONDS)
             limit = self.FUTURE_SECONDS + 0.15
-            tokens = list(self.ann_next)
-            row = {t: i for i, t in enumerate(tokens)}
-            nxt = np.array([row.get(self.ann_next[t], -1) for t in tokens] + [-1], dtype=np.int64)
-            stamp = np.array([self.sample_timestamp[self.ann_sample[t]] for t in tokens] + [0], dtype=np.int64)
-            pos = np.array([self.ann_xy[t] for t in tokens] + [(0.0, 0.0)], dtype=np.float64).reshape(-1, 2)
+            links = self.links
+            row = {t: i for i, t in enumerate(links.token)}
+            nxt = np.array([row.get(t, -1) for t in links.next] + [-1], dtype=np.int64)
+            stamp = np.array([self.sample_timestamp[t] for t in links.sample] + [0], dtype=np.int64)
+            pos = np.concatenate([links.xy, np.zeros((1, 2))])
             anns = self.split_boxes()[4]
             cur = np.array([row[t] for t in anns], dtype=np.int64)
             t0 = stamp[cur]
@@ -207,46 +226,34 @@ class GroundTruth:
         split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
         sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
         in_split = set(sample_tokens)
-        tables["sample_annotation"] = read_split_annotations(root / version / "sample_annotation.json", in_split)
-        anns_of: dict[str, list[dict]] = {}
-        ann_next: dict[str, str] = {}
-        ann_xy: dict[str, tuple[float, float]] = {}
-        ann_sample: dict[str, str] = {}
-        ann_instance: dict[str, str] = {}
-        for a in tables["sample_annotation"]:  # the split's only: a track never leaves its scene
-            st = a["sample_token"]
-            anns_of.setdefault(st, []).append(a)
-            tok = a["token"]
-            ann_next[tok] = a["next"]
-            t = a["translation"]
-            ann_xy[tok] = (float(t[0]), float(t[1]))
-            ann_sample[tok] = st
-            ann_instance[tok] = a["instance_token"]
-
-        scenes: list[SceneGT] = []
-        for sc in tables["scene"]:
-            if sc["token"] not in split_scene_tokens:
-                continue
-            samples: list[SampleGT] = []
-            tok = sc["first_sample_token"]
-            while True:
-                rec = sample_rec.get(tok)
-                if rec is None:
-                    raise DatarootError(f"scene {sc['name']}: sample {tok!r} is not in sample.json")
-                if tok not in lidar_ego:
-                    raise DatarootError(f"sample {tok}: no LIDAR_TOP keyframe sample_data (needed for the ego pose)")
-                samples.append(_sample_gt(rec, lidar_ego[tok], anns_of.get(tok, []), inst_cat))
-                if tok == sc["last_sample_token"]:
-                    break
-                tok = rec["next"]
-                if tok == "":
-                    raise DatarootError(f"scene {sc['name']}: sample chain ends before last_sample_token")
-            scenes.append(SceneGT(token=sc["token"], name=sc["name"], samples=samples))
+        anns = read_split_annotations(root / version / "sample_annotation.json", in_split)
+        chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"]
+                  if sc["token"] in split_scene_tokens]
+        order = [tok for _, chain in chains for tok in chain]
+        xyz = np.array([a["translation"] for a in anns], dtype=np.float64).reshape(-1, 3)
+        links = AnnotationLinks(token=[a["token"] for a in anns], next=[a["next"] for a in anns],
+                                sample=[a["sample_token"] for a in anns], instance=[a["instance_token"] for a in anns],
+                                xy=np.ascontiguousarray(xyz[:, :2]))  # the split's only: a track never leaves its scene
+        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, xyz, links, _instance_codes(tables)))
+        scenes = [SceneGT(token=sc["token"], name=sc["name"], samples=[next(samples) for _ in chain])
+                  for sc, chain in chains]
         return cls(
             dataroot=str(root), version=version, split=split, scenes=scenes, sample_tokens=sample_tokens,
-            all_sample_tokens=frozenset(sample_rec), predefined=predefined, ann_next=ann_next, ann_xy=ann_xy,
-            ann_sample=ann_sample, ann_instance=ann_instance, sample_timestamp={t: int(r["timestamp"]) for t, r in sample_rec.items()},
+            all_sample_tokens=frozenset(sample_rec), predefined=predefined,
+            sample_timestamp={t: int(r["timestamp"]) for t, r in sample_rec.items()}, _links=links,
         )
+
+
+@dataclass
+class AnnotationLinks:
+    """The annotations of a split's samples as columns, in table order: what the future chains and the
+    devkit export read ([A] each)."""
+
+    token: list[str]
+    next: list[str]  # next annotation token of the instance ('' = none)
+    sample: list[str]
+    instance: list[str]
+    xy: np.ndarray  # [A, 2] float64 global xy
 
 
 _TABLES = ("category", "instance", "sensor", "calibrated_sensor", "ego_pose", "sample_data", "sample",
@@ -270,23 +277,76 @@ def _read_tables(folder: Path) -> dict[str, list[dict]]:
     return out
 
 
-def _sample_gt(rec: dict, ego_xyz: list[float], anns: list[dict], inst_cat: dict[str, str]) -> SampleGT:
-    racks = [a for a in anns if inst_cat[a["instance_token"]] == BICYCLE_RACK_CATEGORY]
-    rack_boxes = BikeRacks.from_annotations(racks)
-    keep_anns, cls = [], []
-    for a in anns:
-        name = category_to_tracking_name(inst_cat[a["instance_token"]])
-        if name is not None:
-            keep_anns.append(a)
-            cls.append(TRACKING_CLASSES.index(name))
-    xyz = np.array([a["translation"] for a in keep_anns], dtype=np.float64).reshape(-1, 3)
-    cls_arr = np.array(cls, dtype=np.int64)
-    npts = np.array([a["num_lidar_pts"] + a["num_radar_pts"] for a in keep_anns], dtype=np.int64)
-    ego = np.asarray(ego_xyz, dtype=np.float64)
-    keep = keep_mask(xyz, cls_arr, npts, ego, rack_boxes)
-    idx = np.flatnonzero(keep)
-    return SampleGT(
-        token=rec["token"], timestamp=int(rec["timestamp"]), ego_xyz=ego,
-        instance=[keep_anns[i]["instance_token"] for i in idx], ann=[keep_anns[i]["token"] for i in idx],
-        cls=cls_arr[idx], xyz=xyz[idx], racks=rack_boxes,
-    )
+def _sample_chain(scene: dict, sample_rec: dict[str, dict], lidar_ego: dict[str, list]) -> list[str]:
+    """The sample tokens of ``scene`` from first to last, checked (each in sample.json, with an ego pose)."""
+    chain, tok = [], scene["first_sample_token"]
+    while True:
+        rec = sample_rec.get(tok)
+        if rec is None:
+            raise DatarootError(f"scene {scene['name']}: sample {tok!r} is not in sample.json")
+        if tok not in lidar_ego:
+            raise DatarootError(f"sample {tok}: no LIDAR_TOP keyframe sample_data (needed for the ego pose)")
+        chain.append(tok)
+        if tok == scene["last_sample_token"]:
+            return chain
+        tok = rec["next"]
+        if tok == "":
+            raise DatarootError(f"scene {scene['name']}: sample chain ends before last_sample_token")
+
+
+def _instance_codes(tables: dict[str, list[dict]]) -> dict[str, int]:
+    """Instance token -> its tracking class index, ``_RACK`` (a bicycle rack) or ``_NOT_TRACKED``."""
+    code_of = {}
+    for c in tables["category"]:
+        name = category_to_tracking_name(c["name"])
+        code_of[c["token"]] = (TRACKING_CLASSES.index(name) if name is not None
+                               else _RACK if c["name"] == BICYCLE_RACK_CATEGORY else _NOT_TRACKED)
+    codes = {}
+    for inst in tables["instance"]:
+        try:
+            codes[inst["token"]] = code_of[inst["category_token"]]
+        except KeyError:
+            raise DatarootError(f"instance {inst['token']}: unknown category_token {inst['category_token']!r}") from None
+    return codes
+
+
+def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[str, list], anns: list[dict],
+                ann_xyz: np.ndarray, links: AnnotationLinks, codes: dict[str, int]) -> list[SampleGT]:
+    """The :class:`SampleGT` of each sample in ``order``: every annotation's class and filter at once, then
+    cut per sample (annotation table order within a sample, as ``sample['anns']``)."""
+    where = {t: i for i, t in enumerate(order)}
+    try:
+        code = np.array([codes[t] for t in links.instance], dtype=np.int64).reshape(-1)
+    except KeyError:
+        bad = next(i for i, t in enumerate(links.instance) if t not in codes)
+        raise DatarootError(f"sample_annotation {links.token[bad]}: unknown instance_token {links.instance[bad]!r}") from None
+    pos = np.array([where.get(t, -1) for t in links.sample], dtype=np.int64).reshape(-1)
+    ego = np.array([lidar_ego[t] for t in order], dtype=np.float64).reshape(-1, 3)
+    racks = {}
+    for i in np.flatnonzero((code == _RACK) & (pos >= 0)).tolist():
+        racks.setdefault(int(pos[i]), []).append(anns[i])
+    no_racks = BikeRacks.from_annotations([])
+    rack_boxes = [BikeRacks.from_annotations(racks[i]) if i in racks else no_racks for i in range(len(order))]
+
+    rows = np.flatnonzero((code >= 0) & (pos >= 0))
+    rows = rows[np.argsort(pos[rows], kind="stable")]
+    box_pos, cls = pos[rows], code[rows]
+    xyz = ann_xyz[rows]
+    npts = np.array([anns[i]["num_lidar_pts"] + anns[i]["num_radar_pts"] for i in rows.tolist()],
+                    dtype=np.int64).reshape(-1)
+    keep = keep_mask(xyz, cls, npts, ego[box_pos], None)
+    for i in racks:
+        sel = np.flatnonzero(box_pos == i)
+        keep[sel] = keep_mask(xyz[sel], cls[sel], npts[sel], ego[i], rack_boxes[i])
+    kept = np.flatnonzero(keep)
+    rows, box_pos, cls, xyz = rows[kept].tolist(), box_pos[kept], cls[kept], xyz[kept]
+    instance = [links.instance[i] for i in rows]
+    ann = [links.token[i] for i in rows]
+    bounds = np.searchsorted(box_pos, np.arange(len(order) + 1)).tolist()
+    out = []
+    for i, tok in enumerate(order):
+        a, b = bounds[i], bounds[i + 1]
+        out.append(SampleGT(token=tok, timestamp=int(sample_rec[tok]["timestamp"]), ego_xyz=ego[i],
+                            instance=instance[a:b], ann=ann[a:b], cls=cls[a:b].copy(), xyz=xyz[a:b].copy(),
+                            racks=rack_boxes[i]))
+    return out
