@@ -19,6 +19,7 @@ reads is a :class:`SubmissionError` naming the entry; one in a mode no metric re
 from __future__ import annotations
 
 import re
+from array import array
 from pathlib import Path
 from typing import Any
 
@@ -39,43 +40,45 @@ class ModeTexts:
 
     Scoring reads every mode only of the matched pairs and the top mode of the others (tc), ~40 % of
     the numbers; :meth:`parse` and :meth:`parse_mode` parse just those (orjson, one flat list per call).
-    ``spans[i]`` is the text of reference ``i``; ``where[i]`` names its entry for error messages.
+    ``spans[i]`` is the byte span of reference ``i`` in ``data``; ``doc`` the cut document (error messages).
     """
 
-    def __init__(self, data: bytes, spans: list[tuple[int, int]], where: list[str], k: int, horizon: int,
-                 mode_ends_compact: bool):
-        self.data, self.spans, self.where, self.k, self.horizon = data, spans, where, k, horizon
-        # Every span holds at most k "]]" (its k-1 inner mode ends, and its closing run); exactly k each iff
-        # no inner mode end has whitespace between its brackets: then the m-th "]]" ends mode m.
-        self.mode_ends_compact = mode_ends_compact
-
-    def _text(self, r: int) -> bytes:
-        start, stop = self.spans[r]
-        return self.data[start:stop]
+    def __init__(self, data: bytes, spans: list[tuple[int, int]], doc: dict[str, Any], source: str, k: int,
+                 horizon: int):
+        self.data, self.spans, self.doc, self.source, self.k, self.horizon = data, spans, doc, source, k, horizon
 
     def parse(self, refs: list[int]) -> np.ndarray:
         """Every mode of the given references: [n, k, horizon, 2]."""
-        return self._numbers([self._text(r) for r in refs], refs, self.k * self.horizon * 2).reshape(
-            len(refs), self.k, self.horizon, 2)
+        view, spans = memoryview(self.data), self.spans
+        texts = [view[slice(*spans[r])] for r in refs]
+        return self._numbers(texts, refs, self.k * self.horizon * 2).reshape(len(refs), self.k, self.horizon, 2)
 
     def parse_mode(self, refs: list[int], mode: list[int]) -> np.ndarray:
-        """Mode ``mode[j]`` of reference ``refs[j]``: [n, horizon, 2]. Mode m ends at the m-th ``]]`` (the
-        nesting is checked) unless whitespace parts some inner mode end's brackets: then all modes are parsed."""
-        if not self.mode_ends_compact:
-            return self.parse(refs)[np.arange(len(refs)), mode]
-        data, find = self.data, self.data.find
-        texts = []
+        """Mode ``mode[j]`` of reference ``refs[j]``: [n, horizon, 2]. A reference's text split at ``]]`` has
+        mode m as its m-th piece (the nesting is checked) unless whitespace parts some inner mode end's
+        brackets (then it is not k + 1 pieces): those references are parsed whole."""
+        data, spans, k = self.data, self.spans, self.k
+        texts, split = [], []
         for r, m in zip(refs, mode):
-            pos, stop = self.spans[r]
-            for _ in range(m):
-                pos = find(b"]]", pos, stop) + 2
-            texts.append(data[pos:find(b"]]", pos, stop)].lstrip(b" \t\r\n,"))
-        return self._numbers(texts, refs, self.horizon * 2).reshape(len(refs), self.horizon, 2)
+            pieces = data[slice(*spans[r])].split(b"]]")
+            split.append(len(pieces) == k + 1)
+            if split[-1]:
+                texts.append(pieces[m].lstrip(b" \t\r\n,"))
+        ok = np.array(split, dtype=bool)
+        out = np.empty((len(refs), self.horizon, 2))
+        out[ok] = self._numbers(texts, [r for r, o in zip(refs, split) if o], self.horizon * 2).reshape(
+            -1, self.horizon, 2)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            out[bad] = self.parse([refs[j] for j in bad])[np.arange(len(bad)), np.asarray(mode)[bad]]
+        return out
 
     def _numbers(self, texts: list, refs: list[int], per_text: int) -> np.ndarray:
+        """The numbers of ``texts`` (one per reference) as one flat float64 array of ``per_text`` each; a
+        :class:`SubmissionError` naming the first reference with a malformed or non-finite number."""
         try:
             flat = _orjson.loads(b"[" + b",".join(texts).translate(_BRACKETS_TO_SPACE) + b"]")
-            arr = np.array(flat, dtype=np.float64)
+            arr = np.frombuffer(array("d", flat), dtype=np.float64)
             if arr.shape != (len(texts) * per_text,) or not np.isfinite(arr).all():
                 raise ValueError
         except (_orjson.JSONDecodeError, TypeError, ValueError, OverflowError):
@@ -84,11 +87,14 @@ class ModeTexts:
                     one = np.array(_orjson.loads(b"[" + self._text(r).translate(_BRACKETS_TO_SPACE) + b"]"),
                                    dtype=np.float64)
                 except (_orjson.JSONDecodeError, TypeError, ValueError, OverflowError):
-                    raise SubmissionError(f"{self.where[r]}: modes has a malformed number") from None
+                    raise SubmissionError(f"{ref_entry(self.doc, r, self.source)}: modes has a malformed number") from None
                 if not np.isfinite(one).all():
-                    raise SubmissionError(f"{self.where[r]}: modes has NaN or infinite values")
-            raise SubmissionError(f"{self.where[refs[0]]}: malformed modes") from None
+                    raise SubmissionError(f"{ref_entry(self.doc, r, self.source)}: modes has NaN or infinite values")
+            raise SubmissionError(f"{ref_entry(self.doc, refs[0], self.source)}: malformed modes") from None
         return arr
+
+    def _text(self, r: int) -> bytes:
+        return self.data[slice(*self.spans[r])]
 
 
 def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | None]:
@@ -126,10 +132,7 @@ def read_cut(data: bytes, source: str) -> tuple[bytes, dict[str, Any], ModeTexts
     joined = b",".join([view[a:b] for a, b in spans])
     if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
         return None
-    where = [f"{source}: sample {token!r} entry {i}"
-             for token, entries in doc["results"].items() for i, e in enumerate(entries)
-             if isinstance(e, dict) and "modes" in e]
-    return skeleton, doc, ModeTexts(data, spans, where, K, T, joined.count(b"]]") == len(spans) * K)
+    return skeleton, doc, ModeTexts(data, spans, doc, source, K, T)
 
 
 def cut_modes(data: bytes) -> tuple[bytes, list[tuple[int, int]]] | None:
@@ -189,3 +192,15 @@ def ref_shape(doc: object, n_refs: int) -> tuple[int, int] | None:
                     return None
                 n += 1
     return (K, T) if n == n_refs else None
+
+
+def ref_entry(doc: dict[str, Any], ref: int, source: str) -> str:
+    """Which entry of the cut document ``doc`` holds reference ``ref`` (its ``modes``), for error messages."""
+    n = 0
+    for token, entries in doc["results"].items():
+        for i, e in enumerate(entries):
+            if isinstance(e, dict) and "modes" in e:
+                if n == ref:
+                    return f"{source}: sample {token!r} entry {i}"
+                n += 1
+    return f"{source}: modes #{ref}"

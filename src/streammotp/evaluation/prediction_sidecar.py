@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from streammotp.evaluation.jsonio import orjson as _orjson
-from streammotp.evaluation.prediction_json import read_cut, ref_shape
+from streammotp.evaluation.prediction_json import read_cut, ref_entry, ref_shape
 from streammotp.evaluation.submission import SubmissionError
 
 SUFFIX = ".sidecar.npz"
@@ -203,20 +203,9 @@ def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
         return _note(side, f"modes {list(modes.shape)} do not fit the skeleton's entries and meta")
     bad = ~np.isfinite(modes).all(axis=(1, 2, 3))
     if bad.any():
-        raise SubmissionError(f"{_where(doc, int(np.argmax(bad)), path)}: modes has NaN or infinite values "
+        raise SubmissionError(f"{ref_entry(doc, int(np.argmax(bad)), str(path))}: modes has NaN or infinite values "
                               f"(in its companion {side.name})")
     return doc, ModeArray(modes)
-
-
-def _where(doc: dict, ref: int, path: Path) -> str:
-    n = 0
-    for token, entries in doc["results"].items():
-        for i, e in enumerate(entries):
-            if isinstance(e, dict) and "modes" in e:
-                if n == ref:
-                    return f"{path}: sample {token!r} entry {i}"
-                n += 1
-    return f"{path}: modes #{ref}"
 
 
 if __name__ == "__main__":
