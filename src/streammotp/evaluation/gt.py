@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import pickle
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ from streammotp.nusc.classes import (
 
 
 _NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
-_LINK_DICTS = ("ann_next", "ann_xy", "ann_sample", "ann_instance")  # built from the links when first read
+_LINK_DICTS = ("ann_next", "ann_xy", "ann_sample", "ann_instance")  # cached properties: not pickled
 
 
 class DatarootError(ValueError):
@@ -90,30 +91,25 @@ class GroundTruth:
             self._links = pickle.loads(self._links)
         return self._links
 
-    @property
+    @cached_property
     def ann_next(self) -> dict[str, str]:
         """Annotation token -> next annotation token ('' = none)."""
-        return self._link_dict("ann_next", lambda ln: dict(zip(ln.token, ln.next)))
+        return dict(zip(self.links.token, self.links.next))
 
-    @property
+    @cached_property
     def ann_xy(self) -> dict[str, tuple[float, float]]:
         """Annotation token -> global xy."""
-        return self._link_dict("ann_xy", lambda ln: dict(zip(ln.token, map(tuple, ln.xy.tolist()))))
+        return dict(zip(self.links.token, map(tuple, self.links.xy.tolist())))
 
-    @property
+    @cached_property
     def ann_sample(self) -> dict[str, str]:
         """Annotation token -> sample token."""
-        return self._link_dict("ann_sample", lambda ln: dict(zip(ln.token, ln.sample)))
+        return dict(zip(self.links.token, self.links.sample))
 
-    @property
+    @cached_property
     def ann_instance(self) -> dict[str, str]:
         """Annotation token -> instance token."""
-        return self._link_dict("ann_instance", lambda ln: dict(zip(ln.token, ln.instance)))
-
-    def _link_dict(self, name: str, build) -> dict:
-        if name not in self.__dict__:
-            self.__dict__[name] = build(self.links)
-        return self.__dict__[name]
+        return dict(zip(self.links.token, self.links.instance))
 
     @property
     def samples(self) -> dict[str, SampleGT]:

@@ -19,12 +19,12 @@ import os
 import pickle
 from pathlib import Path
 
-from streammotp.evaluation import boxfilter, gt as gt_module, splits
+from streammotp.evaluation import annotation_table, boxfilter, gt as gt_module, splits
 from streammotp.evaluation.gt import GroundTruth, table_paths
 from streammotp.nusc import classes as nusc_classes
 from streammotp.nusc import splits as nusc_splits
 
-FORMAT = 1
+FORMAT = 2  # 2: annotation links stored as columns (gt.AnnotationLinks)
 
 
 def cache_dir() -> Path | None:
@@ -45,7 +45,8 @@ def _identity(dataroot: Path, version: str, split: str) -> tuple:
             files.append(splits.devkit_source("nuscenes.utils.splits"))
         except splits.SplitError:
             pass
-    files += [Path(m.__file__) for m in (gt_module, boxfilter, splits, nusc_splits, nusc_classes)]
+    files += [Path(m.__file__) for m in (gt_module, annotation_table, boxfilter, splits, nusc_splits, nusc_classes)]
+    files.append(Path(__file__))
     out = []
     for f in files:
         try:
