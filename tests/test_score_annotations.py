@@ -1,14 +1,19 @@
 """sample_annotation.json read per split (evaluation.annotation_table): the same entries as parsing the
-whole table and filtering it, on real and synthetic tables and on shapes the fast cut must refuse."""
+whole table and filtering it, on real and synthetic tables and on shapes the fast cut must refuse; and
+the GT build's errors on inconsistent tables."""
 
 from __future__ import annotations
 
 import json
+import re
+import shutil
 
 import pytest
 
 from streammotp.evaluation.annotation_table import _cut, read_split_annotations
+from streammotp.evaluation.gt import DatarootError, GroundTruth
 from streammotp.evaluation.jsonio import read_json
+from streammotp.evaluation.splits import scenes_of_split
 
 
 def _check_table(folder, fraction: int) -> None:
@@ -58,3 +63,35 @@ def test_token_texts_give_the_same_entries(tmp_path, text):
     path.write_text(text)
     for wanted in ({"s1"}, {"s2", "s1"}, set()):
         assert read_split_annotations(path, wanted) == [r for r in read_json(path) if r.get("sample_token") in wanted]
+
+
+def _broken_copy(src, dst, table: str, edit) -> None:
+    """``src``'s table folder copied to ``dst`` with ``edit(rows)`` applied to ``table``."""
+    shutil.copytree(src / "v1.0-trainval", dst / "v1.0-trainval")
+    path = dst / "v1.0-trainval" / f"{table}.json"
+    rows = read_json(path)
+    edit(rows)
+    path.write_text(json.dumps(rows))
+
+
+def test_inconsistent_tables_name_the_bad_token(synth_dataroot, tmp_path):
+    """An annotation of an unknown instance, an instance of an unknown category, a broken sample chain:
+    a DatarootError naming the token (not a bare KeyError from inside the GT build)."""
+    anns = read_json(synth_dataroot / "v1.0-trainval" / "sample_annotation.json")
+    scenes = read_json(synth_dataroot / "v1.0-trainval" / "scene.json")
+    samples = {s["token"]: s for s in read_json(synth_dataroot / "v1.0-trainval" / "sample.json")}
+    val = next(s for s in scenes if s["name"] in scenes_of_split(synth_dataroot, "v1.0-trainval", "synth_val"))
+    ann = next(a for a in anns if samples[a["sample_token"]]["scene_token"] == val["token"])
+    cases = [
+        ("sample_annotation", lambda rows: next(r for r in rows if r["token"] == ann["token"]).update(
+            instance_token="nosuchinstance"), f"sample_annotation {ann['token']}: unknown instance_token 'nosuchinstance'"),
+        ("instance", lambda rows: rows[0].update(category_token="nosuchcategory"),
+         "unknown category_token 'nosuchcategory'"),
+        ("sample", lambda rows: next(r for r in rows if r["token"] == val["first_sample_token"]).update(next=""),
+         f"scene {val['name']}: sample chain ends before last_sample_token"),
+    ]
+    for i, (table, edit, message) in enumerate(cases):
+        root = tmp_path / str(i)
+        _broken_copy(synth_dataroot, root, table, edit)
+        with pytest.raises(DatarootError, match=re.escape(message)):
+            GroundTruth.load(root, "v1.0-trainval", "synth_val")

@@ -202,13 +202,7 @@ class GroundTruth:
         if predefined:
             predefined_splits()  # fail early if the devkit's lists cannot be read
 
-        category = {c["token"]: c["name"] for c in tables["category"]}
-        inst_cat = {}
-        for inst in tables["instance"]:
-            try:
-                inst_cat[inst["token"]] = category[inst["category_token"]]
-            except KeyError:
-                raise DatarootError(f"instance {inst['token']}: unknown category_token {inst['category_token']!r}") from None
+        codes = _instance_codes(tables)
         sensor_channel = {s["token"]: s["channel"] for s in tables["sensor"]}
         cs_channel = {c["token"]: sensor_channel.get(c["sensor_token"]) for c in tables["calibrated_sensor"]}
         ego = {e["token"]: e["translation"] for e in tables["ego_pose"]}
@@ -222,15 +216,15 @@ class GroundTruth:
         split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
         sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
         in_split = set(sample_tokens)
-        anns = read_split_annotations(root / version / "sample_annotation.json", in_split)
+        anns = read_split_annotations(root / version / "sample_annotation.json", in_split)  # a track stays in its scene
         chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"]
                   if sc["token"] in split_scene_tokens]
         order = [tok for _, chain in chains for tok in chain]
         xyz = np.array([a["translation"] for a in anns], dtype=np.float64).reshape(-1, 3)
         links = AnnotationLinks(token=[a["token"] for a in anns], next=[a["next"] for a in anns],
                                 sample=[a["sample_token"] for a in anns], instance=[a["instance_token"] for a in anns],
-                                xy=np.ascontiguousarray(xyz[:, :2]))  # the split's only: a track never leaves its scene
-        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, xyz, links, _instance_codes(tables)))
+                                xy=np.ascontiguousarray(xyz[:, :2]))
+        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, xyz, links, codes))
         scenes = [SceneGT(token=sc["token"], name=sc["name"], samples=[next(samples) for _ in chain])
                   for sc, chain in chains]
         return cls(
