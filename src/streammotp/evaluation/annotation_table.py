@@ -2,17 +2,19 @@
 
 The table is 95 % of a dataroot's bytes (62 MB for 50 synthetic scenes, ~1 GB for trainval) and a
 split needs a fraction of it (val: ~1/5), so parsing all of it is most of a cold scoring run. The
-file is mapped, not read, and searched once for its ``"sample_token"`` keys (C speed); the tokens
+file is mapped, not read (tables are replaced by rename, as ``motp-data synth`` writes them, not
+truncated in place while scored), and searched once for its ``"sample_token"`` keys (C speed); the tokens
 after them are read and looked up in arrays, not one by one. The entries are flat objects (lists of
 numbers and strings only, in nuScenes and here) and a split's entries come in long runs (a scene's
 instances are listed together), so each run of wanted entries is cut out of the text from the brace
 before its first ``"sample_token"`` to the brace after its last, and only those runs are parsed.
 
 Anything the cut cannot vouch for takes the plain path, the whole file parsed, then filtered: a key
-not followed by ``: "``, a sample token of another length than the split's (an escaped one included),
-a cut that is not valid JSON (a nested object, a brace inside a string) or whose entries are not
-exactly the runs' (orjson refuses it, or the check after parsing does), no orjson. Both paths give
-the same list; other samples' entries are not validated.
+not followed by ``: "``, a sample token of another length than the split's in a file with a backslash
+(an escape could spell one of the split's; without one such tokens are simply not wanted), a cut that
+is not valid JSON (a nested object, a brace inside a string) or whose entries are not exactly the
+runs' (orjson refuses it, or the check after parsing does), no orjson. Both paths give the same list;
+other samples' entries are not validated.
 """
 
 from __future__ import annotations
