@@ -40,12 +40,11 @@ class ModeTexts:
 
     Scoring reads every mode only of the matched pairs and the top mode of the others (tc), ~40 % of
     the numbers; :meth:`parse` and :meth:`parse_mode` parse just those (orjson, one flat list per call).
-    ``spans[i]`` is the byte span of reference ``i`` in ``data``; ``doc`` the cut document (error messages).
+    ``spans[i]`` is the byte span of reference ``i`` in ``data`` (the file's bytes, named ``source``).
     """
 
-    def __init__(self, data: bytes, spans: list[tuple[int, int]], doc: dict[str, Any], source: str, k: int,
-                 horizon: int):
-        self.data, self.spans, self.doc, self.source, self.k, self.horizon = data, spans, doc, source, k, horizon
+    def __init__(self, data: bytes, spans: list[tuple[int, int]], source: str, k: int, horizon: int):
+        self.data, self.spans, self.source, self.k, self.horizon = data, spans, source, k, horizon
 
     def parse(self, refs: list[int]) -> np.ndarray:
         """Every mode of the given references: [n, k, horizon, 2]."""
@@ -87,14 +86,18 @@ class ModeTexts:
                     one = np.array(_orjson.loads(b"[" + self._text(r).translate(_BRACKETS_TO_SPACE) + b"]"),
                                    dtype=np.float64)
                 except (_orjson.JSONDecodeError, TypeError, ValueError, OverflowError):
-                    raise SubmissionError(f"{ref_entry(self.doc, r, self.source)}: modes has a malformed number") from None
+                    raise SubmissionError(f"{self._where(r)}: modes has a malformed number") from None
                 if not np.isfinite(one).all():
-                    raise SubmissionError(f"{ref_entry(self.doc, r, self.source)}: modes has NaN or infinite values")
-            raise SubmissionError(f"{ref_entry(self.doc, refs[0], self.source)}: malformed modes") from None
+                    raise SubmissionError(f"{self._where(r)}: modes has NaN or infinite values")
+            raise SubmissionError(f"{self._where(refs[0])}: malformed modes") from None
         return arr
 
     def _text(self, r: int) -> bytes:
         return self.data[slice(*self.spans[r])]
+
+    def _where(self, r: int) -> str:
+        """The entry of reference ``r``, for an error message (the cut document is made again: only then)."""
+        return ref_entry(_orjson.loads(cut_modes(self.data)[0]), r, self.source)
 
 
 def read_prediction_json(path: str | Path) -> tuple[dict[str, Any], ModeTexts | None]:
@@ -132,7 +135,7 @@ def read_cut(data: bytes, source: str) -> tuple[bytes, dict[str, Any], ModeTexts
     joined = b",".join([view[a:b] for a, b in spans])
     if joined.translate(None, _NUMBER_CHARS) != b",".join([one] * len(spans)):
         return None
-    return skeleton, doc, ModeTexts(data, spans, doc, source, K, T)
+    return skeleton, doc, ModeTexts(data, spans, source, K, T)
 
 
 def cut_modes(data: bytes) -> tuple[bytes, list[tuple[int, int]]] | None:
