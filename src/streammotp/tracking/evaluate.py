@@ -196,12 +196,11 @@ def score_files(store, split: str, cfg: EvalConfig, tracking_path: Path, predict
 
 def export_devkit(store, split: str, cfg: EvalConfig, prediction_path: Path, out_path: Path) -> Path:
     """The prediction file in the devkit's prediction-challenge format (the pairs our metrics score)."""
-    from streammotp.evaluation.prediction import parse_predictions
+    from streammotp.evaluation.prediction import load_predictions
     from streammotp.evaluation.prediction_format import to_devkit
-    from streammotp.evaluation.submission import load_json
 
     gt = ground_truth(store, split)
-    pf = parse_predictions(load_json(prediction_path), gt, str(prediction_path))
+    pf = load_predictions(prediction_path, gt)  # the companion written beside it: same values, no re-parse
     entries = to_devkit(pf, gt, int(round(cfg.horizon)), prediction_classes(cfg), cfg.tp_recall)
     with open(out_path, "w") as f:
         json.dump(entries, f)
