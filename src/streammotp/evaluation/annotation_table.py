@@ -19,6 +19,7 @@ other samples' entries are not validated.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import re
 from pathlib import Path
@@ -49,7 +50,8 @@ def read_split_annotations(path: str | Path, sample_tokens: set[str]) -> list[di
         fast = _cut(data, sample_tokens)
     finally:
         if isinstance(data, mmap.mmap):
-            data.close()
+            with contextlib.suppress(BufferError):  # still viewed by an error's frame: closed when that is freed
+                data.close()
     if fast is not None:
         return fast
     table = read_json(path)
