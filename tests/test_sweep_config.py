@@ -156,3 +156,32 @@ def test_sweep_key_continues_only_the_same_sweep():
     assert base == sweep_key(s, parse_args(["memory_length", "sweep.seeds=[0,1,2]", "hydra/launcher=parallel"]))
     assert base != sweep_key(s, parse_args(["memory_length", "train.epochs=3"]))
     assert base != sweep_key(s, parse_args(["memory_length", "sweep.scale=paper"]))
+
+
+def test_interrupted_cell_run_gets_the_params_it_lacks(tmp_path, monkeypatch):
+    """A cell killed between creating its run and logging its params is resumed with all of them; a
+    resumed cell that has them keeps them (real local MLflow store)."""
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.experiments import tags
+    from streammotp.experiments.cell import find_cells, open_cell_run
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    store = ms.resolve_store(tmp_path)
+    client = ms.connect(store)
+    exp = ms.experiment_id(client, store, "cells")
+    cell_tags = {tags.TAG_KIND: tags.KIND_CELL, tags.CELL_HASH: "abc", tags.STAGE: "train"}
+    params = {"model.memory_len": 2, "train.epochs": 3, "experiment": "none"}
+    bare = ms.RunLogger(client, exp, run_name="cell:killed", tags=cell_tags)  # killed before log_params
+    bare.close("KILLED")
+    [prior] = find_cells(client, exp, "abc", None)
+    assert client.get_run(prior.info.run_id).data.params == {}
+    cell = open_cell_run(client, exp, prior.info.run_id, "cell:killed", cell_tags, params, None)
+    cell.close("KILLED")
+    want = {k: str(v) for k, v in params.items()}
+    assert client.get_run(cell.run_id).data.params == want and cell.run_id == prior.info.run_id
+    again = open_cell_run(client, exp, cell.run_id, "cell:killed", cell_tags, params, None)
+    again.close("FINISHED")
+    assert client.get_run(cell.run_id).data.params == want
+    fresh = open_cell_run(client, exp, None, "cell:new", cell_tags, params, None)
+    fresh.close("FINISHED")
+    assert client.get_run(fresh.run_id).data.params == want and fresh.run_id != cell.run_id

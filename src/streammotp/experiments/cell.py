@@ -125,6 +125,22 @@ def _evaluate(cfg) -> tuple[dict[str, float], str | None]:
     return metrics, out.get("run_id")
 
 
+def open_cell_run(client, experiment_id: str, resume_id: str | None, run_name: str, cell_tags: dict[str, str],
+                  params: dict[str, Any], parent_run_id: str | None):
+    """The cell's MLflow run: a new one with ``params``, or the interrupted ``resume_id`` with the params it
+    lacks (a cell killed between creating its run and logging them has none; the cell hash fixes their values)."""
+    from streammotp.engine import mlflow_store as ms
+
+    if resume_id is None:
+        cell = ms.RunLogger(client, experiment_id, run_name=run_name, tags=cell_tags, parent_run_id=parent_run_id)
+        cell.log_params(params)
+        return cell
+    cell = ms.RunLogger(client, run_id=resume_id, tags=cell_tags)
+    logged = cell.logged_params()
+    cell.log_params({k: v for k, v in params.items() if k not in logged})
+    return cell
+
+
 def run_cell(cfg) -> float | None:
     """The body of one Hydra job; returns the objective metric (Optuna) or None."""
     from omegaconf import OmegaConf, open_dict
@@ -152,16 +168,11 @@ def run_cell(cfg) -> float | None:
     cell_tags = {tags.TAG_KIND: tags.KIND_CELL, tags.CELL_HASH: h, tags.STAGE: "train"}
     if ctx.name:
         cell_tags[tags.TAG_SWEEP] = ctx.name
-    if prior:
-        cell = ms.RunLogger(client, run_id=prior[0].info.run_id, tags=cell_tags)
-        log.info("cell %s [%s]: resuming interrupted cell run %s", h, label, cell.run_id)
-    else:
-        cell = ms.RunLogger(client, exp, run_name=f"{ctx.name or 'cell'}:{label}", tags=cell_tags,
-                            parent_run_id=ctx.parent_run_id)
-        params = ms.flatten_config(config)
-        params["experiment"] = choice or "none"
-        cell.log_params(params)
-        log.info("cell %s [%s]: run %s", h, label, cell.run_id)
+    params = ms.flatten_config(config)
+    params["experiment"] = choice or "none"
+    cell = open_cell_run(client, exp, prior[0].info.run_id if prior else None, f"{ctx.name or 'cell'}:{label}",
+                         cell_tags, params, ctx.parent_run_id)
+    log.info("cell %s [%s]: %s run %s", h, label, "resuming interrupted cell" if prior else "new", cell.run_id)
     try:
         with open_dict(cfg):
             cfg.logger.sweep = ctx.name
