@@ -325,8 +325,8 @@ def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[s
     npts = np.array([anns[i]["num_lidar_pts"] + anns[i]["num_radar_pts"] for i in rows.tolist()],
                     dtype=np.int64).reshape(-1)
     keep = keep_mask(xyz, cls, npts, ego[box_pos], None)
-    for i in racks:
-        sel = np.flatnonzero(box_pos == i)
+    for i in racks:  # boxes are sorted by sample: each rack sample's are one slice
+        sel = slice(*np.searchsorted(box_pos, [i, i + 1]).tolist())
         keep[sel] = keep_mask(xyz[sel], cls[sel], npts[sel], ego[i], rack_boxes[i])
     kept = np.flatnonzero(keep)
     rows, box_pos, cls, xyz = rows[kept].tolist(), box_pos[kept], cls[kept], xyz[kept]
