@@ -13,7 +13,7 @@ GT cache folder of its own, cold (first run: the tables are parsed and the cache
 
 The prediction file is written as motp-eval writes it: entries rounded by the collector's
 ``prediction_entry`` (modes to 1 mm) and written by ``write_prediction_file``, binary companion
-(``predictions.json.sidecar.npz``) included; the JSON-only rows score a copy of the same JSON in a
+(``predictions.json.sidecar``) included; the JSON-only rows score a copy of the same JSON in a
 folder without companion. Timed processes run with Python's bytecode cache on (as in any install;
 a warm-up import compiles our modules first, the devkit's are compiled by pip).
 
@@ -86,9 +86,11 @@ _OURS_PREDICTION = """
 import json, sys, time
 from streammotp.evaluation import load_ground_truth
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions
+from streammotp.evaluation.prediction_sidecar import digest_ahead
 root, version, split, path = sys.argv[1:5]
+digest = digest_ahead(path)  # as score() does: the JSON hashed while the GT loads
 gt = load_ground_truth(root, version, split)
-pf = load_predictions(path, gt)
+pf = load_predictions(path, gt, digest=digest)
 t0 = time.perf_counter()
 m, _ = evaluate_prediction(pf, gt)
 out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}

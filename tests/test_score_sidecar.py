@@ -1,4 +1,4 @@
-"""The binary companion of a prediction file (predictions.json.sidecar.npz): same results as the JSON
+"""The binary companion of a prediction file (predictions.json.sidecar): same results as the JSON
 alone, ignored when stale or broken, its NaN refused, written atomically beside the JSON."""
 
 from __future__ import annotations
@@ -14,7 +14,16 @@ from streammotp.evaluation import SubmissionError, score
 from streammotp.evaluation.cli import main as score_main
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
-from streammotp.evaluation.prediction_sidecar import ModeArray, read_sidecar, sidecar_path, write_prediction_file
+from streammotp.evaluation.prediction_sidecar import (
+    JsonDigest,
+    ModeArray,
+    digest_ahead,
+    read_records,
+    read_sidecar,
+    sidecar_path,
+    write_prediction_file,
+    write_records,
+)
 from streammotp.nusc.classes import VEHICLE_CLASSES
 
 pytestmark = [pytest.mark.shared]
@@ -55,6 +64,11 @@ def _results(pf, gt) -> list[str]:
     return out
 
 
+def _save(side, arrays) -> None:
+    with open(side, "wb") as f:
+        write_records(f, arrays)
+
+
 def _edit_first_mode_number(path, same_size: bool) -> None:
     """Change the first number of the first ``modes`` array in the file: its last digit, or append a digit."""
     data = path.read_bytes()
@@ -93,9 +107,9 @@ def test_score_api_and_cli_read_the_companion_or_not(root, written, gt, tmp_path
     assert _dump(a) == _dump(b) and a["pred_pairs_3s"] > 50
     # The companion is trusted, not re-checked: a forged one with the right digest changes the numbers,
     # which --no-sidecar (files of unknown origin) does not read.
-    arrays = dict(np.load(sidecar_path(written)))
+    arrays = read_records(sidecar_path(written))
     arrays["modes"] = arrays["modes"] + 5.0
-    np.savez(sidecar_path(written), **arrays)
+    _save(sidecar_path(written), arrays)
     args = ["--dataroot", str(root), "--version", VERSION, "--split", "two", "--results", str(res),
             "--predictions", str(written), "--json"]
     capsys.readouterr()
@@ -122,7 +136,7 @@ def test_json_edited_after_writing_ignores_the_companion(written, gt, capsys, sa
     assert after != before and edited.modes_of([0])[0].tolist() == plain.modes[0].tolist()
 
 
-@pytest.mark.parametrize("damage", ["truncated", "garbage", "npy", "format", "members", "shape"])
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "npy", "npz", "format", "extra", "shape"])
 def test_broken_companion_is_ignored(written, gt, capsys, damage):
     side = sidecar_path(written)
     expected = _results(load_predictions(written, gt, use_sidecar=False), gt)
@@ -133,15 +147,20 @@ def test_broken_companion_is_ignored(written, gt, capsys, damage):
     elif damage == "npy":
         with open(side, "wb") as f:
             np.save(f, np.zeros(3))
+    elif damage == "npz":  # format 1
+        arrays = read_records(side)
+        with open(side, "wb") as f:
+            np.savez(f, **arrays)
+    elif damage == "extra":
+        with open(side, "ab") as f:
+            np.lib.format.write_array(f, np.zeros(1))
     else:
-        arrays = dict(np.load(side))
+        arrays = read_records(side)
         if damage == "format":
             arrays["format"] = np.int64(99)
-        elif damage == "members":
-            arrays["extra"] = np.zeros(1)
         else:
             arrays["modes"] = arrays["modes"][:, :, :-1]
-        np.savez(side, **arrays)
+        _save(side, arrays)
     pf = load_predictions(written, gt)
     err = capsys.readouterr().err
     assert f"ignoring {side}" in err and err.count("\n") == 1
@@ -151,7 +170,7 @@ def test_broken_companion_is_ignored(written, gt, capsys, damage):
 
 def test_nan_in_companion_modes_names_the_entry(written, gt):
     side = sidecar_path(written)
-    arrays = dict(np.load(side))
+    arrays = read_records(side)
     doc = json.loads(written.read_text())
     token, i = next((t, i) for t, v in doc["results"].items() for i, _ in enumerate(v) if i == 1)
     n = 0
@@ -161,14 +180,14 @@ def test_nan_in_companion_modes_names_the_entry(written, gt):
             break
         n += len(v)
     arrays["modes"][n, 2, 3, 1] = np.nan
-    np.savez(side, **arrays)
+    _save(side, arrays)
     with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 1: modes has NaN or infinite values \(in its companion"):
         load_predictions(written, gt)
 
 
 def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds, gt):
     path = write_prediction_file(tmp_path / "predictions.json", preds)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json", "predictions.json.sidecar.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json", "predictions.json.sidecar"]
     assert json.loads(path.read_text()) == preds
     doc, modes = read_sidecar(path)
     flat = [e["modes"] for v in preds["results"].values() for e in v]
@@ -235,3 +254,23 @@ def test_entries_of_samples_outside_the_split_and_shuffled_order(tmp_path, gt, p
     plain = parse_predictions(json.loads(path.read_text()), gt)
     assert _results(fast, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt) == _results(plain, gt)
     np.testing.assert_array_equal(fast.modes, plain.modes)
+
+
+def test_digest_ahead_is_the_json_sha256(written, gt, tmp_path, capsys):
+    import hashlib
+
+    ahead = digest_ahead(written)
+    assert isinstance(ahead, JsonDigest) and ahead.value() == hashlib.sha256(written.read_bytes()).digest()
+    pf = load_predictions(written, gt, digest=ahead)  # what score() does: hashed while the GT loads
+    assert isinstance(pf._texts, ModeArray) and capsys.readouterr().err == ""
+    alone = tmp_path / "alone.json"
+    alone.write_bytes(written.read_bytes())
+    assert digest_ahead(alone) is None  # no companion: nothing to check, nothing hashed
+    empty = tmp_path / "empty.json"
+    empty.write_bytes(b"")
+    assert JsonDigest(empty).value() == hashlib.sha256(b"").digest()
+    with pytest.raises(FileNotFoundError):
+        JsonDigest(tmp_path / "missing.json").value()
+    other = JsonDigest(empty)  # a digest of other bytes: the companion is not this file's
+    pf = load_predictions(written, gt, digest=other)
+    assert "SHA-256 differs" in capsys.readouterr().err and not isinstance(pf._texts, ModeArray)

@@ -64,7 +64,7 @@ def test_prediction_file_has_a_valid_companion(tmp_path):
     col.ensure_samples(["s1", "s2", "s3"])
     _, pred = col.write(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "predictions.json", "predictions.json.sidecar.npz", "tracking_results.json"]
+        "predictions.json", "predictions.json.sidecar", "tracking_results.json"]
     assert sidecar_path(pred).is_file()
     doc, modes = read_sidecar(pred)
     data = json.loads(pred.read_text())

@@ -10,6 +10,7 @@ from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.gtcache import load_cached
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
+from streammotp.evaluation.prediction_sidecar import digest_ahead
 from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
 from streammotp.nusc.classes import TRACKING_CLASSES
@@ -55,6 +56,8 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
 
 
 def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar) -> dict[str, float]:
+    from_file = predictions is not None and not isinstance(predictions, dict)
+    digest = digest_ahead(predictions) if from_file and use_sidecar else None  # hashed while the GT loads
     if gt is None:
         gt = load_ground_truth(dataroot, version, split)
     data, source = _as_data(results)
@@ -64,7 +67,7 @@ def _score(dataroot, version, split, results, predictions, tp_recall, classes, g
         if isinstance(predictions, dict):
             pf = parse_predictions(predictions, gt, "predictions")
         else:
-            pf = load_predictions(predictions, gt, use_sidecar=use_sidecar)
+            pf = load_predictions(predictions, gt, use_sidecar=use_sidecar, digest=digest)
         pm, _ = evaluate_prediction(pf, gt, classes=tuple(classes or TRACKING_CLASSES), tp_recall=tp_recall)
         out.update(pm)
     return out

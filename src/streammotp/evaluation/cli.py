@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="classes of the prediction metrics: 'all' (default), 'vehicle' (paper Setting 2) or a comma list")
     p.add_argument("--json", action="store_true", help="print one JSON line with the metric keys")
     p.add_argument("--no-sidecar", dest="use_sidecar", action="store_false",
-                   help="read the prediction JSON even where its binary companion (P.json.sidecar.npz, written by "
+                   help="read the prediction JSON even where its binary companion (P.json.sidecar, written by "
                         "motp-eval) is valid: for files of unknown origin (the companion is trusted, not re-checked)")
     return p
 

@@ -23,7 +23,7 @@ import numpy as np
 from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction_json import ModeTexts, read_prediction_json
-from streammotp.evaluation.prediction_sidecar import ModeArray, read_sidecar
+from streammotp.evaluation.prediction_sidecar import JsonDigest, ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 
@@ -173,16 +173,18 @@ class PredictionFile:
         return out
 
 
-def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True) -> PredictionFile:
+def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True,
+                     digest: JsonDigest | None = None) -> PredictionFile:
     """:func:`parse_predictions` of the file at ``path``: its modes from its binary companion when that is
-    valid (:mod:`.prediction_sidecar`; ``use_sidecar``), else read with the fast ``modes`` reader
-    (:mod:`.prediction_json`: modes parsed on demand). Same values and errors either way."""
+    valid (:mod:`.prediction_sidecar`; ``use_sidecar``; ``digest``: its :func:`.digest_ahead`, if
+    started), else read with the fast ``modes`` reader (:mod:`.prediction_json`: modes parsed on demand).
+    Same values and errors either way."""
     with paused_gc():
-        return _load_predictions(path, gt, use_sidecar)
+        return _load_predictions(path, gt, use_sidecar, digest)
 
 
-def _load_predictions(path, gt: GroundTruth, use_sidecar: bool) -> PredictionFile:
-    side = read_sidecar(path) if use_sidecar else None
+def _load_predictions(path, gt: GroundTruth, use_sidecar: bool, digest: JsonDigest | None) -> PredictionFile:
+    side = read_sidecar(path, digest) if use_sidecar else None
     if side is not None:
         try:
             return parse_predictions(side[0], gt, str(path), _texts=side[1])

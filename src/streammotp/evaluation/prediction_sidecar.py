@@ -1,33 +1,39 @@
 """The binary companion ("side-car") of a prediction file: its ``modes`` as one float64 array, so scoring
 skips parsing ~90 % of the JSON's bytes.
 
-``predictions.json`` stays the canonical file (DESIGN.md 'Formats'); ``predictions.json.sidecar.npz``
-beside it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It
-is an uncompressed ``.npz`` of plain arrays (read with ``allow_pickle=False``):
+``predictions.json`` stays the canonical file (DESIGN.md 'Formats'); ``predictions.json.sidecar`` beside
+it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It is five
+``.npy`` records (``numpy.lib.format``, read with ``allow_pickle=False``) back to back, in this order
+(not an ``.npz``: a zip member is read through a CRC check and a copy, a plain record straight into its
+array):
 
 - ``format`` int64 scalar (:data:`FORMAT`);
-- ``json_sha256`` uint8 [32]: SHA-256 of the exact JSON bytes it describes (SHA-256 rather than BLAKE2b:
-  ~1.2 GB/s here with SHA-NI against ~0.55 GB/s) and ``json_size`` int64 scalar (a cheap first check);
+- ``json_size`` int64 scalar (a cheap first check) and ``json_sha256`` uint8 [32]: SHA-256 of the exact
+  JSON bytes it describes (SHA-256 rather than BLAKE2b: ~1.2 GB/s here with SHA-NI against ~0.55 GB/s);
 - ``skeleton`` uint8 [bytes]: the JSON text with each ``modes`` array replaced by the reference string
   :mod:`.prediction_json` uses, so every other field is validated by the same code as without companion;
 - ``modes`` float64 [N, K, T, 2]: the arrays in reference (file) order, parsed from the JSON's own
   text by the reader of :mod:`.prediction_json`, so values are identical with and without companion.
 
 A companion is used only when readable, of this format and its digest equals the JSON file's; else it
-is ignored with one line on stderr and the JSON is read. It is trusted as the writer's output: the
-digest proves it belongs to *this* JSON, not that its arrays are the JSON's numbers (anyone can write
-a companion with the right digest). To score files of unknown origin, pass ``use_sidecar=False``
-(``motp-score --no-sidecar``) or delete the companions. A companion is written only where the
-JSON-only fast reader applies too (same nesting and number checks), so both paths accept the same files.
-``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
+is ignored with one line on stderr and the JSON is read. The JSON is hashed in a background thread
+(:class:`JsonDigest`: SHA-256 releases the GIL) while the records are read, or while the caller loads
+the GT (:func:`~streammotp.evaluation.api.score` starts it first). The companion is trusted as the
+writer's output: the digest proves it belongs to *this* JSON, not that its arrays are the JSON's numbers
+(anyone can write a companion with the right digest). To score files of unknown origin, pass
+``use_sidecar=False`` (``motp-score --no-sidecar``) or delete the companions. A companion is written
+only where the JSON-only fast reader applies too (same nesting and number checks), so both paths accept
+the same files. ``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import mmap
 import os
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -37,10 +43,10 @@ from streammotp.evaluation.jsonio import orjson as _orjson
 from streammotp.evaluation.prediction_json import read_cut, ref_entry, ref_shape
 from streammotp.evaluation.submission import SubmissionError
 
-SUFFIX = ".sidecar.npz"
-FORMAT = 1
+SUFFIX = ".sidecar"
+FORMAT = 2  # 2: .npy records back to back (1 was an .npz)
 _CHUNK = 2048
-_KEYS = ("format", "json_sha256", "json_size", "skeleton", "modes")
+_KEYS = ("format", "json_size", "json_sha256", "skeleton", "modes")
 
 
 class ModeArray:
@@ -65,9 +71,60 @@ def sidecar_path(path: str | Path) -> Path:
     return path.with_name(path.name + SUFFIX)
 
 
-def _digest(path: Path) -> bytes:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").digest()
+class JsonDigest:
+    """SHA-256 of a file, computed in a background thread from the moment it is made; :meth:`value` waits
+    for it (and raises the OSError met reading the file). The file is hashed through one memory map, so
+    the thread holds the GIL only to start and finish."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._value: bytes | OSError | None = None
+        self._thread = threading.Thread(target=self._run, name="json-sha256", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            with open(self.path, "rb") as f:
+                try:
+                    view = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+                except ValueError:  # an empty file cannot be mapped
+                    view = f.read()
+                try:
+                    self._value = hashlib.sha256(view).digest()
+                finally:
+                    if isinstance(view, mmap.mmap):
+                        view.close()
+        except OSError as e:
+            self._value = e
+
+    def value(self) -> bytes:
+        self._thread.join()
+        if isinstance(self._value, OSError):
+            raise self._value
+        return self._value
+
+
+def digest_ahead(path: str | Path) -> JsonDigest | None:
+    """The :class:`JsonDigest` of the prediction file at ``path`` started now, where it has a companion to
+    check (else None): for a caller with other work before :func:`read_sidecar`."""
+    path = Path(path)
+    return JsonDigest(path) if _orjson is not None and sidecar_path(path).is_file() and path.is_file() else None
+
+
+def read_records(side: str | Path) -> dict[str, np.ndarray]:
+    """The arrays of the companion file ``side`` by name; ValueError (or EOFError) if it is not exactly
+    the :data:`_KEYS` records."""
+    with open(side, "rb") as f:
+        arrays = {key: np.lib.format.read_array(f, allow_pickle=False) for key in _KEYS}
+        if f.read(1):
+            raise ValueError(f"bytes after its {len(_KEYS)} records")
+    return arrays
+
+
+def write_records(f, arrays: dict[str, np.ndarray]) -> None:
+    """The :data:`_KEYS` arrays of a companion into the open binary file ``f``, in their order."""
+    for key in _KEYS:
+        np.lib.format.write_array(f, np.asarray(arrays[key]), allow_pickle=False)
 
 
 def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
@@ -128,7 +185,7 @@ def _write_sidecar(path: Path, data: bytes | None) -> Path | None:
     if arrays is None:
         side.unlink(missing_ok=True)
         return None
-    _write_atomic(side, lambda f: np.savez(f, **arrays))
+    _write_atomic(side, lambda f: write_records(f, arrays))
     return side
 
 
@@ -159,45 +216,39 @@ def _note(side: Path, why: str) -> None:
     print(f"motp-score: ignoring {side} ({why}); reading the JSON instead", file=sys.stderr)
 
 
-def read_sidecar(path: str | Path) -> tuple[dict[str, Any], ModeArray] | None:
+def read_sidecar(path: str | Path, digest: JsonDigest | None = None) -> tuple[dict[str, Any], ModeArray] | None:
     """The cut document (every entry's ``modes`` a reference) and the :class:`ModeArray` of the prediction
     file at ``path``, from its companion; None when there is none, or (one line on stderr) when it is stale,
-    unreadable or of another format. Raises :class:`SubmissionError` naming the entry whose modes in a
-    valid companion are NaN or infinite."""
+    unreadable or of another format. ``digest``: the :class:`JsonDigest` of ``path`` if already started.
+    Raises :class:`SubmissionError` naming the entry whose modes in a valid companion are NaN or infinite."""
     path = Path(path)
     side = sidecar_path(path)
     if _orjson is None or not side.is_file() or not path.is_file():
         return None
-    import zipfile  # np.load imports it for an .npz anyway; a JSON without companion does not need it
-
+    digest = digest if digest is not None else JsonDigest(path)
     try:
-        z = np.load(side, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        arrays = read_records(side)
+    except (OSError, ValueError, EOFError) as e:
         return _note(side, f"unreadable: {type(e).__name__}: {e}")
-    if not isinstance(z, np.lib.npyio.NpzFile):
-        return _note(side, "not an .npz archive")
-    try:
-        if set(z.files) != set(_KEYS):
-            return _note(side, f"members {sorted(z.files)}, expected {sorted(_KEYS)}")
-        fmt, size, digest = z["format"], z["json_size"], z["json_sha256"]
-        if fmt.shape != () or fmt.dtype.kind != "i" or int(fmt) != FORMAT:
-            return _note(side, f"format {fmt.tolist()!r}, expected {FORMAT}")
-        if size.shape != () or size.dtype.kind != "i" or int(size) != path.stat().st_size:
-            return _note(side, "written for another version of the JSON: size differs")
-        if digest.dtype != np.uint8 or digest.shape != (32,) or digest.tobytes() != _digest(path):
-            return _note(side, "written for another version of the JSON: SHA-256 differs")
-        skeleton, modes = z["skeleton"], z["modes"]
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
-        return _note(side, f"unreadable: {type(e).__name__}: {e}")
-    finally:
-        z.close()
+    fmt, size, sha = arrays["format"], arrays["json_size"], arrays["json_sha256"]
+    if fmt.shape != () or fmt.dtype.kind != "i" or int(fmt) != FORMAT:
+        return _note(side, f"format {fmt.tolist()!r}, expected {FORMAT}")
+    if size.shape != () or size.dtype.kind != "i" or int(size) != path.stat().st_size:
+        return _note(side, "written for another version of the JSON: size differs")
+    skeleton, modes = arrays["skeleton"], arrays["modes"]
     if skeleton.dtype != np.uint8 or skeleton.ndim != 1 or modes.dtype != np.float64 or modes.ndim != 4 \
             or modes.shape[3] != 2:
         return _note(side, "arrays of the wrong type or rank")
     try:
-        doc = _orjson.loads(skeleton.data)
+        doc = _orjson.loads(skeleton.data)  # while the digest is still being computed
     except _orjson.JSONDecodeError as e:
         return _note(side, f"skeleton is not JSON: {e}")
+    try:
+        json_sha = digest.value()
+    except OSError as e:
+        return _note(side, f"the JSON could not be hashed: {e}")
+    if sha.dtype != np.uint8 or sha.shape != (32,) or sha.tobytes() != json_sha:
+        return _note(side, "written for another version of the JSON: SHA-256 differs")
     shape = ref_shape(doc, len(modes))
     if shape is None or shape != modes.shape[1:3]:
         return _note(side, f"modes {list(modes.shape)} do not fit the skeleton's entries and meta")
