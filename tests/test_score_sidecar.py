@@ -86,7 +86,7 @@ def written(tmp_path, preds):
 
 def test_companion_path_equals_json_path(written, gt, preds, capsys):
     side = read_sidecar(written)
-    assert side is not None and isinstance(side[1], ModeArray)
+    assert side is not None and isinstance(side.modes, ModeArray)
     fast = load_predictions(written, gt)
     assert isinstance(fast._texts, ModeArray)  # the companion was used
     json_only = load_predictions(written, gt, use_sidecar=False)
@@ -189,9 +189,10 @@ def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds,
     path = write_prediction_file(tmp_path / "predictions.json", preds)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json", "predictions.json.sidecar"]
     assert json.loads(path.read_text()) == preds
-    doc, modes = read_sidecar(path)
+    side = read_sidecar(path)
     flat = [e["modes"] for v in preds["results"].values() for e in v]
-    np.testing.assert_array_equal(modes.modes, np.array(flat))
+    np.testing.assert_array_equal(side.modes.modes, np.array(flat))
+    assert side.ids == [e["tracking_id"] for v in preds["results"].values() for e in v]
     bad = json.loads(json.dumps(preds))
     token, entries = next((t, v) for t, v in bad["results"].items() if v)
     entries[0]["modes"] = entries[0]["modes"][:-1]  # K-1 modes: the fast reader refuses it
@@ -234,7 +235,7 @@ def test_companion_for_an_existing_file(tmp_path, preds, gt):
 def test_a_file_without_entries_has_a_companion_too(tmp_path, gt):
     doc = {"meta": {"dt": 0.5, "horizon": 12, "k": 6}, "results": {t: [] for t in gt.sample_tokens}}
     path = write_prediction_file(tmp_path / "predictions.json", doc)
-    assert read_sidecar(path)[1].modes.shape == (0, 6, 12, 2)
+    assert read_sidecar(path).modes.modes.shape == (0, 6, 12, 2)
     pf = load_predictions(path, gt)
     assert isinstance(pf._texts, ModeArray)
     assert _results(pf, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt)
@@ -274,3 +275,53 @@ def test_digest_ahead_is_the_json_sha256(written, gt, tmp_path, capsys):
     other = JsonDigest(empty)  # a digest of other bytes: the companion is not this file's
     pf = load_predictions(written, gt, digest=other)
     assert "SHA-256 differs" in capsys.readouterr().err and not isinstance(pf._texts, ModeArray)
+
+
+def test_companion_columns_keep_id_types_and_cover_every_entry(tmp_path, gt, preds, capsys):
+    """Integer and string tracking ids keep their types; an entry the JSON path never reads (a sample outside
+    the split) that fails the checks means no companion, and the JSON path gives the same result."""
+    doc = json.loads(json.dumps(preds))
+    for i, e in enumerate(e for v in doc["results"].values() for e in v):
+        if i % 3 == 0:
+            e["tracking_id"] = i  # ints among the strings: "1" and 1 are different tracks
+    path = write_prediction_file(tmp_path / "predictions.json", doc)
+    side = read_sidecar(path)
+    assert side.ids == [e["tracking_id"] for v in doc["results"].values() for e in v]
+    assert _results(load_predictions(path, gt), gt) == _results(parse_predictions(doc, gt), gt)
+    other = sorted(gt.all_sample_tokens - set(gt.sample_tokens))[0]
+    bad = json.loads(json.dumps(doc))
+    bad["results"][other] = [dict(next(e for v in doc["results"].values() for e in v), tracking_name="tram")]
+    path = write_prediction_file(tmp_path / "predictions.json", bad)
+    assert not sidecar_path(path).exists()
+    assert _results(load_predictions(path, gt), gt) == _results(parse_predictions(doc, gt), gt)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("damage", ["probs", "xy", "ids", "counts", "cls"])
+def test_forged_companion_columns(written, gt, capsys, damage):
+    """Non-finite numbers are refused naming the entry; columns that do not fit together are ignored."""
+    side = sidecar_path(written)
+    arrays = read_records(side)
+    head = json.loads(arrays["head"].tobytes())
+    if damage in ("probs", "xy"):
+        counts = [n for _, n in head["samples"]]
+        j = next(j for j, n in enumerate(counts) if n > 2)
+        arrays[damage][sum(counts[:j]) + 2, 0] = np.inf
+        _save(side, arrays)
+        token = head["samples"][j][0]
+        field = "probs" if damage == "probs" else "translation"
+        with pytest.raises(SubmissionError, match=rf"sample '{token}' entry 2: {field} has NaN or infinite values"):
+            load_predictions(written, gt)
+        return
+    if damage == "ids":
+        head["ids"] = head["ids"][:-1]
+    elif damage == "counts":
+        head["samples"][0][1] += 1
+    else:
+        arrays["cls"][0] = 99
+    arrays["head"] = np.frombuffer(json.dumps(head).encode(), np.uint8)
+    _save(side, arrays)
+    pf = load_predictions(written, gt)
+    err = capsys.readouterr().err
+    assert f"ignoring {side}" in err and "not of one file" in err
+    assert not isinstance(pf._texts, ModeArray)

@@ -66,10 +66,10 @@ def test_prediction_file_has_a_valid_companion(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "predictions.json", "predictions.json.sidecar", "tracking_results.json"]
     assert sidecar_path(pred).is_file()
-    doc, modes = read_sidecar(pred)
+    side = read_sidecar(pred)
     data = json.loads(pred.read_text())
-    assert doc["meta"] == data["meta"] and list(doc["results"]) == ["s1", "s2", "s3"]
+    assert side.doc["meta"] == data["meta"] and side.tokens == ["s1", "s2", "s3"] and side.counts.tolist() == [5, 4, 0]
     flat = np.array([e["modes"] for v in data["results"].values() for e in v])
     assert flat.shape == (9, 2, 3, 2)
-    np.testing.assert_array_equal(modes.modes, flat)
+    np.testing.assert_array_equal(side.modes.modes, flat)
     np.testing.assert_array_equal(flat, np.round(flat, 3))

@@ -12,18 +12,17 @@ least the threshold where the matched-detection recall first reaches ``tp_recall
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import chain
-from operator import itemgetter
 
 import numpy as np
 
 from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
+from streammotp.evaluation.prediction_columns import DT_S, check_meta, entry_arrays, track_codes
 from streammotp.evaluation.prediction_json import ModeTexts, read_prediction_json
-from streammotp.evaluation.prediction_sidecar import JsonDigest, ModeArray, read_sidecar
+from streammotp.evaluation.prediction_sidecar import Companion, JsonDigest, ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 
@@ -31,7 +30,6 @@ HORIZONS_S = (3, 6)
 TOP_K = (1, 6)
 MISS_TOLERANCE_M = 2.0
 MATCH_DIST_M = 2.0
-DT_S = 0.5
 
 
 class PredEntry:
@@ -187,7 +185,7 @@ def _load_predictions(path, gt: GroundTruth, use_sidecar: bool, digest: JsonDige
     side = read_sidecar(path, digest) if use_sidecar else None
     if side is not None:
         try:
-            return parse_predictions(side[0], gt, str(path), _texts=side[1])
+            return _from_companion(side, gt, str(path))
         except SubmissionError:
             return parse_predictions(load_json(path), gt, str(path))  # the plain parse names the first bad entry
     data, texts = read_prediction_json(path)
@@ -200,22 +198,12 @@ def _load_predictions(path, gt: GroundTruth, use_sidecar: bool, digest: JsonDige
 
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
-                      _texts: ModeTexts | ModeArray | None = None) -> PredictionFile:
+                      _texts: ModeTexts | None = None) -> PredictionFile:
     """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named.
 
     With ``_texts`` (:func:`load_predictions` only), ``data`` is a cut document whose entries' ``modes``
     are the references ``0 .. N-1`` in file order (checked by :func:`.prediction_json.ref_shape`)."""
-    if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or not isinstance(data.get("results"), dict):
-        raise SubmissionError(f"{source}: expected {{'meta': {{'dt', 'horizon', 'k'}}, 'results': {{sample_token: [...]}}}}")
-    meta = data["meta"]
-    for key in ("dt", "horizon", "k"):
-        if key not in meta:
-            raise SubmissionError(f"{source}: meta has no {key!r}")
-    if not math.isclose(float(meta["dt"]), DT_S):
-        raise SubmissionError(f"{source}: meta.dt must be {DT_S} (keyframe spacing), got {meta['dt']!r}")
-    T, K = meta["horizon"], meta["k"]
-    if not isinstance(T, int) or T < 1 or not isinstance(K, int) or K < 1:
-        raise SubmissionError(f"{source}: meta.horizon and meta.k must be positive integers, got {T!r}, {K!r}")
+    dt, T, K = check_meta(data, source)
     results = data["results"]
     check_sample_tokens(results, gt, source)
     tokens = gt.sample_tokens
@@ -232,16 +220,38 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
         _texts = None
     try:
         refs = _file_order_rows(results, tokens, counts) if _texts is not None else None
-        modes, probs, xy, cls, score, ids, track = _batch(flat, sample_pos, K, T, refs)
+        modes, probs, xy, cls, score, ids = entry_arrays(flat, K, T, read_modes=_texts is None)
+        track = track_codes(ids, sample_pos)
     except (ValueError, TypeError, KeyError, AttributeError):
         if _texts is not None:  # load_predictions re-reads the file plainly to name the bad entry
             raise SubmissionError(f"{source}: malformed entries")
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
     scene_of, frame_of = _positions(gt)
-    return PredictionFile(float(meta["dt"]), T, K, None if _texts is not None else modes, probs, score, cls, xy,
-                          sample_pos, scene_of[sample_pos], frame_of[sample_pos], track, ids, tokens,
-                          _texts=_texts, _refs=refs)
+    return PredictionFile(dt, T, K, modes, probs, score, cls, xy, sample_pos, scene_of[sample_pos],
+                          frame_of[sample_pos], track, ids, tokens, _texts=_texts, _refs=refs)
+
+
+def _from_companion(c: Companion, gt: GroundTruth, source: str) -> PredictionFile:
+    """:func:`parse_predictions` of a file read from its companion (file-order columns, checked when it was
+    written): the split's samples' rows picked out. A :class:`SubmissionError` (the plain parse then names
+    the problem) where the file does not fit the split."""
+    dt, T, K = check_meta(c.doc, source)
+    file_counts = dict(zip(c.tokens, c.counts.tolist()))
+    check_sample_tokens(file_counts, gt, source)
+    tokens = gt.sample_tokens
+    counts = np.fromiter(map(file_counts.__getitem__, tokens), dtype=np.int64, count=len(tokens))
+    if (counts > MAX_BOXES_PER_SAMPLE).any():
+        raise SubmissionError(f"{source}: a sample with more than {MAX_BOXES_PER_SAMPLE} entries")
+    start = dict(zip(c.tokens, (np.cumsum(c.counts) - c.counts).tolist()))
+    first = np.fromiter(map(start.__getitem__, tokens), dtype=np.int64, count=len(tokens))
+    rows = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(int(counts.sum()), dtype=np.int64)
+    sample_pos = np.repeat(np.arange(len(tokens), dtype=np.int64), counts)
+    ids = list(map(c.ids.__getitem__, rows.tolist()))
+    scene_of, frame_of = _positions(gt)
+    return PredictionFile(dt, T, K, None, c.probs[rows], c.score[rows], c.cls[rows], c.xy[rows], sample_pos,
+                          scene_of[sample_pos], frame_of[sample_pos], track_codes(ids, sample_pos), ids, tokens,
+                          _texts=c.modes, _refs=rows)
 
 
 def _positions(gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
@@ -261,58 +271,6 @@ def _file_order_rows(results: dict, tokens: list[str], counts: np.ndarray) -> np
     first = np.array([start[t] for t in tokens], dtype=np.int64)
     offset = np.cumsum(counts) - counts  # where each sample's entries begin in split order
     return np.repeat(first - offset, counts) + np.arange(int(counts.sum()), dtype=np.int64)
-
-
-_COLUMNS = tuple(map(itemgetter, ("tracking_id", "tracking_name", "tracking_score", "translation", "probs", "modes")))
-_CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
-_ID_TYPES = frozenset((str, int))
-
-
-def _batch(flat: list[dict], sample_pos: np.ndarray, K: int, T: int, refs: np.ndarray | None):
-    """All entries converted at once; raises ValueError (or TypeError, KeyError) on anything
-    :func:`_find_bad_entry` would name. With ``refs`` the modes are not read here (they are references)."""
-    n = len(flat)
-    # KeyError for a missing field, TypeError for an entry that is not an object
-    ids, names, scores, trans, probs, modes = (list(map(get, flat)) for get in _COLUMNS)
-    if refs is not None:
-        modes = None
-    else:
-        modes = np.array(modes, dtype=np.float64)
-        if modes.shape != (n, K, T, 2):
-            if n or modes.size:
-                raise ValueError
-            modes = modes.reshape(n, K, T, 2)
-    probs = _rows(probs, n, K)
-    try:
-        xyz = _rows(trans, n, 3)
-        xy = xyz[:, :2]
-    except ValueError:  # some translations have 2 numbers
-        if any(len(t) not in (2, 3) for t in trans):
-            raise
-        xy = _rows([t[:2] for t in trans], n, 2)
-        xyz = np.array([t for t in trans if len(t) == 3], dtype=np.float64)
-    score = np.array(scores, dtype=np.float64)
-    if score.shape != (n,):
-        raise ValueError
-    for arr in (modes, probs, xyz, xy, score):
-        if arr is not None and not np.isfinite(arr).all():
-            raise ValueError
-    cls = np.fromiter(map(_CLASS_INDEX.__getitem__, names), dtype=np.int64, count=n)
-    if not set(map(type, ids)) <= _ID_TYPES:
-        raise ValueError
-    code = {t: i for i, t in enumerate(dict.fromkeys(ids))}  # "1" and 1 are different keys (bools are refused)
-    track = np.fromiter(map(code.__getitem__, ids), dtype=np.int64, count=n)
-    if len(np.unique(sample_pos * max(len(code), 1) + track)) != n:  # a tracking_id twice in one sample
-        raise ValueError
-    return modes, probs, np.ascontiguousarray(xy), cls, score, ids, track
-
-
-def _rows(values: list, n: int, width: int) -> np.ndarray:
-    """[n, width] float64 of ``n`` lists of ``width`` numbers; ValueError on any other shape."""
-    arr = np.array(values, dtype=np.float64)
-    if arr.shape != (n, width) and not (n == 0 and arr.size == 0):
-        raise ValueError
-    return arr.reshape(n, width)
 
 
 def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str) -> None:

@@ -1,8 +1,7 @@
-"""The binary companion ("side-car") of a prediction file: its ``modes`` as one float64 array, so scoring
-skips parsing ~90 % of the JSON's bytes.
+"""The binary companion ("side-car") of a prediction file: its entries as arrays, so scoring parses no JSON.
 
 ``predictions.json`` stays the canonical file (DESIGN.md 'Formats'); ``predictions.json.sidecar`` beside
-it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It is five
+it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It is
 ``.npy`` records (``numpy.lib.format``, read with ``allow_pickle=False``) back to back, in this order
 (not an ``.npz``: a zip member is read through a CRC check and a copy, a plain record straight into its
 array):
@@ -10,20 +9,25 @@ array):
 - ``format`` int64 scalar (:data:`FORMAT`);
 - ``json_size`` int64 scalar (a cheap first check) and ``json_sha256`` uint8 [32]: SHA-256 of the exact
   JSON bytes it describes (SHA-256 rather than BLAKE2b: ~1.2 GB/s here with SHA-NI against ~0.55 GB/s);
-- ``skeleton`` uint8 [bytes]: the JSON text with each ``modes`` array replaced by the reference string
-  :mod:`.prediction_json` uses, so every other field is validated by the same code as without companion;
-- ``modes`` float64 [N, K, T, 2]: the arrays in reference (file) order, parsed from the JSON's own
-  text by the reader of :mod:`.prediction_json`, so values are identical with and without companion.
+- ``head`` uint8 [bytes], JSON: ``{"meta": <the file's meta>, "samples": [[sample_token, entries], ...],
+  "ids": [tracking_id, ...]}``, samples in file order and the N entries' ids in file order;
+- ``cls`` int64 [N] (tracking class index), ``score`` float64 [N], ``xy`` float64 [N, 2] (translation),
+  ``probs`` float64 [N, K] and ``modes`` float64 [N, K, T, 2], entries in file order.
+
+The arrays are what the JSON reader makes of the entries (:mod:`.prediction_columns`, its modes parsed from
+the JSON's own text by :mod:`.prediction_json`), checked the same way when the companion is written, so
+values are identical with and without it; what depends on the split (which samples are scored, the token
+rules) is checked when it is read. A companion is written only where the JSON-only fast reader applies
+and every entry (of any sample) passes those checks.
 
 A companion is used only when readable, of this format and its digest equals the JSON file's; else it
 is ignored with one line on stderr and the JSON is read. The JSON is hashed in a background thread
 (:class:`JsonDigest`: SHA-256 releases the GIL) while the records are read, or while the caller loads
 the GT (:func:`~streammotp.evaluation.api.score` starts it first). The companion is trusted as the
-writer's output: the digest proves it belongs to *this* JSON, not that its arrays are the JSON's numbers
+writer's output: the digest proves it belongs to *this* JSON, not that its arrays are the JSON's values
 (anyone can write a companion with the right digest). To score files of unknown origin, pass
-``use_sidecar=False`` (``motp-score --no-sidecar``) or delete the companions. A companion is written
-only where the JSON-only fast reader applies too (same nesting and number checks), so both paths accept
-the same files. ``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
+``use_sidecar=False`` (``motp-score --no-sidecar``) or delete the companions.
+``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
 """
 
 from __future__ import annotations
@@ -34,19 +38,22 @@ import mmap
 import os
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from streammotp.evaluation.jsonio import orjson as _orjson
-from streammotp.evaluation.prediction_json import read_cut, ref_entry, ref_shape
-from streammotp.evaluation.submission import SubmissionError
+from streammotp.evaluation.prediction_columns import check_meta, entry_arrays, track_codes
+from streammotp.evaluation.prediction_json import read_cut
+from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError
+from streammotp.nusc.classes import TRACKING_CLASSES
 
 SUFFIX = ".sidecar"
-FORMAT = 2  # 2: .npy records back to back (1 was an .npz)
+FORMAT = 2  # 2: .npy records of the entries' columns (1: an .npz of the JSON skeleton and the modes)
 _CHUNK = 2048
-_KEYS = ("format", "json_size", "json_sha256", "skeleton", "modes")
+_KEYS = ("format", "json_size", "json_sha256", "head", "cls", "score", "xy", "probs", "modes")
 
 
 class ModeArray:
@@ -128,21 +135,36 @@ def write_records(f, arrays: dict[str, np.ndarray]) -> None:
 
 
 def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
-    """The companion arrays of the JSON bytes ``data``; None when the fast reader does not apply to them
-    (then scoring reads the JSON and names what is wrong)."""
+    """The companion arrays of the JSON bytes ``data``; None when the fast reader does not apply to them or
+    an entry fails the checks (then scoring reads the JSON and names what is wrong)."""
     cut = read_cut(data, "")  # the checks of the JSON-only path: a companion only where it would apply
     if cut is None:
         return None
-    skeleton, _, texts = cut
-    n, k, horizon = len(texts.spans), texts.k, texts.horizon
-    modes = np.empty((n, k, horizon, 2))
+    _, doc, texts = cut
+    results = doc["results"]  # its lists' entries hold the references 0 .. N-1 in order (read_cut checked)
+    counts = [len(v) for v in results.values()]
+    flat = [e for v in results.values() for e in v]
+    sample_pos = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
+    try:
+        check_meta(doc, "")
+        if max(counts, default=0) > MAX_BOXES_PER_SAMPLE:
+            return None
+        _, probs, xy, cls, score, ids = entry_arrays(flat, texts.k, texts.horizon, read_modes=False)
+        track_codes(ids, sample_pos)
+    except (SubmissionError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    n = len(flat)
+    modes = np.empty((n, texts.k, texts.horizon, 2))
     try:
         for a in range(0, n, _CHUNK):  # bounded memory: a list of Python floats takes 4x its array
             modes[a:a + _CHUNK] = texts.parse(list(range(a, min(a + _CHUNK, n))))
     except SubmissionError:
         return None
-    return {"format": np.int64(FORMAT), "json_sha256": np.frombuffer(hashlib.sha256(data).digest(), np.uint8),
-            "json_size": np.int64(len(data)), "skeleton": np.frombuffer(skeleton, np.uint8), "modes": modes}
+    head = {"meta": doc["meta"], "samples": [[t, c] for t, c in zip(results, counts)], "ids": ids}
+    return {"format": np.int64(FORMAT), "json_size": np.int64(len(data)),
+            "json_sha256": np.frombuffer(hashlib.sha256(data).digest(), np.uint8),
+            "head": np.frombuffer(json.dumps(head).encode(), np.uint8), "cls": cls, "score": score, "xy": xy,
+            "probs": probs, "modes": modes}
 
 
 def _write_atomic(path: Path, write) -> None:
@@ -216,47 +238,91 @@ def _note(side: Path, why: str) -> None:
     print(f"motp-score: ignoring {side} ({why}); reading the JSON instead", file=sys.stderr)
 
 
-def read_sidecar(path: str | Path, digest: JsonDigest | None = None) -> tuple[dict[str, Any], ModeArray] | None:
-    """The cut document (every entry's ``modes`` a reference) and the :class:`ModeArray` of the prediction
-    file at ``path``, from its companion; None when there is none, or (one line on stderr) when it is stale,
-    unreadable or of another format. ``digest``: the :class:`JsonDigest` of ``path`` if already started.
-    Raises :class:`SubmissionError` naming the entry whose modes in a valid companion are NaN or infinite."""
+@dataclass
+class Companion:
+    """A prediction file as its companion gives it: :func:`check_meta`'s document (meta only), the file's
+    sample tokens and entry counts [S], and the N entries' columns in file order."""
+
+    doc: dict[str, Any]
+    tokens: list[str]
+    counts: np.ndarray  # [S] int64
+    ids: list  # [N] tracking_id (str or int)
+    cls: np.ndarray  # [N] int64
+    score: np.ndarray  # [N]
+    xy: np.ndarray  # [N, 2]
+    probs: np.ndarray  # [N, K]
+    modes: ModeArray  # [N, K, T, 2]
+
+
+def read_sidecar(path: str | Path, digest: JsonDigest | None = None) -> Companion | None:
+    """The prediction file at ``path`` from its companion; None when there is none, or (one line on stderr)
+    when it is stale, unreadable, inconsistent or of another format. ``digest``: the :class:`JsonDigest` of
+    ``path`` if already started. Raises :class:`SubmissionError` naming the entry whose numbers in a valid
+    companion are NaN or infinite."""
     path = Path(path)
     side = sidecar_path(path)
     if _orjson is None or not side.is_file() or not path.is_file():
         return None
     digest = digest if digest is not None else JsonDigest(path)
     try:
-        arrays = read_records(side)
+        a = read_records(side)
     except (OSError, ValueError, EOFError) as e:
         return _note(side, f"unreadable: {type(e).__name__}: {e}")
-    fmt, size, sha = arrays["format"], arrays["json_size"], arrays["json_sha256"]
+    fmt, size, sha = a["format"], a["json_size"], a["json_sha256"]
     if fmt.shape != () or fmt.dtype.kind != "i" or int(fmt) != FORMAT:
         return _note(side, f"format {fmt.tolist()!r}, expected {FORMAT}")
     if size.shape != () or size.dtype.kind != "i" or int(size) != path.stat().st_size:
         return _note(side, "written for another version of the JSON: size differs")
-    skeleton, modes = arrays["skeleton"], arrays["modes"]
-    if skeleton.dtype != np.uint8 or skeleton.ndim != 1 or modes.dtype != np.float64 or modes.ndim != 4 \
-            or modes.shape[3] != 2:
-        return _note(side, "arrays of the wrong type or rank")
-    try:
-        doc = _orjson.loads(skeleton.data)  # while the digest is still being computed
-    except _orjson.JSONDecodeError as e:
-        return _note(side, f"skeleton is not JSON: {e}")
     try:
         json_sha = digest.value()
     except OSError as e:
         return _note(side, f"the JSON could not be hashed: {e}")
     if sha.dtype != np.uint8 or sha.shape != (32,) or sha.tobytes() != json_sha:
         return _note(side, "written for another version of the JSON: SHA-256 differs")
-    shape = ref_shape(doc, len(modes))
-    if shape is None or shape != modes.shape[1:3]:
-        return _note(side, f"modes {list(modes.shape)} do not fit the skeleton's entries and meta")
-    bad = ~np.isfinite(modes).all(axis=(1, 2, 3))
-    if bad.any():
-        raise SubmissionError(f"{ref_entry(doc, int(np.argmax(bad)), str(path))}: modes has NaN or infinite values "
+    c = _companion(a)
+    if c is None:
+        return _note(side, "arrays of the wrong type or shape, or not of one file")
+    bad_entry = _non_finite(c)
+    if bad_entry is not None:
+        row, field = bad_entry
+        sample = int(np.searchsorted(np.cumsum(c.counts), row, side="right"))
+        entry = row - int(np.sum(c.counts[:sample]))
+        raise SubmissionError(f"{path}: sample {c.tokens[sample]!r} entry {entry}: {field} has NaN or infinite values "
                               f"(in its companion {side.name})")
-    return doc, ModeArray(modes)
+    return c
+
+
+def _companion(a: dict[str, np.ndarray]) -> Companion | None:
+    """The :class:`Companion` of the records ``a``, or None where their types and shapes do not fit together."""
+    head, cls, score, xy, probs, modes = (a[k] for k in ("head", "cls", "score", "xy", "probs", "modes"))
+    if head.dtype != np.uint8 or head.ndim != 1 or cls.dtype != np.int64 or any(
+            x.dtype != np.float64 for x in (score, xy, probs, modes)):
+        return None
+    try:
+        doc = _orjson.loads(head.data)
+        meta, samples, ids = doc["meta"], doc["samples"], doc["ids"]
+        tokens = [t for t, _ in samples]
+        counts = np.array([n for _, n in samples], dtype=np.int64).reshape(-1)
+    except (_orjson.JSONDecodeError, TypeError, KeyError, ValueError):
+        return None
+    n = len(ids) if isinstance(ids, list) else -1
+    if not (isinstance(meta, dict) and all(isinstance(t, str) for t in tokens) and len(set(tokens)) == len(tokens)
+            and (counts >= 0).all() and counts.sum() == n and set(map(type, ids)) <= {str, int}
+            and cls.shape == score.shape == (n,) and xy.shape == (n, 2) and probs.ndim == 2 and modes.ndim == 4
+            and len(probs) == len(modes) == n and modes.shape[1] == probs.shape[1] and modes.shape[3] == 2
+            and (meta.get("k"), meta.get("horizon")) == modes.shape[1:3]
+            and ((cls >= 0) & (cls < len(TRACKING_CLASSES))).all()):
+        return None
+    return Companion({"meta": meta, "results": {}}, tokens, counts, ids, cls, score, xy, probs, ModeArray(modes))
+
+
+def _non_finite(c: Companion) -> tuple[int, str] | None:
+    """(file-order row, field) of the first entry with a NaN or infinite number, or None."""
+    for field, arr in (("modes", c.modes.modes), ("probs", c.probs), ("translation", c.xy), ("tracking_score", c.score)):
+        bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1) if arr.size else np.zeros(0, bool)
+        if bad.any():
+            return int(np.argmax(bad)), field
+    return None
 
 
 if __name__ == "__main__":
