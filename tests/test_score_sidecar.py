@@ -213,23 +213,33 @@ def test_writer_is_atomic_and_drops_a_companion_it_cannot_build(tmp_path, preds,
 
 
 def test_companion_for_an_existing_file(tmp_path, preds, gt):
-    """``python -m streammotp.evaluation.prediction_sidecar P.json`` adds the companion to a file from elsewhere."""
+    """``python -m streammotp.evaluation.sidecar_cli P.json`` adds the companion to a file from elsewhere
+    (the columns of the writer's companion for the same entries), with nothing on stderr."""
     import subprocess
     import sys
 
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "streammotp.evaluation.sidecar_cli", *map(str, args)],
+                              capture_output=True, text=True)
+
     path = tmp_path / "theirs.json"
     path.write_text(json.dumps(preds, indent=1))  # another writer's layout
-    proc = subprocess.run([sys.executable, "-m", "streammotp.evaluation.prediction_sidecar", str(path)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0 and proc.stdout.strip() == str(sidecar_path(path))
+    proc = run(path)
+    assert proc.returncode == 0 and proc.stdout.strip() == str(sidecar_path(path)) and proc.stderr == ""
     with_companion = load_predictions(path, gt)
     assert isinstance(with_companion._texts, ModeArray)
     assert _results(with_companion, gt) == _results(load_predictions(path, gt, use_sidecar=False), gt)
+    ours = read_records(sidecar_path(write_prediction_file(tmp_path / "ours.json", preds)))
+    theirs = read_records(sidecar_path(path))
+    for key in ("head", "cls", "score", "xy", "probs", "modes"):  # the same entries, from another layout
+        np.testing.assert_array_equal(theirs[key], ours[key])
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"meta": {"dt": 0.5, "horizon": 2, "k": 1}, "results": {"x": [{"modes": 3}]}}))
-    proc = subprocess.run([sys.executable, "-m", "streammotp.evaluation.prediction_sidecar", str(bad)],
-                          capture_output=True, text=True)
+    proc = run(bad)
     assert proc.returncode == 1 and "no companion" in proc.stderr and not sidecar_path(bad).exists()
+    proc = run(tmp_path / "missing.json")
+    assert proc.returncode == 1 and "missing.json" in proc.stderr
+    assert run().returncode == 2 and run("--help").returncode == 0
 
 
 def test_a_file_without_entries_has_a_companion_too(tmp_path, gt):

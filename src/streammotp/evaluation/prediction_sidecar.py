@@ -27,7 +27,7 @@ the GT (:func:`~streammotp.evaluation.api.score` starts it first). The companion
 writer's output: the digest proves it belongs to *this* JSON, not that its arrays are the JSON's values
 (anyone can write a companion with the right digest). To score files of unknown origin, pass
 ``use_sidecar=False`` (``motp-score --no-sidecar``) or delete the companions.
-``python -m streammotp.evaluation.prediction_sidecar P.json`` adds one to an existing file.
+``python -m streammotp.evaluation.sidecar_cli P.json`` adds one to an existing file.
 """
 
 from __future__ import annotations
@@ -211,29 +211,6 @@ def _write_sidecar(path: Path, data: bytes | None) -> Path | None:
     return side
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m streammotp.evaluation.prediction_sidecar P.json ...``: write each file's companion."""
-    paths = sys.argv[1:] if argv is None else argv
-    if not paths:
-        print("usage: python -m streammotp.evaluation.prediction_sidecar PREDICTIONS.json ...", file=sys.stderr)
-        return 2
-    status = 0
-    for p in paths:
-        try:
-            side = write_sidecar(p)
-        except OSError as e:
-            print(f"{p}: {e}", file=sys.stderr)
-            status = 1
-            continue
-        if side is None:
-            print(f"{p}: no companion (not a prediction file the fast reader takes; motp-score reads the JSON "
-                  "and names what is wrong)", file=sys.stderr)
-            status = 1
-        else:
-            print(side)
-    return status
-
-
 def _note(side: Path, why: str) -> None:
     print(f"motp-score: ignoring {side} ({why}); reading the JSON instead", file=sys.stderr)
 
@@ -324,6 +301,3 @@ def _non_finite(c: Companion) -> tuple[int, str] | None:
             return int(np.argmax(bad)), field
     return None
 
-
-if __name__ == "__main__":
-    sys.exit(main())
