@@ -6,19 +6,19 @@ A module of its own, outside what ``streammotp.evaluation`` imports, so ``python
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from streammotp.evaluation.prediction_sidecar import write_sidecar
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Write each file's companion and print its path; 1 if some file got none, 2 without arguments."""
-    paths = sys.argv[1:] if argv is None else argv
-    if not paths or any(p in ("-h", "--help") for p in paths):
-        print("usage: python -m streammotp.evaluation.sidecar_cli PREDICTIONS.json ...\n"
-              "writes PREDICTIONS.json.sidecar beside each file (motp-score then reads its entries from it)",
-              file=sys.stderr)
-        return 0 if paths else 2
+    """Write each file's companion and print its path; 1 if some file got none (argparse: 2 without files)."""
+    parser = argparse.ArgumentParser(prog="python -m streammotp.evaluation.sidecar_cli",
+                                     description="write PREDICTIONS.json.sidecar beside each file "
+                                                 "(motp-score then reads its entries from it)")
+    parser.add_argument("paths", nargs="+", metavar="PREDICTIONS.json")
+    paths = parser.parse_args(argv).paths
     status = 0
     for p in paths:
         try:
