@@ -10,3 +10,11 @@ history_len: 4             # Th keyframes of tracklet history (2 s)
 future_len: 12             # Tf keyframes (6 s); futures are stored with Tf + 1 steps
 min_score: null            # drop detections below this score before padding (null = keep all)
 num_workers: 0             # make_window_buffer(prefetch=...): batches sampled ahead in threads; 0 = none (with >0 the sampler state runs ahead of the consumed batches, so resume is exact only with 0)
+tracklets:                 # training tracklets (data/frames.py); extensions=full switches to `tracker`
+  mode: previous           # previous: the matched detections of t-1 (paper) | tracker: what an online tracker holds
+  max_age: 3               # tracker: instances last seen up to this many frames before t-1 are (lost) tracklets
+  drop_prob: 0.1           # tracker: a matched detection is hidden from the tracks with this probability (extra misses)
+  fp_prob: 1.0             # tracker: false positives of t-1 scoring >= fp_score become tracklets (labelled dustbin) ...
+  fp_score: 0.3
+  dup_prob: 0.1            # tracker: a track seen at t-1 keeps a stale twin at its previous box (labelled dustbin)
+  seed: ${seed}

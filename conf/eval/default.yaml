@@ -19,6 +19,17 @@ birth_score: 0.3         # unmatched proposals at or above this score start a tr
 max_age: 3               # frames a lost track is kept (coasting on its tracklet-branch prediction); 0 = none
 output_coasted: false    # also report lost tracks' predicted boxes in the submission
 coast_score_decay: 0.5   # their tracking_score = last score * decay ** age
+# Track management around the plan (extensions=full turns these on; see conf/extensions/)
+assignment: greedy       # greedy: descending plan probability | hungarian: max log-likelihood, never against a dustbin
+gate_m: null             # per-class gate (m) around each track's predicted position now; null = no gate
+gate_growth: 0.5         # a track lost g frames gets gate * (1 + growth * (g - 1))
+min_hits: 1              # a track is reported once matched this often (tentative before; dies on its first miss)
+second_stage_score: null # leftover proposals at or above this score meet the unmatched tracks by distance; null = off
+second_stage_gate_scale: 1.0   # ... inside gate_m * this
+birth_suppress_scale: null     # no birth within gate_m * this of a track of its class; null = off
+coast_history: true      # true: coasted boxes enter the track's history as observed | false: masked, real time gaps
+coast_min_step_m: 0.0    # a coasted step shorter than this keeps the last yaw (a parked car keeps its heading)
+track_score_hits: 0.0    # >0: tracking_score = detection score * (1 - exp(-hits / this))
 
 # Non-learned baseline (`baseline=kalman`; streammotp.tracking.kalman). Tuned on TRAIN scenes only by
 # `python -m streammotp.tracking.tune` (2 grids, 24 points: gate scale {0.75,1,1.5} x max_age {2,4,6,8} x

@@ -13,6 +13,7 @@ num_modes: 6          # K
 pred_layers: 1        # decoder layers of each GMM predictor (Eq. 7-9); >1 refines from the previous layer's endpoints
 history_len: ${oc.select:data.history_len,4}   # Th
 future_len: ${oc.select:data.future_len,12}    # Tf (tracklet branch predicts Tf+1)
+dt: 0.5               # keyframe spacing (s): prediction steps and the time gap of a lost tracklet, in frames
 num_classes: 7
 memory_len: 2         # F; 0 = no memory bank (ablation)
 memory_max_age_s: 3.0 # a track's memory is dropped once its newest entry is older than this
@@ -21,6 +22,10 @@ stpe_freqs: 8         # sinusoidal frequencies of the STPE offset (dx, dy) befor
 dual_stream: true     # false = single-frame predictor, no tracklet branch (ablation)
 dual_tokens: mode     # mode: K tokens per agent, each encoding its mode's Tf steps (12x cheaper); step: K*Tf tokens, as Eq. 8 prints
 infer_assoc: hard     # association used by the dual stream in eval mode: hard (mutual argmax) | soft
+vel_flag: false       # extension: a "velocity known" input, false for detectors without velocities (velocity zeroed)
+vel_dropout: 0.0      # ... training frames lose their velocities with this probability (one model serves both)
+geo_affinity: false   # extension: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
+geo_hidden: 32        # ... its MLP width
 sinkhorn_iters: 20
 uncertainty_bound: 6.0  # U <= bound (soft tanh bound); null = unbounded
 uncertainty_floor: 0.0  # U >= floor (softplus), so e^-U <= 1: U can only discount an entry. null = symmetric

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from .errors import DataError
+from .frames import TrackletSim
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,7 @@ class DataConfig:
     future_len: int = 12  # Tf keyframes (6 s); futures are stored with Tf + 1 steps
     min_score: float | None = None  # drop detections below this score before padding (None = keep all)
     num_workers: int = 0  # replay-buffer prefetch threads (0 = none)
+    tracklets: TrackletSim = TrackletSim()  # how training tracklets are built (data.tracklets.*)
 
     def __post_init__(self) -> None:
         for name in ("slice_len", "window_stride", "history_len", "future_len"):
@@ -38,9 +40,22 @@ class DataConfig:
         if "dataroot" not in cfg or cfg["dataroot"] in (None, "", "???"):
             raise DataError("data.dataroot is not set (pass data.dataroot=/path/to/nuscenes)")
         known = {f.name for f in fields(cls)}
-        return cls(**{k: cfg[k] for k in cfg if k in known})
+        values = {k: cfg[k] for k in cfg if k in known}
+        if values.get("tracklets") is not None and not isinstance(values["tracklets"], TrackletSim):
+            sim = dict(values["tracklets"])
+            unknown = sorted(set(sim) - {f.name for f in fields(TrackletSim)})
+            if unknown:
+                raise DataError(f"unknown data.tracklets key(s) {unknown}; known: "
+                                f"{sorted(f.name for f in fields(TrackletSim))}")
+            try:
+                values["tracklets"] = TrackletSim(**sim)
+            except ValueError as err:
+                raise DataError(str(err)) from None
+        elif values.get("tracklets") is None:
+            values.pop("tracklets", None)
+        return cls(**values)
 
     def frame_key(self) -> dict[str, Any]:
         """The fields that change the built frames (part of the cache key)."""
         return {"max_objects": self.max_objects, "history_len": self.history_len,
-                "future_len": self.future_len, "min_score": self.min_score}
+                "future_len": self.future_len, "min_score": self.min_score, "tracklets": asdict(self.tracklets.effective())}

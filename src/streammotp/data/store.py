@@ -31,7 +31,7 @@ from .frames import FrameShape, SceneCounts, build_scene
 from .splits import custom_splits_path, scenes_of_split
 from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label)
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,7 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
     total = SceneCounts()
     start = 0
     for sid, scene in enumerate(scenes):
-        rec, counts = build_scene(scene, [dets[t] for t in scene.sample_tokens], shape)
+        rec, counts = build_scene(scene, [dets[t] for t in scene.sample_tokens], shape, cfg.tracklets)
         rec["scene_id"][:] = sid
         rec["sample_idx"][:] = np.arange(start, start + scene.num_frames)
         parts.append(rec)

@@ -65,6 +65,7 @@ class WindowObjective(nn.Module):
 
     def forward(self, window: TensorDictBase, keep_prob: float | None = None) -> dict[str, torch.Tensor]:
         from streammotp.model import window_loss
+        from streammotp.model.losses import tracklet_labels
 
         if self.memory_warmup == "burn_in":
             window = self._burn_in(window, keep_prob)
@@ -72,7 +73,7 @@ class WindowObjective(nn.Module):
         with torch.no_grad():
             correct, total = association_counts(
                 out.get(("out", "log_plan")), out.get(("trk", "mask")).bool(), out.get(("det", "mask")).bool(),
-                out.get(("trk", "id")).long(), out.get(("det", "gt_inst")).long())
+                tracklet_labels(out), out.get(("det", "gt_inst")).long())
         return {**losses, "assoc_correct": correct.float(), "assoc_total": total.float()}
 
 

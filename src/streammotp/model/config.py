@@ -18,6 +18,7 @@ class ModelConfig:
     pred_layers: int = 1
     history_len: int = 4
     future_len: int = 12
+    dt: float = 0.5
     num_classes: int = 7
     memory_len: int = 2
     memory_max_age_s: float = 3.0
@@ -26,6 +27,10 @@ class ModelConfig:
     dual_stream: bool = True
     dual_tokens: str = "mode"
     infer_assoc: str = "hard"
+    vel_flag: bool = False
+    vel_dropout: float = 0.0
+    geo_affinity: bool = False
+    geo_hidden: int = 32
     sinkhorn_iters: int = 20
     uncertainty_bound: float | None = 6.0
     uncertainty_floor: float | None = 0.0
@@ -56,6 +61,10 @@ class ModelConfig:
                 and self.uncertainty_floor >= self.uncertainty_bound:
             raise ValueError(f"model.uncertainty_floor={self.uncertainty_floor} must be below "
                              f"model.uncertainty_bound={self.uncertainty_bound}")
+        if not 0.0 <= self.vel_dropout < 1.0:
+            raise ValueError(f"model.vel_dropout must be in [0, 1), got {self.vel_dropout}")
+        if self.vel_dropout > 0 and not self.vel_flag:
+            raise ValueError("model.vel_dropout needs model.vel_flag=true (the model must see when velocity is unknown)")
         if self.dim % self.heads:
             raise ValueError(f"model.dim={self.dim} is not divisible by model.heads={self.heads}")
         for name in ("memory_len", "sinkhorn_iters", "stpe_freqs"):

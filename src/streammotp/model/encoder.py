@@ -10,19 +10,26 @@ from .layers import MLP, AttentionBlock
 from .objects import Objects
 
 
-def attribute_features(obj: Objects, cfg: ModelConfig) -> Tensor:
+def attribute_features(obj: Objects, cfg: ModelConfig, vel_known: Tensor | None = None) -> Tensor:
     """``[B, S, C]`` float32: log size, class one-hot, score, velocity in the object's own frame.
 
+    ``vel_known [B]`` bool (None: known): where false the velocity is zeroed, and with
+    ``model.vel_flag`` a last feature says whether it is known (a detector without velocities).
     With ``stpe=False`` the absolute pose (global x, y / abs_pos_scale, cos/sin yaw) is appended:
     the ablation that encodes coordinates like ordinary attributes.
     """
     vel = own_frame_velocity(obj.vel, obj.yaw).float() / cfg.vel_scale
+    known = None if vel_known is None else vel_known.to(vel.dtype)[:, None, None].expand(*vel.shape[:-1], 1)
+    if known is not None:
+        vel = vel * known
     parts = [
         torch.log(obj.wlh.clamp_min(1e-2)),
         F.one_hot(obj.cls.clamp(0, cfg.num_classes - 1), cfg.num_classes).float(),
         obj.score.unsqueeze(-1),
         vel,
     ]
+    if cfg.vel_flag:
+        parts.append(torch.ones_like(vel[..., :1]) if known is None else known)
     if not cfg.stpe:
         parts.append(absolute_pose_features(obj.xy, obj.yaw, cfg))
     return torch.cat(parts, dim=-1) * obj.mask.unsqueeze(-1)
@@ -35,7 +42,7 @@ def absolute_pose_features(xy: Tensor, yaw: Tensor, cfg: ModelConfig) -> Tensor:
 
 
 def attribute_dim(cfg: ModelConfig) -> int:
-    return 3 + cfg.num_classes + 1 + 2 + (0 if cfg.stpe else 4)
+    return 3 + cfg.num_classes + 1 + 2 + (1 if cfg.vel_flag else 0) + (0 if cfg.stpe else 4)
 
 
 class HistoryFeatures(nn.Module):
@@ -74,13 +81,13 @@ class Encoder(nn.Module):
         self.hist_attn = AttentionBlock(d, cfg.heads, cfg.ffn_mult)
         self.cfg = cfg
 
-    def encode_proposals(self, det: Objects) -> Tensor:
-        return self.det_mlp(attribute_features(det, self.cfg))
+    def encode_proposals(self, det: Objects, vel_known: Tensor | None = None) -> Tensor:
+        return self.det_mlp(attribute_features(det, self.cfg, vel_known))
 
     def encode_tracklets(self, trk: Objects, hist_xy: Tensor, hist_yaw: Tensor, hist_t: Tensor,
-                         hist_mask: Tensor) -> Tensor:
+                         hist_mask: Tensor, vel_known: Tensor | None = None) -> Tensor:
         """The residual block adds MHCA(history) to MLP(tau), as Eq. 1 does."""
-        f = self.trk_mlp(attribute_features(trk, self.cfg))
+        f = self.trk_mlp(attribute_features(trk, self.cfg, vel_known))
         h = self.hist_mlp(self.hist_feat(trk, hist_xy, hist_yaw, hist_t))
         valid = hist_mask & trk.mask.unsqueeze(-1)
         return self.hist_attn(f.unsqueeze(-2), h, valid).squeeze(-2)

@@ -13,6 +13,13 @@ from .geometry import global_to_agent
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
+def tracklet_labels(td: TensorDictBase) -> Tensor:
+    """The GT instance each tracklet should match (``trk/gt_inst``; -1: its proposal is the dustbin),
+    falling back to ``trk/id`` for frames built before the label existed."""
+    label = td.get(("trk", "gt_inst"), None)
+    return (td.get(("trk", "id")) if label is None else label).long()
+
+
 def gt_association(trk_id: Tensor, trk_mask: Tensor, det_gt: Tensor, det_mask: Tensor) -> Tensor:
     """A_g ``[B, M+1, N+1]`` float: 1 where tracklet i and proposal j are the same GT instance; an
     unmatched tracklet goes to the dustbin column, an unmatched proposal (FP or birth) to the dustbin row."""
@@ -90,7 +97,7 @@ def frame_losses(td: TensorDictBase, cfg: ModelConfig) -> dict[str, Tensor]:
     """
     det_mask = td.get(("det", "mask")).bool()
     trk_mask = td.get(("trk", "mask")).bool()
-    a_g = gt_association(td.get(("trk", "id")).long(), trk_mask, td.get(("det", "gt_inst")).long(), det_mask)
+    a_g = gt_association(tracklet_labels(td), trk_mask, td.get(("det", "gt_inst")).long(), det_mask)
     l_track = tracking_loss(td.get(("out", "log_plan")), td.get(("out", "uncertainty")), a_g,
                             cfg.track_loss_norm, cfg.track_loss).mean()
     tf = cfg.future_len

@@ -16,6 +16,7 @@ from torch import Tensor, nn
 from .anchors import default_anchors
 from .config import ModelConfig
 from .encoder import Encoder
+from .geo_affinity import GeoAffinity, history_velocity, predicted_position
 from .geometry import rotate
 from .interaction import Interaction
 from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
@@ -52,6 +53,21 @@ def map_tracklet_predictions(mu_trk: Tensor, trk: Objects, det: Objects, assoc: 
     return rotate(rel, -det.yaw[:, :, None, None]).float(), mass.float()
 
 
+def overlapping_steps(mu_trk: Tensor, trk_t: Tensor, now: Tensor, dt: float, future_len: int) -> Tensor:
+    """The tracklet branch's steps that overlap the proposals' future (t+1 ... t+Tf).
+
+    ``mu_trk [B, M, K, Tf+1, 2]``: step s is ``s+1`` frames after the tracklet's box at ``trk_t [B, M]``.
+    A tracklet seen at t-1 overlaps from step 1; one last seen g frames ago (a lost track, whose box
+    keeps its real time) from step g; steps beyond the branch's horizon repeat its last step.
+    Returns ``[B, M, K, Tf, 2]``.
+    """
+    gap = torch.clamp(torch.round((now[:, None] - trk_t) / dt), min=1).long()  # [B, M]
+    idx = torch.clamp(gap[..., None] + torch.arange(future_len, device=gap.device), max=mu_trk.shape[-2] - 1)
+    b, m, k = mu_trk.shape[:3]
+    idx = idx[:, :, None, :, None].expand(b, m, k, future_len, mu_trk.shape[-1])
+    return torch.gather(mu_trk, 3, idx)
+
+
 class StreamMOTPCore(TensorDictModuleBase):
     """Encoder, memory fusion, interaction, MOT head and predictors: frame t + ``state`` -> ``out/*``.
 
@@ -67,8 +83,8 @@ class StreamMOTPCore(TensorDictModuleBase):
         self.memory = MemoryFusion(cfg) if cfg.memory_len > 0 else None
         self.interaction = Interaction(cfg)
         self.mot = MOTHead(cfg)
-        dt = 0.5
-        self.register_buffer("anchors", default_anchors(cfg.num_modes, cfg.future_len * dt))
+        self.geo = GeoAffinity(cfg) if cfg.geo_affinity else None
+        self.register_buffer("anchors", default_anchors(cfg.num_modes, cfg.future_len * cfg.dt))
         self.det_pred = GMMPredictor(cfg, cfg.future_len, aux=cfg.dual_stream)
         if cfg.dual_stream:
             self.trk_pred = GMMPredictor(cfg, cfg.future_len + 1, aux=False)
@@ -100,9 +116,10 @@ class StreamMOTPCore(TensorDictModuleBase):
             hist = [take_slots(h, trk_idx) for h in hist]
             trk_id = take_slots(trk_id, trk_idx)
 
-        f_det = self.encoder.encode_proposals(det)
+        vel_known = self._velocity_known(td, b, ego.device)
+        f_det = self.encoder.encode_proposals(det, vel_known)
         f_trk = self.encoder.encode_tracklets(trk, hist[0].to(torch.float64), hist[1].to(torch.float64),
-                                              hist[2].to(torch.float64), hist[3].bool())
+                                              hist[2].to(torch.float64), hist[3].bool(), vel_known)
         if self.memory is not None:
             mem, mem_mask, mem_ego, mem_t = read_memory(state, trk_id, trk.mask)
             keep = td.get("mem_keep_prob", None)
@@ -115,17 +132,25 @@ class StreamMOTPCore(TensorDictModuleBase):
         c_det, c_trk = self.interaction(f_det, f_trk, sets)
         c_det = c_det * det.mask.unsqueeze(-1)
         c_trk = c_trk * trk.mask.unsqueeze(-1)
-        aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask)
-
-        aux = aux_valid = None
+        pred_trk = logit_trk = None
         if cfg.dual_stream:
             tt = sets["tt"]
             pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask)
+        geo = None
+        if self.geo is not None:
+            velocity = torch.where(vel_known[:, None, None], trk.vel.to(torch.float64),
+                                   history_velocity(trk, *[h.to(torch.float64) for h in hist[:3]], hist[3].bool()))
+            geo = self.geo(trk, det, predicted_position(trk, now, pred_trk, logit_trk, velocity, cfg.dt))
+        aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask, geo)
+
+        aux = aux_valid = None
+        if cfg.dual_stream:
             if self.training or cfg.infer_assoc == "soft":
                 assoc = torch.exp(log_plan[:, :-1, :-1])
             else:
                 assoc = hard_association(log_plan)
-            mapped, mass = map_tracklet_predictions(pred_trk[..., 1:, :2], trk, det, assoc, ego[:, :2])
+            overlap = overlapping_steps(pred_trk[..., :2], trk.t, now, cfg.dt, cfg.future_len)
+            mapped, mass = map_tracklet_predictions(overlap, trk, det, assoc, ego[:, :2])
             aux = self.aux_tokens(mapped, mass)
             aux_valid = (mass > 1e-6).unsqueeze(-1).expand(*aux.shape[:-1])
             td.set(("out", "pred_trk"), scatter_slots(pred_trk, trk_idx, trk_slots))
@@ -140,6 +165,15 @@ class StreamMOTPCore(TensorDictModuleBase):
         td.set(("out", "prob_det"), scatter_slots(_probs(logit_det, det.mask), det_idx, det_slots))
         td.set(("out", "feat_det"), scatter_slots(c_det, det_idx, det_slots))
         return td
+
+    def _velocity_known(self, td: TensorDictBase, b: int, device: torch.device) -> Tensor:
+        """``[B]`` bool: the frame's detector reports velocities (``vel_known``, absent = yes), dropped
+        at random in training with ``model.vel_dropout`` so one model serves detectors with and without."""
+        known = td.get("vel_known", None)
+        known = torch.ones(b, dtype=torch.bool, device=device) if known is None else known.reshape(b).bool()
+        if self.training and self.cfg.vel_dropout > 0:
+            known = known & (torch.rand(b, device=device) >= self.cfg.vel_dropout)
+        return known
 
 
 def _scatter_pairs(x: Tensor, rows: Tensor | None, cols: Tensor | None, m: int, n: int, fill: float,

@@ -75,10 +75,15 @@ class MOTHead(nn.Module):
         self.u_bin_det = nn.Parameter(torch.zeros(d))
         self.cfg = cfg
 
-    def forward(self, f_trk: Tensor, f_det: Tensor, trk_mask: Tensor, det_mask: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def forward(self, f_trk: Tensor, f_det: Tensor, trk_mask: Tensor, det_mask: Tensor,
+                extra: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+        """``extra [B, M, N]`` (optional): a pairwise term added to the dot product before Sinkhorn
+        (the geometric affinity); the returned affinity is their sum."""
         b, m, d = f_trk.shape
         n = f_det.shape[1]
         aff = torch.einsum("bmd,bnd->bmn", self.proj_trk(f_trk), self.proj_det(f_det)) / math.sqrt(d)
+        if extra is not None:
+            aff = aff + extra
         aff = aff * (trk_mask.unsqueeze(-1) & det_mask.unsqueeze(-2))
         scores = torch.cat([
             torch.cat([aff, self.bin_score.expand(b, m, 1)], -1),

@@ -51,6 +51,16 @@ class EvalConfig:
     same_class: bool = True
     output_coasted: bool = False
     coast_score_decay: float = 0.5
+    assignment: str = "greedy"
+    gate_m: dict | None = None
+    gate_growth: float = 0.5
+    min_hits: int = 1
+    second_stage_score: float | None = None
+    second_stage_gate_scale: float = 1.0
+    birth_suppress_scale: float | None = None
+    coast_history: bool = True
+    coast_min_step_m: float = 0.0
+    track_score_hits: float = 0.0
     kalman: dict = field(default_factory=dict)
     figures: dict = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3})
 
@@ -61,6 +71,7 @@ class EvalConfig:
             raise ValueError(f"eval.max_boxes={self.max_boxes}: the nuScenes format allows 1..500")
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
+        self.online()  # its own checks, at composition time
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":
@@ -72,7 +83,8 @@ class EvalConfig:
         unknown = sorted(set(m) - names)
         if unknown:
             raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")
-        return cls(**{k: (dict(v) if k in ("kalman", "figures") and v is not None else v) for k, v in m.items()})
+        return cls(**{k: (dict(v) if k in ("kalman", "figures", "gate_m") and v is not None else v)
+                      for k, v in m.items()})
 
     @property
     def horizon(self) -> float:
@@ -83,9 +95,8 @@ class EvalConfig:
         return int(round(self.horizon / self.dt))
 
     def online(self) -> OnlineConfig:
-        return OnlineConfig(match_prob=self.match_prob, birth_score=self.birth_score, max_age=self.max_age,
-                            same_class=self.same_class, output_coasted=self.output_coasted,
-                            coast_score_decay=self.coast_score_decay)
+        """The learned tracker's knobs: the fields of OnlineConfig, by name."""
+        return OnlineConfig(**{f.name: getattr(self, f.name) for f in fields(OnlineConfig)})
 
 
 def model_step(model) -> ModelStep:
@@ -98,8 +109,9 @@ def model_step(model) -> ModelStep:
 
 
 def make_model_tracker(model, store, cfg: EvalConfig) -> ModelSceneTracker:
-    online = OnlineTracker(model_step(model), cfg.online(), capacity=store.max_objects)
-    return ModelSceneTracker(online, gt_tracklets=cfg.setting == "one_step")
+    one_step = cfg.setting == "one_step"
+    online = OnlineTracker(model_step(model), cfg.online(), capacity=store.max_objects, gt_birth_ids=one_step)
+    return ModelSceneTracker(online, gt_tracklets=one_step)
 
 
 def make_kalman_tracker(cfg: EvalConfig) -> KalmanSceneTracker:

@@ -5,11 +5,16 @@ One frame (docs/KEYS.md) goes through:
 1. ``trk/*`` is built from the track bank (``bank/*``: the tracks alive at t-1, lost ones included, at
    their last or coasted box, with their history);
 2. the model's forward (``ModelStep.associate``) writes ``out/*``;
-3. association: pairs with transport probability ``exp(out/log_plan) >= match_prob``, one-to-one by
-   descending probability (same class when ``same_class``); births: unmatched proposals with score
-   ``>= birth_score``; lost tracks keep ``max_age`` frames, moved along the best mode of the tracklet
-   branch's prediction (``out/pred_trk``) made at their last observed frame, so they can be
-   re-associated after an occlusion; deaths after that;
+3. association (``tracking.management``): inside the per-class gates around each track's predicted
+   position now (``gate_m``), pairs with transport probability ``exp(out/log_plan) >= match_prob``,
+   one-to-one either greedily by descending probability or by the dustbin-aware Hungarian
+   (``assignment``); then a geometric second stage for leftover proposals (``second_stage_score``);
+   births: unmatched proposals with score ``>= birth_score`` where no track already stands
+   (``birth_suppress_scale``), tentative until ``min_hits`` matches; lost tracks keep ``max_age``
+   frames, coasting along the tracklet branch's best mode (``out/pred_trk``), so they can be
+   re-associated after an occlusion. ``coast_history=false`` keeps a lost track's last observed box,
+   time and history (the model then sees the real time gap); ``true`` writes the coasted boxes into
+   the history as if observed;
 4. ``det/id`` is set (the track id of each proposal, -1 none) and the model's memory write runs
    (``ModelStep.commit``), producing ``("next", "state", ...)``.
 
@@ -27,6 +32,7 @@ import torch
 from tensordict import TensorDict
 
 from streammotp.tracking.association import greedy_above
+from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
 from streammotp.tracking.boxes import TrackedBoxes
 
 BANK = "bank"
@@ -34,7 +40,8 @@ BANK = "bank"
 
 @dataclass
 class OnlineConfig:
-    """The tracker's knobs (conf/eval/default.yaml)."""
+    """The tracker's knobs (conf/eval/default.yaml documents each; ``extensions=paper`` turns the
+    track management of the ``full`` extension off: greedy plan matching and nothing else)."""
 
     match_prob: float = 0.2
     birth_score: float = 0.3
@@ -42,6 +49,41 @@ class OnlineConfig:
     same_class: bool = True
     output_coasted: bool = False
     coast_score_decay: float = 0.5
+    assignment: str = "greedy"
+    gate_m: dict[str, float] | None = None
+    gate_growth: float = 0.5
+    min_hits: int = 1
+    second_stage_score: float | None = None
+    second_stage_gate_scale: float = 1.0
+    birth_suppress_scale: float | None = None
+    coast_history: bool = True
+    coast_min_step_m: float = 0.0
+    track_score_hits: float = 0.0
+    dt: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.assignment not in ("greedy", "hungarian"):
+            raise ValueError(f"eval.assignment={self.assignment!r}; expected greedy or hungarian")
+        if self.min_hits < 1:
+            raise ValueError(f"eval.min_hits must be >= 1, got {self.min_hits}")
+        if self.gate_m is not None:
+            from streammotp.nusc.classes import TRACKING_CLASSES
+
+            if set(self.gate_m) != set(TRACKING_CLASSES):
+                raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
+                                 f"got {sorted(self.gate_m)}")
+        needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale}
+        for name, value in needs_gate.items():
+            if value is not None and self.gate_m is None:
+                raise ValueError(f"eval.{name}={value} needs eval.gate_m (the per-class gates it scales)")
+
+    def gates(self) -> np.ndarray | None:
+        """Per-class gate in metres, indexed by tracking class (None: no gating)."""
+        if self.gate_m is None:
+            return None
+        from streammotp.nusc.classes import TRACKING_CLASSES
+
+        return np.asarray([float(self.gate_m[c]) for c in TRACKING_CLASSES])
 
 
 @dataclass
@@ -72,9 +114,9 @@ def empty_bank(capacity: int, history_len: int, coast_len: int) -> TensorDict:
         "t": torch.zeros(M, dtype=f64),
         "hist_xy": torch.zeros(M, Th, 2, dtype=f64), "hist_yaw": torch.zeros(M, Th, dtype=f64),
         "hist_t": torch.zeros(M, Th, dtype=f64), "hist_mask": torch.zeros(M, Th, dtype=torch.bool),
-        "age": torch.zeros(M, dtype=torch.int64),
+        "age": torch.zeros(M, dtype=torch.int64), "hits": torch.zeros(M, dtype=torch.int64),
         "coast_xy": torch.zeros(M, Tc, 2, dtype=f64), "coast_yaw": torch.zeros(M, Tc, dtype=f64),
-        "next_id": torch.zeros((), dtype=torch.int64),
+        "next_id": torch.zeros((), dtype=torch.int64), "frames": torch.zeros((), dtype=torch.int64),
     }, batch_size=[])
 
 
@@ -94,14 +136,19 @@ def _np(x: torch.Tensor) -> np.ndarray:
 
 
 class OnlineTracker:
-    """Runs the model over one scene at a time; ``step(frame_td, bank, state)`` per keyframe."""
+    """Runs the model over one scene at a time; ``step(frame_td, bank, state)`` per keyframe.
 
-    def __init__(self, model: ModelStep, cfg: OnlineConfig, capacity: int):
+    ``gt_birth_ids``: a proposal with a GT instance starts its track under that instance index
+    (Setting 1, where tracklets are the GT's, so a track keeps one id across frames).
+    """
+
+    def __init__(self, model: ModelStep, cfg: OnlineConfig, capacity: int, gt_birth_ids: bool = False):
         self.model = model
         self.cfg = cfg
         self.capacity = capacity
         self.coast_len = model.future_len + 1
-        self.dt = 0.5
+        self.gt_birth_ids = gt_birth_ids
+        self.gates = cfg.gates()
         self.dropped_births = 0
         self.evicted = 0
 
@@ -130,37 +177,85 @@ class OnlineTracker:
         t_now = float(td["timestamp"])
         b = {k: _np(v).copy() for k, v in bank.items()}
         trk_mask = b["mask"].astype(bool)
-        plan = np.exp(_np(td["out", "log_plan"]).astype(np.float64))[:M, :N]
-        score = np.where(trk_mask[:, None] & det_mask[None, :], plan, -1.0)
-        if cfg.same_class:
-            det_cls = _np(td["det", "cls"])
-            score = np.where(b["cls"][:, None] == det_cls[None, :], score, -1.0)
-        ti, dj = greedy_above(score, cfg.match_prob)
+        det = {k: _np(td["det", k]) for k in ("xyz", "wlh", "yaw", "vel", "cls", "score")}
+        gap = np.maximum(np.rint((t_now - b["t"]) / cfg.dt), 1).astype(np.int64)  # frames since the last box
+        path = self._paths(td, bank, t_now)  # [M, Tf+1, 2]: step s = where the track is s frames after its box
+        now_xy = path[np.arange(M), np.minimum(gap - 1, self.coast_len - 1)]
+        ti, dj = self._associate(td, b, det, trk_mask, det_mask, now_xy, gap)
 
         det_id = np.full(N, -1, np.int64)
-        det = {k: _np(td["det", k]) for k in ("xyz", "wlh", "yaw", "vel", "cls", "score")}
-
-        coast = self._coast_paths(td, bank, t_now)
-
+        det_row = np.full(N, -1, np.int64)  # the bank row of each proposal's track
         matched = np.zeros(M, bool)
         matched[ti] = True
         det_id[dj] = b["id"][ti]
+        det_row[dj] = ti
+        b["hits"][ti] += 1
         self._observe(b, ti, dj, det, t_now)
 
-        # lost this frame: coast along the prediction made now (first miss) or the stored one
         lost = trk_mask & ~matched
-        first_miss = lost & (b["age"] == 0)
-        b["coast_xy"][first_miss] = coast[first_miss]
-        d = np.diff(coast[first_miss], axis=1)
-        if d.size:
-            yaw_c = np.arctan2(d[..., 1], d[..., 0])
-            b["coast_yaw"][first_miss] = np.concatenate([yaw_c[:, :1], yaw_c], axis=1)
+        alive_lost = self._coast(b, lost, path, gap, t_now)
+
+        free_det = det_mask.copy()
+        free_det[dj] = False
+        born = np.nonzero(free_det & (det["score"] >= cfg.birth_score))[0]
+        if cfg.birth_suppress_scale is not None and born.size:
+            stand_rows = np.concatenate([ti, alive_lost])
+            stand_xy = np.concatenate([det["xyz"][dj, :2], now_xy[alive_lost]])
+            busy = occupied(det["xyz"][born, :2], det["cls"][born], stand_xy, b["cls"][stand_rows],
+                            self.gates[det["cls"][born]] * cfg.birth_suppress_scale)
+            born = born[~busy]
+        alive_lost = self._births(td, b, det, det_id, det_row, born, alive_lost, t_now)
+
+        confirmed = (b["hits"] >= cfg.min_hits) | (int(b["frames"]) < cfg.min_hits)
+        b["frames"] = np.asarray(int(b["frames"]) + 1)
+        boxes = self._report(td, b, det_id, det_row, det, alive_lost, confirmed)
+        new_bank = TensorDict({k: torch.as_tensor(v) for k, v in b.items()}, batch_size=[])
+        return new_bank, torch.as_tensor(det_id), boxes
+
+    def _associate(self, td: TensorDict, b: dict, det: dict, trk_mask: np.ndarray, det_mask: np.ndarray,
+                   now_xy: np.ndarray, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tracklet-proposal matches ``(rows, cols)``: the plan (greedy, or the dustbin-aware Hungarian),
+        inside the per-class gates, then the geometric second stage for what is left."""
+        cfg = self.cfg
+        M, N = trk_mask.shape[0], det_mask.shape[0]
+        plan = np.exp(_np(td["out", "log_plan"]).astype(np.float64))  # [M+1, N+1], dustbins last
+        allowed = trk_mask[:, None] & det_mask[None, :]
+        if cfg.same_class:
+            allowed &= b["cls"][:, None] == det["cls"][None, :]
+        gate = None
+        if self.gates is not None:
+            gate = self.gates[b["cls"]] * (1.0 + cfg.gate_growth * (gap - 1))
+            allowed &= centre_gate(now_xy, det["xyz"][:, :2], gate)
+        if cfg.assignment == "greedy":
+            ti, dj = greedy_above(np.where(allowed, plan[:M, :N], -1.0), cfg.match_prob)
+        else:
+            ti, dj = dustbin_assignment(plan, allowed, cfg.match_prob)
+        if cfg.second_stage_score is not None:
+            rest_t = np.flatnonzero(trk_mask & ~np.isin(np.arange(M), ti))
+            rest_d = np.flatnonzero(det_mask & ~np.isin(np.arange(N), dj) & (det["score"] >= cfg.second_stage_score))
+            r2, c2 = gated_nearest(now_xy[rest_t], det["xyz"][rest_d, :2], b["cls"][rest_t], det["cls"][rest_d],
+                                   gate[rest_t] * cfg.second_stage_gate_scale)
+            ti, dj = np.concatenate([ti, rest_t[r2]]), np.concatenate([dj, rest_d[c2]])
+        return ti, dj
+
+    def _coast(self, b: dict, lost: np.ndarray, path: np.ndarray, gap: np.ndarray, t_now: float) -> np.ndarray:
+        """Age the tracks missed this frame, drop the dead (past ``max_age``, or tentative); returns the
+        rows still alive. ``coast_history``: the coasted box becomes the track's box and history entry
+        (the paper-era tracker); otherwise the track keeps its last observed box and time, and only
+        ``coast_xy`` (this frame's prediction from that box) moves."""
+        cfg = self.cfg
+        if cfg.coast_history:
+            refresh = lost & (b["age"] == 0)  # the prediction made at the first miss is followed
+        else:
+            refresh = lost
+        b["coast_xy"][refresh] = path[refresh]
+        b["coast_yaw"][refresh] = self._path_yaw(path[refresh], b["yaw"][refresh])
         b["age"][lost] += 1
-        dead = lost & (b["age"] > cfg.max_age)
+        dead = lost & ((b["age"] > cfg.max_age) | (b["hits"] < cfg.min_hits))
         b["mask"][dead] = False
         b["id"][dead] = -1
         alive_lost = np.nonzero(lost & ~dead)[0]
-        if alive_lost.size:
+        if cfg.coast_history and alive_lost.size:
             a = np.minimum(b["age"][alive_lost] - 1, self.coast_len - 1)
             xy = b["coast_xy"][alive_lost, a]
             yaw = b["coast_yaw"][alive_lost, a]
@@ -168,15 +263,32 @@ class OnlineTracker:
             b["xyz"][alive_lost, :2] = xy
             b["yaw"][alive_lost] = yaw
             b["t"][alive_lost] = t_now
+        return alive_lost
 
-        # births
-        free_det = det_mask.copy()
-        free_det[dj] = False
-        born = np.nonzero(free_det & (det["score"] >= cfg.birth_score))[0]
+    def _path_yaw(self, path: np.ndarray, last_yaw: np.ndarray) -> np.ndarray:
+        """Heading along each coasted path ``[n, T, 2]`` (its first step taken from the track's box);
+        the last yaw where a step is shorter than ``coast_min_step_m`` (a parked car stays as it was)."""
+        if path.shape[0] == 0:
+            return np.zeros(path.shape[:2])
+        d = np.diff(path, axis=1)
+        d = np.concatenate([d[:, :1], d], axis=1)
+        yaw = np.arctan2(d[..., 1], d[..., 0])
+        short = np.linalg.norm(d, axis=-1) < self.cfg.coast_min_step_m
+        yaw = np.where(short, np.nan, yaw)
+        out = np.empty_like(yaw)
+        prev = last_yaw.astype(np.float64)
+        for s in range(yaw.shape[1]):
+            prev = np.where(np.isnan(yaw[:, s]), prev, yaw[:, s])
+            out[:, s] = prev
+        return out
+
+    def _births(self, td: TensorDict, b: dict, det: dict, det_id: np.ndarray, det_row: np.ndarray,
+                born: np.ndarray, alive_lost: np.ndarray, t_now: float) -> np.ndarray:
+        """Start a track for each proposal of ``born`` (highest score first) in a free slot, making room
+        by dropping the longest-lost tracks when the bank is full; returns the lost rows still alive."""
         born = born[np.argsort(-det["score"][born], kind="stable")]
         free_slots = np.nonzero(~b["mask"])[0]
         if born.size > free_slots.size and alive_lost.size:
-            # a full bank makes room for new detections by dropping the longest-lost tracks first
             need = min(born.size - free_slots.size, alive_lost.size)
             order = np.lexsort((b["score"][alive_lost], -b["age"][alive_lost]))
             evict = alive_lost[order[:need]]
@@ -191,28 +303,31 @@ class OnlineTracker:
         slots = free_slots[: born.size]
         if born.size:
             nid = int(b["next_id"])
-            b["id"][slots] = np.arange(nid, nid + born.size)
+            ids = np.arange(nid, nid + born.size)
             b["next_id"] = np.asarray(nid + born.size)
+            if self.gt_birth_ids:
+                gt = _np(td["det", "gt_inst"])[born]
+                ids = np.where(gt >= 0, gt, ids)
+            b["id"][slots] = ids
             b["mask"][slots] = True
             b["cls"][slots] = det["cls"][born]
             b["hist_mask"][slots] = False
+            b["hits"][slots] = 1
             det_id[born] = b["id"][slots]
+            det_row[born] = slots
             self._observe(b, slots, born, det, t_now)
+        return alive_lost
 
-        boxes = self._report(td, b, det_id, det, alive_lost)
-        new_bank = TensorDict({k: torch.as_tensor(v) for k, v in b.items()}, batch_size=[])
-        return new_bank, torch.as_tensor(det_id), boxes
-
-    def _coast_paths(self, td: TensorDict, bank: TensorDict, t_now: float) -> np.ndarray:
-        """Where each tracklet goes from t on, global xy ``[M, Tf+1, 2]``: the best mode of the
-        tracklet branch (``out/pred_trk``, agent frame of the tracklet at t-1); constant velocity when
-        the model has no tracklet branch (``model.dual_stream=false``)."""
+    def _paths(self, td: TensorDict, bank: TensorDict, t_now: float) -> np.ndarray:
+        """Where each track goes after its box, global xy ``[M, Tf+1, 2]`` (step s = s+1 frames after
+        ``bank/t``): the best mode of the tracklet branch (``out/pred_trk``, agent frame of the
+        tracklet's box); constant velocity when the model has no tracklet branch."""
         M = self.capacity
         if ("out", "pred_trk") in td.keys(True):
             best = td["out", "prob_trk"].argmax(-1)
             mu = td["out", "pred_trk"][torch.arange(M), best, :, :2]
             return _np(self._to_global(mu[:, None], bank["xyz"][:, :2], bank["yaw"])[:, 0])
-        steps = t_now - _np(bank["t"])[:, None] + self.dt * np.arange(self.coast_len)[None]
+        steps = self.cfg.dt * (1 + np.arange(self.coast_len))[None]
         return _np(bank["xyz"])[:, None, :2] + _np(bank["vel"]).astype(np.float64)[:, None] * steps[..., None]
 
     def _to_global(self, xy_agent: torch.Tensor, origin_xy: torch.Tensor, origin_yaw: torch.Tensor) -> torch.Tensor:
@@ -244,31 +359,43 @@ class OnlineTracker:
         b["age"][rows] = 0
         self._push(b, rows, det["xyz"][cols, :2], det["yaw"][cols], t)
 
-    def _report(self, td: TensorDict, b: dict, det_id: np.ndarray, det: dict, lost_rows: np.ndarray) -> TrackedBoxes:
-        """Boxes of this frame: every proposal with an id, its proposal-branch futures in global xy."""
-        j = np.nonzero(det_id >= 0)[0]
-        pred = td["out", "pred_det"][torch.as_tensor(j)]  # [n, K, Tf, 5]
-        probs = _np(td["out", "prob_det"][torch.as_tensor(j)])
+    def _score(self, score: np.ndarray, hits: np.ndarray) -> np.ndarray:
+        """``tracking_score``: the detection score, times ``1 - exp(-hits / track_score_hits)`` when that
+        is > 0 (a track's mean score, which the devkit ranks by, then favours tracks seen often)."""
+        h = self.cfg.track_score_hits
+        if h <= 0:
+            return score
+        return (score * (1.0 - np.exp(-hits / h))).astype(np.float32)
+
+    def _report(self, td: TensorDict, b: dict, det_id: np.ndarray, det_row: np.ndarray, det: dict,
+                lost_rows: np.ndarray, confirmed: np.ndarray) -> TrackedBoxes:
+        """Boxes of this frame: every proposal of a confirmed track, its proposal-branch futures in
+        global xy; with ``output_coasted`` also the lost tracks at their coasted box."""
+        rows = det_row
+        j = np.nonzero((rows >= 0) & confirmed[np.maximum(rows, 0)])[0]
         jt = torch.as_tensor(j)
+        pred = td["out", "pred_det"][jt]  # [n, K, Tf, 5]
+        probs = _np(td["out", "prob_det"][jt])
         modes = _np(self._to_global(pred[..., :2], td["det", "xyz"][jt, :2], td["det", "yaw"][jt]))
         boxes = TrackedBoxes(xyz=det["xyz"][j].astype(np.float64), wlh=det["wlh"][j], yaw=det["yaw"][j],
-                             vel=np.nan_to_num(det["vel"][j]), cls=det["cls"][j], score=det["score"][j],
+                             vel=np.nan_to_num(det["vel"][j]), cls=det["cls"][j],
+                             score=self._score(det["score"][j], b["hits"][rows[j]]),
                              track_id=det_id[j], slot=j.astype(np.int64), modes=modes, probs=probs)
-        if not self.cfg.output_coasted or lost_rows.size == 0:
+        r = lost_rows[confirmed[lost_rows]] if lost_rows.size else lost_rows
+        if not self.cfg.output_coasted or r.size == 0:
             return boxes
-        r = lost_rows
-        a = b["age"][r]
+        now = np.minimum(b["age"][r] - 1, self.coast_len - 1)  # coast_xy index of where each one is now
         tf = modes.shape[2] if modes.size else self.model.future_len
         k = probs.shape[1] if probs.size else self.model.num_modes
-        cm = np.zeros((r.size, k, tf, 2))
-        for i, (row, age) in enumerate(zip(r, a)):
-            rest = b["coast_xy"][row, age:age + tf]
-            pad = np.repeat(rest[-1:], tf - rest.shape[0], axis=0) if rest.shape[0] < tf else rest[:0]
-            cm[i, :] = np.concatenate([rest, pad])[None]
+        idx = np.minimum(now[:, None] + 1 + np.arange(tf)[None], self.coast_len - 1)
+        cm = np.repeat(b["coast_xy"][r[:, None], idx][:, None], k, axis=1)
+        xyz = b["xyz"][r].copy()
+        xyz[:, :2] = b["coast_xy"][r, now]
+        yaw = b["coast_yaw"][r, now]
         coasted = TrackedBoxes(
-            xyz=b["xyz"][r], wlh=b["wlh"][r], yaw=b["yaw"][r], vel=b["vel"][r], cls=b["cls"][r],
-            score=(b["score"][r] * self.cfg.coast_score_decay ** a).astype(np.float32), track_id=b["id"][r],
-            slot=np.full(r.size, -1, np.int64), modes=cm, probs=np.full((r.size, k), 1.0 / k))
+            xyz=xyz, wlh=b["wlh"][r], yaw=yaw, vel=b["vel"][r], cls=b["cls"][r],
+            score=(self._score(b["score"][r], b["hits"][r]) * self.cfg.coast_score_decay ** b["age"][r]).astype(np.float32),
+            track_id=b["id"][r], slot=np.full(r.size, -1, np.int64), modes=cm, probs=np.full((r.size, k), 1.0 / k))
         return _concat(boxes, coasted)
 
 

@@ -72,14 +72,17 @@ class ModelSceneTracker:
         return boxes
 
     def _bank_from_frame(self, frame: TensorDict) -> TensorDict:
-        """Setting 1: the tracklets are the frame record's own (GT association up to t-1)."""
+        """Setting 1: the tracklets are the frame record's own (GT association up to t-1), confirmed,
+        under their GT instance index; births take their GT instance too, so ids hold across frames."""
         bank = self.tracker.new_bank()
         trk = frame["trk"]
         for k in ("mask", "id", "cls", "xyz", "wlh", "yaw", "vel", "score", "t", "hist_xy", "hist_yaw", "hist_t",
                   "hist_mask"):
             bank.set(k, trk[k].to(bank[k].dtype).clone())
         bank.set("id", torch.where(trk["mask"], trk["id"], torch.full_like(trk["id"], -1)))
-        # new ids for births stay clear of the GT instance indices
+        bank.set("hits", torch.where(trk["mask"], self.tracker.cfg.min_hits, 0).to(torch.int64))
+        bank.set("frames", frame["frame_idx"].clone().to(torch.int64))
+        # ids of births without a GT instance stay clear of the GT instance indices
         bank.set("next_id", torch.tensor(1_000_000 + int(frame["frame_idx"]) * 10_000))
         return bank
 
