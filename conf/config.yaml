@@ -6,6 +6,7 @@ defaults:
   - train: default
   - eval: default
   - logger: mlflow
+  - extensions: full     # full: every extension beyond the paper on | paper: StreamMOTP as printed
   - _self_
   - experiment: null
   - override hydra/launcher: basic

@@ -3,6 +3,8 @@
 # against real nuScenes-mini (docs/realism.md). Units: metres, seconds, m/s, m/s^2, radians.
 seed: 0
 num_train_scenes: 24
+num_tune_scenes: 4        # the last 4 train scenes form synth_tune (tracker tuning, model selection), not synth_train
+                          # (at most half the train scenes)
 num_val_scenes: 8
 frames_per_scene: 40
 detectors: [gt, centerpoint, megvii]

@@ -155,7 +155,8 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     if ctx.is_main and client is not None:
         params = {k: v for k, v in ms.flatten_config(config_dict).items() if k.split(".")[0] not in _NOT_PARAMS}
         tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
-                                detector=parts.detector, sweep=logger_cfg.sweep, kind="train")
+                                detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
+                                velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
         if saved_state and saved_state.get("mlflow_run_id"):
             run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,

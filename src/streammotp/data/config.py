@@ -16,6 +16,7 @@ class DataConfig:
     version: str = "v1.0-trainval"
     train_split: str = "train"
     val_split: str = "val"
+    tune_split: str | None = None  # model selection and tracker tuning (None: val_split)
     slice_len: int = 3  # k: consecutive frames per training window
     window_stride: int = 1  # frames between window starts (1 = sliding window, as the paper)
     max_objects: int | None = None  # N; None = derived from the data (max kept count, rounded up to 8)
@@ -54,6 +55,12 @@ class DataConfig:
         elif values.get("tracklets") is None:
             values.pop("tracklets", None)
         return cls(**values)
+
+    @property
+    def selection_split(self) -> str:
+        """The split that validation during training and tracker tuning run on: ``tune_split``, or
+        ``val_split`` where the data has no separate tuning split."""
+        return self.tune_split or self.val_split
 
     def frame_key(self) -> dict[str, Any]:
         """The fields that change the built frames (part of the cache key)."""

@@ -11,6 +11,8 @@ Policy (every drop is counted in :class:`DetectionCounters`, which ``index.json`
 - boxes with a non-finite translation, size, rotation or score are dropped (``non_finite``);
   a non-finite velocity is set to 0 and counted (``non_finite_velocity``), as the devkit accepts NaN velocity;
 - boxes below ``min_score`` are dropped (``below_min_score``);
+- a file in which no kept box has a finite, non-zero velocity has no velocities
+  (``DetectionCounters.velocity_known``; frames then carry ``vel_known = False``);
 - a sample absent from ``results`` (or with an empty list) is an empty frame (``empty_samples``).
 """
 
@@ -39,9 +41,16 @@ class DetectionCounters:
     non_finite_velocity: int = 0
     below_min_score: int = 0
     empty_samples: int = 0  # samples of the dataroot with no kept box
+    with_velocity: int = 0  # kept boxes whose velocity is finite and not [0, 0]
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
+
+    @property
+    def velocity_known(self) -> bool:
+        """Whether the file has velocities at all: one where every box says [0, 0] (or NaN) is a
+        detector without them (e.g. the real files in ../shared), not a scene of parked cars."""
+        return self.with_velocity > 0
 
 
 @dataclass
@@ -146,6 +155,7 @@ def read_detections(
             out[token] = FrameDetections(t[a:b], s[a:b].astype(np.float32), yaw[a:b], v[a:b].astype(np.float32),
                                          cls[a:b], score[a:b])
     counters.kept = int(len(idx))
+    counters.with_velocity = int((np.abs(v) > 0).any(1).sum())
     return out, counters
 
 

@@ -31,7 +31,7 @@ from .frames import FrameShape, SceneCounts, build_scene
 from .splits import custom_splits_path, scenes_of_split
 from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
 
-CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label)
+CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label), vel_known
 
 
 @dataclass(frozen=True)
@@ -113,14 +113,16 @@ def load_frames(
     splits: Sequence[str] | None = None,
     rebuild: bool = False,
 ) -> FrameStore:
-    """Frame records of the scenes of ``splits`` (default: ``data.train_split`` and ``data.val_split``).
+    """Frame records of the scenes of ``splits`` (default: ``data.train_split``, ``data.val_split`` and
+    ``data.tune_split``).
 
     ``detections``: a detection-results JSON. ``cache_dir``: where to keep the memmap cache
     (``None`` = build in memory, no cache). A scene named by a split but absent from the dataroot is
     skipped and counted in ``index['missing_scenes']``; a split with no scene present is an error.
     """
     cfg = data if isinstance(data, DataConfig) else DataConfig.from_mapping(data)
-    split_names = list(dict.fromkeys(splits if splits is not None else [cfg.train_split, cfg.val_split]))
+    default = [cfg.train_split, cfg.val_split, *([cfg.tune_split] if cfg.tune_split else [])]
+    split_names = list(dict.fromkeys(splits if splits is not None else default))
     split_lists = {s: scenes_of_split(s, cfg.dataroot, cfg.version) for s in split_names}
     det_path = Path(detections)
     if not det_path.is_file():
@@ -182,6 +184,7 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
     for sid, scene in enumerate(scenes):
         rec, counts = build_scene(scene, [dets[t] for t in scene.sample_tokens], shape, cfg.tracklets)
         rec["scene_id"][:] = sid
+        rec["vel_known"] = np.full(scene.num_frames, det_counts.velocity_known)
         rec["sample_idx"][:] = np.arange(start, start + scene.num_frames)
         parts.append(rec)
         for f in ("dropped_over_max", "detections", "matched", "gt_boxes"):
@@ -197,6 +200,7 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
     index = {
         "format": CACHE_FORMAT, "key": key, "dataroot": ident["dataroot"], "version": cfg.version,
         "detections": str(det_path.resolve()), "detections_sha256": ident["detections_sha256"],
+        "velocity_known": det_counts.velocity_known,
         "config": asdict(cfg), "max_objects": shape.max_objects, "num_frames": start,
         "scenes": entries, "samples": samples,
         "splits": {s: [i for i, e in enumerate(entries) if s in e["splits"]] for s in split_lists},

@@ -35,9 +35,13 @@ class Components:
     extra_state: dict = field(default_factory=dict)
 
 
-def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int, seed: int) -> torch.Tensor:
-    """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``)."""
+def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int, seed: int,
+                       prior_dt: float | None = None) -> torch.Tensor:
+    """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``);
+    with ``prior_dt`` (``model.motion_prior=cv``) relative to the CV prior's endpoint, the residuals the
+    anchors then stand for."""
     from streammotp.model import global_to_agent
+    from streammotp.model.motion_prior import prior_endpoints
 
     rows = torch.cat([torch.arange(store.scenes[s].start, store.scenes[s].stop) for s in scene_ids])
     frames = store.frames[rows]
@@ -46,6 +50,8 @@ def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int,
     xy = det.get("xyz")[..., :2].to(torch.float64)
     end = global_to_agent(det.get("gt_future")[..., future_len - 1:future_len, :].to(torch.float64), xy,
                           det.get("yaw").to(torch.float64))[..., 0, :]
+    if prior_dt is not None:
+        end = end - prior_endpoints(frames, future_len, prior_dt).to(end.dtype)
     points = end[ok]
     if points.shape[0] > limit:
         g = torch.Generator().manual_seed(seed)
@@ -57,14 +63,18 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
                      run_dir: Path | None = None) -> Components:
     from omegaconf import OmegaConf
 
-    from streammotp.data import load_frames_from_cfg, make_window_buffer
+    from streammotp.data import DataConfig, load_frames_from_cfg, make_window_buffer
     from streammotp.model import build_model, load_or_compute_anchors
 
     store = load_frames_from_cfg(cfg)
     data_cfg = cfg.data
     seed = int(cfg.seed)
     train_ids = store.split_scene_ids(str(data_cfg.train_split))
-    val_ids = store.split_scene_ids(str(data_cfg.val_split))
+    # validation and model selection never run on the split motp-eval reports (DataConfig.selection_split)
+    select_split = DataConfig.from_mapping(OmegaConf.to_container(data_cfg, resolve=True)).selection_split
+    val_ids = store.split_scene_ids(select_split)
+    if not val_ids:
+        raise ValueError(f"split {select_split!r} (data.tune_split, else data.val_split) has no scene to validate on")
     stride = int(data_cfg.get("window_stride", 1))
     buffer = make_window_buffer(store, train_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
                                 seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride)
@@ -77,7 +87,9 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
         anchors = None
         if ctx.is_main:
             cache = Path(str(cfg.paths.cache)) / "anchors" / f"{store.key}.pt"
-            points = training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed)
+            prior_dt = model.cfg.dt if model.cfg.motion_prior == "cv" else None
+            points = training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed,
+                                        prior_dt)
             if torch.unique(points, dim=0).shape[0] < 4 * k:
                 log.warning("only %d training detections have a full %d-step GT future: keeping the model's default "
                             "anchors instead of k-means ones", points.shape[0], model.cfg.future_len)
@@ -85,7 +97,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
         if ctx.is_main and anchors is None:
             anchors = load_or_compute_anchors(
                 cache, {"frames": store.key, "split": str(data_cfg.train_split), "tf": model.cfg.future_len,
-                        "limit": train_cfg.anchor_endpoints},
+                        "limit": train_cfg.anchor_endpoints, "prior": model.cfg.motion_prior},
                 lambda: points, k, seed)
         anchors = broadcast_object(ctx, anchors)
         model.set_anchors(anchors)
@@ -96,7 +108,8 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     val_buffer = make_window_buffer(store, val_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
                                     seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride, shuffle=False)
     val_batches = WindowBatches(val_buffer, train_cfg.batch_size)
-    online = _online_evaluator(cfg, train_cfg, store, ctx, None if run_dir is None else Path(run_dir) / "val")
+    online = _online_evaluator(cfg, train_cfg, store, select_split, ctx,
+                               None if run_dir is None else Path(run_dir) / "val")
 
     def validate(obj: nn.Module) -> dict[str, float]:
         """Val window losses + association accuracy (summed over ranks), then the online evaluation."""
@@ -132,7 +145,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     return Components(objective, batches, validate, store, store.key, det_hash, detector, extra)
 
 
-def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext, out_dir: Path | None):
+def _online_evaluator(cfg, train_cfg: TrainConfig, store, split: str, ctx: DistContext, out_dir: Path | None):
     """``streammotp.tracking.evaluate_model`` over whole val scenes (rank 0; metrics shared), if it exists."""
     if train_cfg.online_eval in (False, "false", "off", None):
         return None
@@ -148,7 +161,7 @@ def _online_evaluator(cfg, train_cfg: TrainConfig, store, ctx: DistContext, out_
     def run(model: nn.Module) -> dict[str, float]:
         metrics = None
         if ctx.is_main:
-            metrics = {k: float(v) for k, v in evaluate_model(model, store, str(cfg.data.val_split), cfg.eval,
+            metrics = {k: float(v) for k, v in evaluate_model(model, store, split, cfg.eval,
                                                                  out_dir).items()}
         return broadcast_object(ctx, metrics) or {}
 

@@ -42,6 +42,7 @@ TAG_GIT_DIRTY = "streammotp.git_dirty"
 TAG_DATA_HASH = "streammotp.data_hash"
 TAG_DETECTION_HASH = "streammotp.detection_hash"
 TAG_DETECTOR = "streammotp.detector"
+TAG_DETECTOR_VELOCITY = "streammotp.detector_velocity"  # known | unknown (a file whose every velocity is [0, 0])
 TAG_SWEEP = "streammotp.sweep"
 TAG_KIND = "streammotp.kind"  # train | eval
 TAG_RESUMABLE = "streammotp.resumable"  # "true" when the run stopped early with a checkpoint to resume
@@ -200,10 +201,13 @@ def git_state(repo_dir: str | Path) -> tuple[str, bool]:
 
 
 def standard_tags(*, repo_dir: str | Path, data_hash: str | None = None, detection_hash: str | None = None,
-                  detector: str | None = None, sweep: str | None = None, kind: str = "train") -> dict[str, str]:
+                  detector: str | None = None, sweep: str | None = None, kind: str = "train",
+                  velocity_known: bool | None = None) -> dict[str, str]:
     """Tags every streammotp run carries (values are strings; absent ones are left out)."""
     sha, dirty = git_state(repo_dir)
     tags = {TAG_GIT_COMMIT: sha, TAG_GIT_DIRTY: str(dirty).lower(), TAG_HOST: socket.gethostname(), TAG_KIND: kind}
+    if velocity_known is not None:
+        tags[TAG_DETECTOR_VELOCITY] = "known" if velocity_known else "unknown"
     for key, value in ((TAG_DATA_HASH, data_hash), (TAG_DETECTION_HASH, detection_hash),
                        (TAG_DETECTOR, detector), (TAG_SWEEP, sweep)):
         if value:

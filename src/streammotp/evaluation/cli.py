@@ -58,7 +58,7 @@ def _table(metrics: dict[str, float]) -> str:
     lines.append("  " + "  ".join(f"{k:>8}" for k in head))
     lines.append("  " + "  ".join(f"{_fmt(metrics[k]):>8}" for k in head))
     lines.append("  per-class AMOTA: " + "  ".join(f"{c}={_fmt(metrics[f'amota_{c}'])}" for c in sorted(TRACKING_CLASSES)))
-    pred_keys = [k for k in metrics if k.startswith(("minade", "minfde", "mr_", "mrfde", "tc_", "pred_"))]
+    pred_keys = [k for k in metrics if k.startswith(("minade", "minfde", "mr_", "mrfde", "tc_", "mode_", "pred_"))]
     if pred_keys:
         lines.append("prediction")
         for k in pred_keys:

@@ -411,6 +411,21 @@ def topk_metrics(modes: np.ndarray, probs: np.ndarray, future: np.ndarray, ks: t
     return out
 
 
+def mode_calibration(modes: np.ndarray, probs: np.ndarray, future: np.ndarray) -> dict[str, np.ndarray]:
+    """How much the mode probabilities know, per agent: ``mode_nll`` = -log of the (normalised)
+    probability given to the mode with the lowest ADE (0 when the model is sure of the right mode,
+    log K for uniform probabilities, more when it is sure of a wrong one), and ``mode_acc`` = whether the
+    most probable mode (the devkit's ranking: ties to the highest index) is that mode.
+    modes [P, K, S, 2], probs [P, K], future [P, S, 2]."""
+    ade = np.mean(_dist(modes, future[:, None]), axis=-1)  # [P, K]
+    best = np.argmin(ade, axis=-1)
+    total = probs.sum(axis=-1, keepdims=True)
+    p = np.where(total > 0, probs / np.where(total > 0, total, 1.0), 1.0 / probs.shape[1])
+    rows = np.arange(len(probs))
+    top = np.flip(probs.argsort(axis=-1), axis=-1)[:, 0]
+    return {"mode_nll": -np.log(np.maximum(p[rows, best], 1e-12)), "mode_acc": (top == best).astype(np.float64)}
+
+
 def temporal_consistency(pf: PredictionFile, entries: list[PredEntry], steps: int) -> tuple[float, int]:
     """Mean ADE between the top-1 modes of one track in consecutive keyframes over their ``steps - 1``
     overlapping steps (frame t-1 predicts t..t+steps-1, frame t predicts t+1..t+steps); (value, pairs)."""
@@ -484,7 +499,7 @@ def _evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str
         steps = int(round(h / DT_S))
         names = [f"{m}_k{k}_{h}s" for m in ("minade", "minfde", "mr", "mrfde") for k in ks]
         if pf.horizon < steps:
-            for n in names:
+            for n in [*names, f"mode_nll_{h}s", f"mode_acc_{h}s"]:
                 out[n] = float("nan")
             out[f"tc_{h}s"] = float("nan")
             out[f"pred_pairs_{h}s"] = 0.0
@@ -505,8 +520,10 @@ def _evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str
             for m in ("minade", "minfde", "mr", "mrfde"):
                 for k in ks:
                     out[f"{m}_k{k}_{h}s"] = float(np.mean(per_agent[f"{m}_k{k}"]))
+            for m, v in mode_calibration(modes, pf.probs[idx], fut_xy[full, :steps]).items():
+                out[f"{m}_{h}s"] = float(np.mean(v))
         else:
-            for n in names:
+            for n in [*names, f"mode_nll_{h}s", f"mode_acc_{h}s"]:
                 out[n] = float("nan")
         if tc_pairs is False:
             tc_pairs = _tc_modes(pf, kept_all)

@@ -29,6 +29,7 @@ class ModelConfig:
     infer_assoc: str = "hard"
     vel_flag: bool = False
     vel_dropout: float = 0.0
+    motion_prior: str = "none"
     geo_affinity: bool = False
     geo_hidden: int = 32
     sinkhorn_iters: int = 20
@@ -53,6 +54,7 @@ class ModelConfig:
             "infer_assoc": ("hard", "soft"),
             "track_loss_norm": ("all", "matches"),
             "track_loss": ("heteroscedastic", "nll"),
+            "motion_prior": ("none", "cv"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

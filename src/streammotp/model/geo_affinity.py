@@ -16,7 +16,7 @@ from .geometry import relative_pose, rotate
 from .layers import MLP
 from .objects import Objects
 
-PAIR_FEATURES = 14
+PAIR_FEATURES = 13
 
 
 def predicted_position(trk: Objects, now: Tensor, pred_trk: Tensor | None, prob_logit: Tensor | None,

@@ -16,7 +16,8 @@ from torch import Tensor, nn
 from .anchors import default_anchors
 from .config import ModelConfig
 from .encoder import Encoder
-from .geo_affinity import GeoAffinity, history_velocity, predicted_position
+from .geo_affinity import GeoAffinity, predicted_position
+from .motion_prior import cv_path, proposal_velocity, tracklet_velocity
 from .geometry import rotate
 from .interaction import Interaction
 from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
@@ -132,23 +133,25 @@ class StreamMOTPCore(TensorDictModuleBase):
         c_det, c_trk = self.interaction(f_det, f_trk, sets)
         c_det = c_det * det.mask.unsqueeze(-1)
         c_trk = c_trk * trk.mask.unsqueeze(-1)
+        trk_vel = tracklet_velocity(trk, vel_known, hist[0].to(torch.float64), hist[2].to(torch.float64),
+                                    hist[3].bool())
         pred_trk = logit_trk = None
         if cfg.dual_stream:
             tt = sets["tt"]
-            pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask)
+            prior_trk = cv_path(trk_vel, trk.yaw, cfg.future_len + 1, cfg.dt) if cfg.motion_prior == "cv" else None
+            pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask,
+                                                prior=prior_trk)
         geo = None
         if self.geo is not None:
-            velocity = torch.where(vel_known[:, None, None], trk.vel.to(torch.float64),
-                                   history_velocity(trk, *[h.to(torch.float64) for h in hist[:3]], hist[3].bool()))
-            geo = self.geo(trk, det, predicted_position(trk, now, pred_trk, logit_trk, velocity, cfg.dt))
+            geo = self.geo(trk, det, predicted_position(trk, now, pred_trk, logit_trk, trk_vel, cfg.dt))
         aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask, geo)
 
         aux = aux_valid = None
+        if self.training or cfg.infer_assoc == "soft":
+            assoc = torch.exp(log_plan[:, :-1, :-1])
+        else:
+            assoc = hard_association(log_plan)
         if cfg.dual_stream:
-            if self.training or cfg.infer_assoc == "soft":
-                assoc = torch.exp(log_plan[:, :-1, :-1])
-            else:
-                assoc = hard_association(log_plan)
             overlap = overlapping_steps(pred_trk[..., :2], trk.t, now, cfg.dt, cfg.future_len)
             mapped, mass = map_tracklet_predictions(overlap, trk, det, assoc, ego[:, :2])
             aux = self.aux_tokens(mapped, mass)
@@ -156,8 +159,12 @@ class StreamMOTPCore(TensorDictModuleBase):
             td.set(("out", "pred_trk"), scatter_slots(pred_trk, trk_idx, trk_slots))
             td.set(("out", "prob_trk"), scatter_slots(_probs(logit_trk, trk.mask), trk_idx, trk_slots))
         dd = sets["dd"]
+        prior_det = None
+        if cfg.motion_prior == "cv":
+            prior_det = cv_path(proposal_velocity(det, trk, assoc, vel_known, trk_vel, cfg.dt), det.yaw,
+                                cfg.future_len, cfg.dt)
         pred_det, logit_det = self.det_pred(c_det, dd.idx, dd.valid, dd.delta, self.anchors, det.mask,
-                                            aux, aux_valid)
+                                            aux, aux_valid, prior=prior_det)
         td.set(("out", "affinity"), _scatter_pairs(aff, trk_idx, det_idx, trk_slots, det_slots, 0.0))
         td.set(("out", "log_plan"), _scatter_pairs(log_plan, trk_idx, det_idx, trk_slots, det_slots, -math.inf, bins=True))
         td.set(("out", "uncertainty"), _scatter_pairs(unc, trk_idx, det_idx, trk_slots, det_slots, 0.0, bins=True))

@@ -51,9 +51,11 @@ class DecoderLayer(nn.Module):
                              persistent=False)
 
     def forward(self, h: Tensor, prev_end: Tensor, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor,
-                ctx_rel: Tensor | None, aux: Tensor | None, aux_valid: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+                ctx_rel: Tensor | None, aux: Tensor | None, aux_valid: Tensor | None,
+                prior: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]`` (first layer: ``[K, D]``, ``[K, 2]``), context rows ``ctx_idx [B, A, c]`` of
-        ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``."""
+        ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``. ``prior [B, A, T, 2]``
+        (motion prior): the means are offsets from it, and ``prev_end`` is an endpoint relative to it."""
         q = h + self.pos(prev_end)
         # STPE of the context tokens is per (agent, token): shared by the K queries.
         q = self.ctx_attn.forward_neighbours(q, ctx, ctx_idx, ctx_valid, ctx_rel)
@@ -65,6 +67,8 @@ class DecoderLayer(nn.Module):
         c = self.cfg
         # Means are offsets from the straight path to the previous endpoint (the anchor at layer 1).
         mu = self.path.to(gmm.dtype).unsqueeze(-1) * prev_end.unsqueeze(-2) + gmm[..., :2] * c.pos_scale
+        if prior is not None:
+            mu = mu + prior.unsqueeze(-3)
         log_sigma = gmm[..., 2:4].clamp(c.log_sigma_min, c.log_sigma_max)
         rho = 0.95 * torch.tanh(gmm[..., 4:5])
         return q, torch.cat([mu, log_sigma, rho], -1), out[..., -1]
@@ -81,10 +85,13 @@ class GMMPredictor(nn.Module):
         self.cfg = cfg
 
     def forward(self, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor, ctx_rel: Tensor | None, anchors: Tensor,
-                agent_mask: Tensor, aux: Tensor | None = None, aux_valid: Tensor | None = None) -> tuple[Tensor, Tensor]:
+                agent_mask: Tensor, aux: Tensor | None = None, aux_valid: Tensor | None = None,
+                prior: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """Context features ``ctx [B, A, D]``, each agent's context tokens = its neighbours ``ctx_idx
         [B, A, c]`` (itself included) with STPE hidden ``ctx_rel``; ``anchors [K, 2]`` -> gmm
-        ``[B, A, K, T, 5]``, logits ``[B, A, K]``."""
+        ``[B, A, K, T, 5]``, logits ``[B, A, K]``. With a motion ``prior [B, A, T, 2]`` (agent frame)
+        the anchors are endpoints relative to the prior's, and every mean is an offset from the prior:
+        a head that outputs zeros and zero anchors give exactly the prior."""
         anchors = anchors.to(ctx.dtype)
         # The first layer's queries are the same K for every agent ([K, D]): they are normalised and
         # projected once; its context attention makes them per agent ([B, A, K, D]).
@@ -95,8 +102,8 @@ class GMMPredictor(nn.Module):
         ctx_valid = ctx_valid & agent_mask.unsqueeze(-1)
         gmm = logit = None
         for layer in self.layers:
-            h, gmm, logit = layer(h, end, ctx, ctx_idx, ctx_valid, ctx_rel, aux, aux_valid)
-            end = gmm[..., -1, :2]
+            h, gmm, logit = layer(h, end, ctx, ctx_idx, ctx_valid, ctx_rel, aux, aux_valid, prior)
+            end = gmm[..., -1, :2] if prior is None else gmm[..., -1, :2] - prior[..., -1, :].unsqueeze(-2)
         m = agent_mask.to(gmm.dtype)
         return gmm * m[..., None, None, None], logit * m[..., None]
 

@@ -75,15 +75,22 @@ def _np(x) -> np.ndarray:
 
 
 def frame_detections(frame) -> Detections:
-    """The masked detections of one frame record (a TensorDict or mapping with batch shape [])."""
+    """The masked detections of one frame record (a TensorDict or mapping with batch shape []).
+
+    A frame whose detector has no velocities (``vel_known`` false) gives NaN velocities: unknown, not
+    zero, so a tracker does not read a stopped object into every box."""
     mask = _np(frame["det", "mask"] if _has_nested(frame) else frame["det/mask"]).astype(bool)
     get = (lambda k: _np(frame["det", k])) if _has_nested(frame) else (lambda k: _np(frame[f"det/{k}"]))
     slot = np.nonzero(mask)[0].astype(np.int64)
+    vel = get("vel")[mask].astype(np.float32)
+    known = frame.get("vel_known", None) if hasattr(frame, "get") else None
+    if known is not None and not bool(_np(known).reshape(-1)[0]):
+        vel = np.full_like(vel, np.nan)
     return Detections(
         xyz=get("xyz")[mask].astype(np.float64),
         wlh=get("wlh")[mask].astype(np.float32),
         yaw=get("yaw")[mask].astype(np.float64),
-        vel=get("vel")[mask].astype(np.float32),
+        vel=vel,
         cls=get("cls")[mask].astype(np.int64),
         score=get("score")[mask].astype(np.float32),
         slot=slot,

@@ -167,6 +167,13 @@ class SynthConfig:
     version: str
     world: WorldConfig
     prediction: PredictionConfig
+    num_tune_scenes: int = 0
+
+    @property
+    def tune_scenes(self) -> int:
+        """How many of the train scenes form ``synth_tune``: ``num_tune_scenes``, at most half of them
+        (a small dataset keeps most of its scenes for training)."""
+        return min(self.num_tune_scenes, self.num_train_scenes // 2)
 
     @staticmethod
     def from_mapping(cfg: Mapping[str, Any]) -> SynthConfig:
@@ -178,7 +185,7 @@ class SynthConfig:
         world_map["frames_per_scene"] = top.get("frames_per_scene", 40)
         world = _build(WorldConfig, world_map, "synth")
         required = {"seed", "num_train_scenes", "num_val_scenes", "frames_per_scene", "detectors", "version"}
-        unknown = set(top) - required
+        unknown = set(top) - required - {"num_tune_scenes"}
         if unknown:
             raise ValueError(f"unknown synth config key(s) {sorted(unknown)}")
         missing = required - set(top)
@@ -188,7 +195,7 @@ class SynthConfig:
             seed=int(top["seed"]), num_train_scenes=int(top["num_train_scenes"]),
             num_val_scenes=int(top["num_val_scenes"]), frames_per_scene=int(top["frames_per_scene"]),
             detectors=tuple(str(d) for d in top["detectors"]), version=str(top["version"]),
-            world=world, prediction=pred,
+            world=world, prediction=pred, num_tune_scenes=int(top.get("num_tune_scenes", 0)),
         )
         synth.validate()
         return synth
@@ -196,6 +203,8 @@ class SynthConfig:
     def validate(self) -> None:
         if self.num_train_scenes < 0 or self.num_val_scenes < 0 or self.num_train_scenes + self.num_val_scenes == 0:
             raise ValueError("synth.num_train_scenes + synth.num_val_scenes must be >= 1 (and neither negative)")
+        if self.num_tune_scenes < 0:
+            raise ValueError(f"synth.num_tune_scenes must be >= 0, got {self.num_tune_scenes}")
         if self.frames_per_scene < 2:
             raise ValueError(f"synth.frames_per_scene must be >= 2, got {self.frames_per_scene}")
         if not self.version.endswith("trainval"):

@@ -67,7 +67,8 @@ def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: P
                progress: bool = False, workers: int = 1) -> SynthSummary:
     out = Path(out)
     train, val = official_scene_names(cfg.num_train_scenes, cfg.num_val_scenes)
-    jobs = [(n, "train") for n in train] + [(n, "val") for n in val]
+    fit = len(train) - cfg.tune_scenes  # the last train scenes form synth_tune
+    jobs = [(n, "train" if i < fit else "tune") for i, n in enumerate(train)] + [(n, "val") for n in val]
     w = cfg.world
     writer = DatarootWriter(out, cfg.version, cfg.seed, w.ego.lidar_forward_m, w.ego.lidar_height_m)
     results: dict[str, dict[str, list]] = {name: {} for name in profiles}

@@ -145,7 +145,7 @@ class DatarootWriter:
         self.out, self.version, self.seed = Path(out), version, seed
         self.tables: dict[str, list[dict]] = {t: [] for t in TABLES}
         self.prediction: dict[str, list[str]] = {}
-        self.splits: dict[str, list[str]] = {"synth_train": [], "synth_val": []}
+        self.splits: dict[str, list[str]] = {"synth_train": [], "synth_tune": [], "synth_val": []}
         self.sensor_token = token("sensor", "LIDAR_TOP")
         self.tables["sensor"].append({"token": self.sensor_token, "channel": "LIDAR_TOP", "modality": "lidar"})
         self.cat_tokens = {name: token("category", name) for name in CATEGORIES}
@@ -223,7 +223,7 @@ class DatarootWriter:
                         continue
                     pred_tokens.append(f"{inst}_{samples[t]}")
         self.prediction[name] = pred_tokens
-        self.splits["synth_train" if split == "train" else "synth_val"].append(name)
+        self.splits[f"synth_{split}"].append(name)
         return WrittenScene(name=name, sample_tokens=samples,
                             velocity=annotation_velocity(scene.xy, sensed.annotated, t_s))
 

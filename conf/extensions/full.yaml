@@ -1,0 +1,23 @@
+# @package _global_
+# Every extension beyond the paper on (each is also a switch of its own; extensions=paper turns all off):
+# - model.vel_flag / vel_dropout: "velocity unknown" input, so one model serves detectors with and without velocities
+# - model.geo_affinity: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
+# - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
+# - eval.*: track management around the plan (gates, dustbin-aware Hungarian, second stage, tentative tracks,
+#   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
+model:
+  vel_flag: true
+  vel_dropout: 0.2
+  geo_affinity: true
+data:
+  tracklets:
+    mode: tracker
+eval:
+  assignment: hungarian
+  gate_m: {car: 3.0, truck: 3.5, bus: 4.0, trailer: 4.0, motorcycle: 3.0, bicycle: 2.5, pedestrian: 2.0}
+  min_hits: 2
+  second_stage_score: 0.0
+  birth_suppress_scale: 0.5
+  coast_history: false
+  coast_min_step_m: 0.3
+  track_score_hits: 0.0

@@ -1,0 +1,18 @@
+# @package _global_
+# The paper's StreamMOTP as printed: every extension off (conf/extensions/full.yaml lists them).
+model:
+  vel_flag: false
+  vel_dropout: 0.0
+  geo_affinity: false
+data:
+  tracklets:
+    mode: previous
+eval:
+  assignment: greedy
+  gate_m: null
+  min_hits: 1
+  second_stage_score: null
+  birth_suppress_scale: null
+  coast_history: true
+  coast_min_step_m: 0.0
+  track_score_hits: 0.0
