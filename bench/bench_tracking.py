@@ -1,13 +1,15 @@
 """Online inference per frame: model step + track management, and the Kalman baseline, on the same scenes.
 
-    python -m bench bench_tracking [--frames=20] [--sizes=50,100,200]
+    python -m bench bench_tracking [--frames=20] [--sizes=50,100,200] [--ckpt=RUN/best.pt] [--repeats=2]
 
 Scenes: one synthetic scene (``streammotp.world``, ``gt`` detector) tiled side by side (copies
 shifted 300 m apart) until every frame holds exactly N detections, so motion and density per copy
-stay realistic. The model is the default ``conf/model/streammotp.yaml`` (untrained: timings only;
-an untrained model associates little, so the bank stays full of lost tracks - the costly case).
-1 CPU thread (``torch.set_num_threads(1)``). Reports ms/frame: total, model (core + memory write),
-tracker bookkeeping, and the Kalman baseline's step.
+stay realistic. The model is a trained checkpoint's (``--ckpt``, run with its own eval knobs: the
+training run's ``eval.*`` and the tuned knob file beside it, as motp-eval runs it) or else the default
+``conf/model/streammotp.yaml`` untrained (timings only; it associates little, so the bank stays full
+of lost tracks). 1 CPU thread (``torch.set_num_threads(1)``). Reports ms/frame, best of
+``--repeats`` runs: total, model (core + memory write), tracker bookkeeping, the Kalman baseline's
+step, and the machine's one-thread matmul GFLOP/s measured in the same run.
 """
 
 from __future__ import annotations
@@ -89,32 +91,41 @@ class Timed:
         return out
 
 
-def main(argv: list[str]) -> int:
+def _model_and_knobs(ckpt: str | None):
+    """(model in eval mode, tracker knobs as an EvalConfig, model conf) of a checkpoint or the default conf."""
     import yaml
 
     from streammotp.model import build_model
+    from streammotp.tracking.evaluate import EvalConfig
+
+    if ckpt is None:
+        conf = yaml.safe_load((ROOT / "conf" / "model" / "streammotp.yaml").read_text())
+        conf = {k: v for k, v in conf.items() if k != "name" and not (isinstance(v, str) and v.startswith("${"))}
+        torch.manual_seed(0)
+        return build_model(conf).eval(), EvalConfig(birth_score=0.0), conf
+    from streammotp.evaluate import load_checkpoint_model
+    from streammotp.tracking.knobs import knobs_path, load_knobs
+
+    model, saved = load_checkpoint_model(Path(ckpt))
+    knobs = {k: v for k, v in saved["config"]["eval"].items() if k != "knobs"}
+    kfile = knobs_path(Path(ckpt).parent, str(saved["config"]["detector"].get("name", "json")))
+    if kfile.is_file():
+        knobs.update(load_knobs(kfile))
+    return model, EvalConfig.from_mapping(knobs), saved["config"]["model"]
+
+
+def _time_once(model, cfg, base: TensorDict, sizes: list[int], n_frames: int, kal_conf: dict) -> list[dict]:
     from streammotp.tracking.boxes import frame_detections
     from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
-    from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
+    from streammotp.tracking.online import ModelStep, OnlineTracker
     from streammotp.tracking.runner import ModelSceneTracker
 
-    torch.set_num_threads(1)
-    n_frames = int(_arg(argv, "frames", 20))
-    sizes = [int(s) for s in _arg(argv, "sizes", "50,100,200").split(",")]
-    conf = yaml.safe_load((ROOT / "conf" / "model" / "streammotp.yaml").read_text())
-    conf = {k: v for k, v in conf.items() if k != "name" and not (isinstance(v, str) and v.startswith("${"))}
-    kal_conf = yaml.safe_load((ROOT / "conf" / "eval" / "default.yaml").read_text())["kalman"]
-    workdir = HERE / "results" / "tracking-work"
-    workdir.mkdir(parents=True, exist_ok=True)
-    base = base_scene(workdir)
-    torch.manual_seed(0)
-    model = build_model(conf).eval()
     rows = []
     for n in sizes:
         frames = tiled_frames(base, n)[: n_frames + 3]
         core, writer = Timed(model.core), Timed(model.writer)
         step = ModelStep(core, writer, model.cfg.history_len, model.cfg.num_modes, model.cfg.future_len)
-        trk = ModelSceneTracker(OnlineTracker(step, OnlineConfig(birth_score=0.0), capacity=n))
+        trk = ModelSceneTracker(OnlineTracker(step, cfg.online(), capacity=n))
         trk.reset()
         with torch.no_grad():
             for t in range(3):
@@ -137,12 +148,38 @@ def main(argv: list[str]) -> int:
         rows.append({"objects": n, "frames": nf, "online_ms_per_frame": 1000 * total / nf, "model_ms_per_frame": model_ms,
                      "tracker_ms_per_frame": 1000 * total / nf - model_ms, "kalman_ms_per_frame": 1000 * kal_s / nf,
                      "alive_tracks_end": int(trk.bank["mask"].sum())})
+    return rows
+
+
+def main(argv: list[str]) -> int:
+    import yaml
+
+    sys.path.insert(0, str(HERE))
+    from bench_model import _calibration
+
+    torch.set_num_threads(1)
+    n_frames = int(_arg(argv, "frames", 20))
+    sizes = [int(s) for s in _arg(argv, "sizes", "50,100,200").split(",")]
+    repeats = int(_arg(argv, "repeats", 2))
+    ckpt = _arg(argv, "ckpt", None)
+    model, cfg, conf = _model_and_knobs(ckpt)
+    kal_conf = yaml.safe_load((ROOT / "conf" / "eval" / "default.yaml").read_text())["kalman"]
+    workdir = HERE / "results" / "tracking-work"
+    workdir.mkdir(parents=True, exist_ok=True)
+    base = base_scene(workdir)
+    calib = _calibration()
+    runs = [_time_once(model, cfg, base, sizes, n_frames, kal_conf) for _ in range(repeats)]
+    rows = [min((r[i] for r in runs), key=lambda row: row["online_ms_per_frame"]) for i in range(len(sizes))]
+    print(f"model: {ckpt or 'untrained default conf'}; one-thread matmul {calib['matmul_gflops_1thread']:.0f} GFLOP/s, "
+          f"load {calib['loadavg_1m']:.2f}; best of {repeats}")
     print(f"{'objects':>8s} {'online ms':>10s} {'model ms':>9s} {'tracker ms':>11s} {'kalman ms':>10s}")
     for r in rows:
         print(f"{r['objects']:>8d} {r['online_ms_per_frame']:>10.1f} {r['model_ms_per_frame']:>9.1f} "
               f"{r['tracker_ms_per_frame']:>11.2f} {r['kalman_ms_per_frame']:>10.2f}")
     result = {"machine": {"cpu": platform.processor() or platform.machine(), "threads": 1,
-                          "cores": os.cpu_count(), "python": sys.version.split()[0], "torch": torch.__version__},
+                          "cores": os.cpu_count(), "python": sys.version.split()[0], "torch": torch.__version__,
+                          **calib},
+              "checkpoint": ckpt, "repeats": repeats,
               "model": {k: conf[k] for k in ("dim", "heads", "num_layers", "num_modes", "neighbours", "memory_len")},
               "rows": rows}
     (HERE / "results").mkdir(exist_ok=True)

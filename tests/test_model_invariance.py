@@ -11,10 +11,14 @@ from streammotp.model import ModelConfig, build_model, rollout
 KEYS = ["affinity", "log_plan", "uncertainty", "pred_det", "prob_det", "pred_trk", "prob_trk"]
 
 
-def _outputs(stpe: bool, window):
+EXTENSIONS = dict(geo_affinity=True, motion_prior="cv", vel_flag=True)
+
+
+def _outputs(stpe: bool, window, **extensions):
     """Two interaction and two decoder layers: the refinement from the previous layer's endpoints is covered too."""
     torch.manual_seed(0)
-    model = build_model(ModelConfig(dim=32, heads=4, num_layers=2, pred_layers=2, num_modes=3, stpe=stpe)).eval()
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=2, pred_layers=2, num_modes=3, stpe=stpe,
+                                    **extensions)).eval()
     with torch.no_grad():
         return rollout(model, window)
 
@@ -32,8 +36,10 @@ def _max_diff(a, b, key):
     return (x[finite] - y[finite]).abs().max().item()
 
 
-def test_stpe_on_outputs_do_not_depend_on_scene_pose(windows):
-    a, b = _outputs(True, windows[0]), _outputs(True, windows[1])
+@pytest.mark.parametrize("extensions", [{}, EXTENSIONS], ids=["paper", "extensions"])
+def test_stpe_on_outputs_do_not_depend_on_scene_pose(windows, extensions):
+    """The geometric affinity and the CV prior are built from relative poses too: still invariant."""
+    a, b = _outputs(True, windows[0], **extensions), _outputs(True, windows[1], **extensions)
     for key in KEYS:
         assert _max_diff(a, b, key) < 1e-4, key
     # agent-frame predictions are large numbers (metres), so the bound above is meaningful

@@ -14,6 +14,8 @@ figures:                 # bird's-eye-view figures logged on the eval run (figur
   frames_per_scene: 3
 
 # Online tracker around the model (streammotp.tracking.online)
+knobs: auto              # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune
+                         # --ckpt writes it) when present | a path | null. Command-line eval.* win over them.
 match_prob: 0.2          # a tracklet-proposal pair is matched when exp(log_plan) >= this (one-to-one, greedy)
 birth_score: 0.3         # unmatched proposals at or above this score start a track
 max_age: 3               # frames a lost track is kept (coasting on its tracklet-branch prediction); 0 = none

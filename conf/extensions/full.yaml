@@ -1,11 +1,13 @@
 # @package _global_
 # Every extension beyond the paper on (each is also a switch of its own; extensions=paper turns all off):
 # - model.vel_flag / vel_dropout: "velocity unknown" input, so one model serves detectors with and without velocities
+# - model.motion_prior=cv: prediction modes as residuals over the constant-velocity path
 # - model.geo_affinity: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
 # - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
 # - eval.*: track management around the plan (gates, dustbin-aware Hungarian, second stage, tentative tracks,
 #   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
 model:
+  motion_prior: cv
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true

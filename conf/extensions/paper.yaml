@@ -1,6 +1,7 @@
 # @package _global_
 # The paper's StreamMOTP as printed: every extension off (conf/extensions/full.yaml lists them).
 model:
+  motion_prior: none
   vel_flag: false
   vel_dropout: 0.0
   geo_affinity: false

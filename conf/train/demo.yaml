@@ -1,4 +1,6 @@
-# `make demo`: the small default trained on 2 CPU cores within a few minutes (time-capped).
+# `make demo`: the small default trained on 2 CPU cores within a few minutes: a fixed budget of 3 epochs
+# (285 optimizer steps on the default dataset); max_minutes is a safety cap only (a run that hits it ends
+# `time_limit`, and the demo says its result does not count).
 defaults:
   - default
   - _self_
@@ -6,8 +8,10 @@ name: demo
 epochs: 3
 batch_size: 4
 lr: 1.0e-3
-max_minutes: 5           # training budget; then checkpoint + final validation (whole val scenes)
-val_every: 100           # validate once, at the end (the online evaluation of whole scenes is the slow part)
+max_minutes: 15          # safety cap; the budget is the 3 epochs
+val_every: 100           # validate once, at the end (the online evaluation of whole data.tune_split scenes)
+best_metric: amota       # best.pt by the tune split's AMOTA
+best_mode: max
 val_max_windows: 32
 lr_schedule:
   name: cosine

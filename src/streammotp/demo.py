@@ -75,26 +75,32 @@ def main(argv: list[str] | None = None) -> int:
     _ensure_dataset(cfg, int(demo.synth_workers))
     from streammotp.train import run_training
 
-    print(f"[demo] training (at most {cfg.train.max_minutes} min of training, then a final validation) ...", flush=True)
+    print(f"[demo] training ({cfg.train.epochs} epochs; safety cap {cfg.train.max_minutes} min), then a validation "
+          f"on {cfg.data.get('tune_split') or cfg.data.val_split} ...", flush=True)
     metrics = run_training(cfg)
-    rows = {"streammotp": {k: v for k, v in metrics.items() if isinstance(v, (int, float))}}
 
-    # The non-learned baseline through the same tracking path and metrics.
-    try:
-        from streammotp.data import load_frames_from_cfg
-        from streammotp.tracking.evaluate import evaluate_baseline
-    except ImportError:
-        evaluate_baseline = None
-    if evaluate_baseline is not None:
-        store = load_frames_from_cfg(cfg)
-        rows["kalman"] = evaluate_baseline(store, str(cfg.data.val_split), cfg.eval,
-                                           Path(metrics["run_dir"]) / "kalman_val")
+    # Both trackers on the val split through the same path and metrics (training validated and chose its
+    # checkpoint on data.tune_split, so nothing here was tuned on these scenes).
+    from streammotp.data import load_frames_from_cfg
+    from streammotp.evaluate import load_checkpoint_model
+    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
+
+    run_dir = Path(metrics["run_dir"])
+    best = run_dir / "best.pt"
+    model, _ = load_checkpoint_model(best if best.exists() else run_dir / "last.pt")
+    val = str(cfg.data.val_split)
+    store = load_frames_from_cfg(cfg, splits=[val])
+    rows = {"streammotp": evaluate_model(model, store, val, cfg.eval, run_dir / "streammotp_val"),
+            "kalman": evaluate_baseline(store, val, cfg.eval, run_dir / "kalman_val")}
 
     print("\n[demo] results on the val split "
           f"({cfg.data.val_split}, detector={cfg.detector.name}, {metrics['step']} training steps, "
           f"ended: {metrics['end_reason']})\n")
     print(results_table(rows))
-    if len(rows) > 1 and "amota" in rows["kalman"] and "amota" in rows["streammotp"]:
+    if metrics["end_reason"] != "finished":
+        print(f"\n[demo] WARNING: training ended early ({metrics['end_reason']}, safety cap train.max_minutes="
+              f"{cfg.train.max_minutes}): the budget is a number of steps, so this table does not count.")
+    if "amota" in rows["kalman"] and "amota" in rows["streammotp"]:
         better = max(rows, key=lambda n: rows[n]["amota"])
         print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; the "
               f"paper trains 180 epochs (conf/train/paper.yaml).")

@@ -70,6 +70,26 @@ def _resolve_ckpt(ref: str, client) -> Path:
         return ckpt.resolve_checkpoint(ref, which="last", client=client)
 
 
+def _knob_file(choice, ckpt_path: Path | None, cfg) -> Path | None:
+    """``eval.knobs``: ``auto`` = the knob file of this detector beside the checkpoint, when there is one
+    (tracking.tune writes it); a path; null = none (conf/ and the command line only)."""
+    from omegaconf import OmegaConf
+
+    from streammotp.tracking.knobs import knobs_path
+
+    if choice in (None, "", "none", "null"):
+        return None
+    if choice != "auto":
+        path = Path(str(choice))
+        if not path.is_file():
+            raise FileNotFoundError(f"eval.knobs={choice}: no such tracker knob file")
+        return path
+    if ckpt_path is None:
+        return None
+    path = knobs_path(ckpt_path.parent, str(OmegaConf.select(cfg, "detector.name", default="json")))
+    return path if path.is_file() else None
+
+
 def run_eval(cfg) -> dict[str, Any]:
     """Evaluate ``cfg.ckpt`` or ``cfg.baseline`` on ``cfg.eval.split``; returns metrics + file paths + run id."""
     import torch
@@ -105,7 +125,14 @@ def run_eval(cfg) -> dict[str, Any]:
         merged.logger = cfg.logger
         merged.ckpt = str(cfg.ckpt)
         cfg = merged
-    eval_cfg = EvalConfig.from_mapping(OmegaConf.to_container(cfg.eval, resolve=True))
+    eval_map = OmegaConf.to_container(cfg.eval, resolve=True)
+    knob_file = _knob_file(eval_map.pop("knobs", "auto"), ckpt_path, cfg)
+    if knob_file is not None:
+        from streammotp.tracking.knobs import apply_knobs, load_knobs
+
+        eval_map = apply_knobs(eval_map, load_knobs(knob_file), _hydra_overrides())
+        log.info("tracker knobs from %s (command-line eval.* still win)", knob_file)
+    eval_cfg = EvalConfig.from_mapping(eval_map)
     split = eval_cfg.split or str(cfg.data.val_split)
     detector = str(OmegaConf.select(cfg, "detector.name", default="json"))
     if eval_cfg.setting == "one_step" and detector != "gt":

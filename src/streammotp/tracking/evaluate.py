@@ -80,6 +80,7 @@ class EvalConfig:
 
             m = OmegaConf.to_container(m, resolve=True)
         names = {f.name for f in fields(cls)}
+        m = {k: v for k, v in m.items() if k != "knobs"}  # where tuned knobs come from: motp-eval's business
         unknown = sorted(set(m) - names)
         if unknown:
             raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")

@@ -1,11 +1,15 @@
-"""Tune the Kalman baseline's few parameters on *training* scenes (never val), by AMOTA.
+"""Tune a tracker's few knobs on a *tuning* split (never val), by AMOTA.
 
-    python -m streammotp.tracking.tune --dataroot D --version V --split synth_train \
+    python -m streammotp.tracking.tune --dataroot D --version V --split synth_tune \\
         --detections D/detections/centerpoint.json [--grid '{"max_age": [1, 2, 3]}'] [--out tune.json]
+    python -m streammotp.tracking.tune --ckpt RUN_DIR/best.pt --split synth_tune [--detections J] [--detector NAME]
 
-Grid search over the product of the grid's lists (defaults below); each point runs the baseline
-through the same loop and metrics as ``motp-eval baseline=kalman``. Prints a table best first and
-the winning values as ``eval.kalman.*`` overrides; record them in conf/eval/default.yaml.
+Grid search over the product of the grid's lists (defaults below); each point runs the tracker
+through the same loop and metrics as ``motp-eval``. Without ``--ckpt`` it tunes the Kalman baseline
+(``eval.kalman.*``: print the winning overrides, record them as a preset under conf/eval/kalman/);
+with ``--ckpt`` the learned tracker's knobs (``eval.*`` of the checkpoint's own run as the base), and
+writes the best ones beside the checkpoint (``tracker_knobs-<detector>.json``), where ``motp-eval``
+picks them up.
 """
 
 from __future__ import annotations
@@ -20,13 +24,20 @@ from pathlib import Path
 
 import yaml
 
-DEFAULT_GRID = {
+KALMAN_GRID = {
     "match_scale": [0.75, 1.0, 1.5],
     "max_age": [1, 2, 4],
     "min_hits": [1, 2],
     "birth_score": [0.0, 0.2],
 }
+MODEL_GRID = {
+    "match_prob": [0.05, 0.2],
+    "birth_score": [0.3, 0.45, 0.6],
+    "min_hits": [1, 2],
+    "max_age": [3, 6],
+}
 CONF = Path(__file__).resolve().parents[3] / "conf" / "eval" / "default.yaml"
+COLUMNS = ("amota", "mota", "ids", "minade_k6_3s")
 
 
 def point_config(base: dict, point: dict) -> dict:
@@ -42,48 +53,110 @@ def point_config(base: dict, point: dict) -> dict:
     return k
 
 
+def model_point(base: dict, point: dict) -> dict:
+    """The ``eval`` mapping of one grid point of the learned tracker (``gate_scale`` scales ``gate_m``)."""
+    from streammotp.tracking.knobs import known_knobs
+
+    e = json.loads(json.dumps(base))
+    for key, value in point.items():
+        if key == "gate_scale":
+            if not e.get("gate_m"):
+                raise ValueError("grid key 'gate_scale' needs eval.gate_m in the checkpoint's eval config")
+            e["gate_m"] = {c: round(float(v) * float(value), 3) for c, v in e["gate_m"].items()}
+        elif key in known_knobs():
+            e[key] = value
+        else:
+            raise ValueError(f"grid key {key!r} is not a tracker knob (known: {sorted(known_knobs())} + gate_scale)")
+    return e
+
+
+def _table(rows: list[dict], keys: list[str]) -> str:
+    head = " ".join(f"{k:>12s}" for k in [*keys, *COLUMNS[:3]])
+    body = [" ".join(f"{r[k]:>12.4g}" if isinstance(r[k], float) else f"{r[k]!s:>12s}" for k in [*keys, *COLUMNS[:3]])
+            for r in rows[:10]]
+    return "\n".join([head, *body])
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--dataroot", required=True)
-    p.add_argument("--version", default="v1.0-trainval")
-    p.add_argument("--split", required=True, help="a TRAINING split (the baseline is never tuned on val)")
-    p.add_argument("--detections", required=True)
+    p.add_argument("--ckpt", default=None, help="tune the learned tracker of this checkpoint (else the Kalman)")
+    p.add_argument("--dataroot", default=None, help="default with --ckpt: the checkpoint's")
+    p.add_argument("--version", default=None)
+    p.add_argument("--split", required=True, help="a TUNING split (never val)")
+    p.add_argument("--detections", default=None, help="default with --ckpt: the checkpoint's detector file")
+    p.add_argument("--detector", default=None, help="name the knob file is saved under (default: the checkpoint's)")
     p.add_argument("--grid", default=None, help="JSON {param: [values]} replacing the default grid")
     p.add_argument("--cache", default=None)
     p.add_argument("--out", default=None, help="write every point's metrics here (JSON)")
     args = p.parse_args(argv)
     if "val" in args.split.lower():
-        print(f"refusing to tune on {args.split!r}: use a training split", file=sys.stderr)
+        print(f"refusing to tune on {args.split!r}: use a tuning split (e.g. synth_tune)", file=sys.stderr)
         return 2
 
-    from streammotp.data.store import load_frames
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline
+    import torch
 
-    grid = json.loads(args.grid) if args.grid else DEFAULT_GRID
-    base = yaml.safe_load(CONF.read_text())["kalman"]
-    store = load_frames({"dataroot": args.dataroot, "version": args.version, "train_split": args.split,
-                         "val_split": args.split}, args.detections, cache_dir=args.cache, splits=[args.split])
+    from streammotp.data.store import load_frames
+    from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline, evaluate_tracker, make_model_tracker
+
+    torch.set_num_threads(1)
+    model = saved = None
+    if args.ckpt:
+        from streammotp.evaluate import load_checkpoint_model
+
+        model, saved = load_checkpoint_model(Path(args.ckpt))
+        data = dict(saved["config"]["data"])
+        detections = args.detections or saved["config"]["detector"]["path"]
+        detector = args.detector or saved["config"]["detector"].get("name") or Path(detections).stem
+        grid, base = MODEL_GRID, {k: v for k, v in saved["config"]["eval"].items() if k != "knobs"}
+    else:
+        if not (args.dataroot and args.detections):
+            p.error("the Kalman baseline needs --dataroot and --detections")
+        data = {"dataroot": args.dataroot, "version": args.version or "v1.0-trainval"}
+        detections, grid = args.detections, KALMAN_GRID
+        base = yaml.safe_load(CONF.read_text())["kalman"]
+    if args.dataroot:
+        data["dataroot"] = args.dataroot
+    if args.version:
+        data["version"] = args.version
+    data.update(train_split=args.split, val_split=args.split, tune_split=None)
+    grid = json.loads(args.grid) if args.grid else grid
+    store = load_frames(data, detections, cache_dir=args.cache, splits=[args.split])
     keys = list(grid)
     rows = []
     for values in itertools.product(*(grid[k] for k in keys)):
         point = dict(zip(keys, values))
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
-            m = evaluate_baseline(store, args.split, EvalConfig(kalman=point_config(base, point), export_devkit=False),
-                                  out_dir=tmp)
-        rows.append({**point, "amota": m["amota"], "mota": m["mota"], "ids": m["ids"],
-                     "minade_k6_3s": m.get("minade_k6_3s", float("nan")), "s": time.perf_counter() - t0})
+            if model is None:
+                m = evaluate_baseline(store, args.split, EvalConfig(kalman=point_config(base, point), export_devkit=False),
+                                      out_dir=tmp)
+            else:
+                cfg = EvalConfig.from_mapping({**model_point(base, point), "split": args.split, "export_devkit": False,
+                                               "figures": {"frames_per_scene": 0}})
+                m, _ = evaluate_tracker(make_model_tracker(model, store, cfg), store, args.split, cfg, tmp)
+        rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
         print(json.dumps(rows[-1]), flush=True)
     rows.sort(key=lambda r: -r["amota"])
-    print("\n" + " ".join(f"{k:>12s}" for k in [*keys, "amota", "mota", "ids"]))
-    for r in rows[:10]:
-        print(" ".join(f"{r[k]:>12.4g}" if isinstance(r[k], float) else f"{r[k]!s:>12s}"
-                       for k in [*keys, "amota", "mota", "ids"]))
-    best = point_config(base, {k: rows[0][k] for k in keys})
-    print("\nbest on", args.split, ":", " ".join(f"eval.kalman.{k}={json.dumps(best[k], separators=(',', ':'))}"
-                                                 for k in ("match_distance", "max_age", "min_hits", "birth_score")))
+    print("\n" + _table(rows, keys))
+    best_point = {k: rows[0][k] for k in keys}
+    if model is None:
+        best = point_config(base, best_point)
+        print("\nbest on", args.split, ":", " ".join(f"eval.kalman.{k}={json.dumps(best[k], separators=(',', ':'))}"
+                                                     for k in ("match_distance", "max_age", "min_hits", "birth_score")))
+    else:
+        from streammotp.tracking.knobs import knobs_path, save_knobs
+
+        e = model_point(base, best_point)
+        best = {k: e[k] for k in (*best_point, *(["gate_m"] if "gate_scale" in best_point else []))
+                if k != "gate_scale"}
+        path = save_knobs(knobs_path(Path(args.ckpt).parent, detector), best,
+                          {"split": args.split, "detections": str(detections),
+                           "detections_sha256": store.index.get("detections_sha256"), "amota": rows[0]["amota"],
+                           "grid": grid})
+        print(f"\nbest on {args.split}: " + " ".join(f"eval.{k}={json.dumps(v, separators=(',', ':'))}"
+                                                    for k, v in best.items()) + f"\nsaved to {path}")
     if args.out:
-        Path(args.out).write_text(json.dumps({"split": args.split, "detections": args.detections, "rows": rows,
+        Path(args.out).write_text(json.dumps({"split": args.split, "detections": str(detections), "rows": rows,
                                               "best": best}, indent=1))
     return 0
 

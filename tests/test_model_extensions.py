@@ -1,0 +1,105 @@
+"""The model's extensions beyond the paper: the CV motion prior, "velocity unknown" inputs and the
+geometric affinity term (each a switch; the paper's model is the default of ModelConfig)."""
+
+from __future__ import annotations
+
+import torch
+
+from model_fixtures import make_window
+from streammotp.model import ModelConfig, build_model, rollout
+from streammotp.model.encoder import attribute_features
+from streammotp.model.geometry import rotate
+from streammotp.model.objects import read_objects
+
+
+def _zero_residuals(model) -> None:
+    """Every decoder head outputs zeros and the anchors are zero: the prior alone is left."""
+    for pred in (model.core.det_pred, getattr(model.core, "trk_pred", None)):
+        if pred is None:
+            continue
+        for layer in pred.layers:
+            last = layer.head[-1]
+            torch.nn.init.zeros_(last.weight)
+            torch.nn.init.zeros_(last.bias)
+    model.core.anchors.zero_()
+
+
+def test_cv_prior_with_zero_residuals_is_a_pure_constant_velocity_prediction():
+    window = make_window(batch=2, k=2, seed=5)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3, motion_prior="cv")).eval()
+    _zero_residuals(model)
+    with torch.no_grad():
+        out = rollout(model, window)
+    frame = out[:, 1]
+    det = read_objects(frame, "det")
+    v = rotate(det.vel.double(), -det.yaw)  # the detector reports velocities here (vel_known absent = yes)
+    steps = 0.5 * torch.arange(1, 13, dtype=torch.float64)
+    want = (v[..., None, :] * steps[:, None]).float()  # [B, N, T, 2]
+    mu = frame.get(("out", "pred_det"))[..., :2]  # [B, N, K, T, 2]
+    m = det.mask
+    assert (mu[m] - want[m][:, None]).abs().max() < 1e-4
+    assert want[m].abs().max() > 1.0  # the window's objects move
+    # the same model without the prior predicts the straight paths to its (zero) anchors: zeros
+    model.cfg.__dict__["motion_prior"] = "none"
+    with torch.no_grad():
+        none = rollout(model, window)[:, 1].get(("out", "pred_det"))[..., :2]
+    assert none[m].abs().max() < 1e-6
+
+
+def test_prior_without_detector_velocity_comes_from_the_track():
+    """With the association a tracked proposal's velocity is estimated from its track; a birth gets 0."""
+    from streammotp.model.losses import gt_association
+    from streammotp.model.motion_prior import proposal_velocity, tracklet_velocity
+
+    frame = make_window(batch=2, k=2, seed=6)[:, 1]
+    det, trk = read_objects(frame, "det"), read_objects(frame, "trk")
+    unknown = torch.zeros(2, dtype=torch.bool)
+    hist = [frame.get(("trk", k)) for k in ("hist_xy", "hist_t", "hist_mask")]
+    trk_vel = tracklet_velocity(trk, unknown, hist[0], hist[1], hist[2])
+    a = gt_association(frame.get(("trk", "id")), trk.mask, frame.get(("det", "gt_inst")), det.mask)[:, :-1, :-1]
+    v = proposal_velocity(det, trk, a, unknown, trk_vel, 0.5)
+    tracked = det.mask & (a.sum(1) > 0)
+    born = det.mask & (a.sum(1) == 0)
+    assert tracked.sum() > 5 and born.any()
+    err = (v[tracked] - det.vel[tracked].double()).norm(dim=-1)  # the fixture's det/vel is near the truth
+    assert err.median() < 0.5 and det.vel[tracked].norm(dim=-1).max() > 3.0
+    assert (v[born] == 0).all()
+    known = proposal_velocity(det, trk, a, torch.ones(2, dtype=torch.bool), trk_vel, 0.5)
+    assert torch.equal(known[det.mask], det.vel.double()[det.mask])
+
+
+def test_unknown_velocity_is_zeroed_and_flagged():
+    window = make_window(batch=2, k=1, seed=2)
+    frame = window[:, 0]
+    det = read_objects(frame, "det")
+    cfg = ModelConfig(dim=32, vel_flag=True)
+    known = attribute_features(det, cfg, torch.tensor([True, True]))
+    unknown = attribute_features(det, cfg, torch.tensor([True, False]))
+    assert torch.equal(known[0], unknown[0])
+    zero_vel = read_objects(frame, "det")
+    zero_vel.vel = torch.zeros_like(zero_vel.vel)
+    want = attribute_features(zero_vel, cfg, torch.tensor([True, True]))
+    assert torch.equal(unknown[1][..., :-1], want[1][..., :-1])
+    m = det.mask[1]
+    assert (unknown[1][m, -1] == 0).all() and (known[1][m, -1] == 1).all()
+
+
+def test_geometric_affinity_sees_the_distance_to_the_prediction():
+    window = make_window(batch=1, k=2, seed=4)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3, geo_affinity=True)).eval()
+    with torch.no_grad():
+        base = rollout(model, window)[:, 1].get(("out", "affinity"))
+        moved = window.clone()
+        xyz = moved.get(("det", "xyz")).clone()
+        xyz[:, 1, 0, :2] += 5.0  # one proposal 5 m away: only its column of the pair term changes
+        moved.set(("det", "xyz"), xyz)
+        model.core.interaction.requires_grad_(False)
+        geo_only = model.core.geo(read_objects(moved[:, 1], "trk"), read_objects(moved[:, 1], "det"),
+                                  read_objects(moved[:, 1], "trk").xy)
+        ref = model.core.geo(read_objects(window[:, 1], "trk"), read_objects(window[:, 1], "det"),
+                             read_objects(window[:, 1], "trk").xy)
+    changed = (geo_only - ref).abs() > 1e-7
+    assert changed[..., 0].any() and not changed[..., 1:].any()
+    assert torch.isfinite(base[torch.isfinite(base)]).all()
