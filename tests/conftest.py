@@ -47,15 +47,17 @@ def build_synth(tmp_path_factory: pytest.TempPathFactory, name: str, overrides: 
 
 @pytest.fixture(scope="session")
 def synth_dataroot(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A synthetic dataroot: 2 scenes of 40 keyframes (1 `synth_train` + 1 `synth_val`), version
-    v1.0-trainval, with detections/{gt,centerpoint,megvii}.json. Built once per session (~5 s)."""
-    return build_synth(tmp_path_factory, "tiny", ["synth.seed=0", "synth.num_train_scenes=1", "synth.num_val_scenes=1"])
+    """A synthetic dataroot: 3 scenes of 40 keyframes (1 `synth_train` + 1 `synth_tune` + 1 `synth_val`),
+    version v1.0-trainval, with detections/{gt,centerpoint,megvii}.json. Built once per session (~8 s)."""
+    return build_synth(tmp_path_factory, "tiny", ["synth.seed=0", "synth.num_train_scenes=2", "synth.num_tune_scenes=1",
+                                                  "synth.num_val_scenes=1"])
 
 
 @pytest.fixture(scope="session")
 def synth_dataroot_small(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A bigger synthetic dataroot: 4 train + 2 val scenes of 40 keyframes (~10 s to build)."""
-    return build_synth(tmp_path_factory, "small", ["synth.seed=0", "synth.num_train_scenes=4", "synth.num_val_scenes=2"])
+    """A bigger synthetic dataroot: 4 train + 1 tune + 2 val scenes of 40 keyframes (~10 s to build)."""
+    return build_synth(tmp_path_factory, "small", ["synth.seed=0", "synth.num_train_scenes=5", "synth.num_tune_scenes=1",
+                                                   "synth.num_val_scenes=2"])
 
 
 @pytest.fixture(scope="session")

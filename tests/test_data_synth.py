@@ -26,7 +26,9 @@ def root_cfg(dataroot, cache, *overrides):
 
 @pytest.fixture(scope="module")
 def synth_store(synth_dataroot, tmp_path_factory):
-    return load_frames_from_cfg(root_cfg(synth_dataroot, tmp_path_factory.mktemp("cache"), "detector=centerpoint"))
+    # the paper's training tracklets (check_tracklets); the tracker-state ones are test_data_tracklet_sim's
+    return load_frames_from_cfg(root_cfg(synth_dataroot, tmp_path_factory.mktemp("cache"), "detector=centerpoint",
+                                         "extensions=paper"))
 
 
 def test_synth_frames_from_root_config(synth_store, synth_dataroot):
@@ -61,7 +63,8 @@ def test_synth_info_counts_equal_devkit(synth_dataroot):
     assert (s["scenes"], s["samples"]) == (len(nusc.scene), len(nusc.sample))
     assert s["annotations"] == {c: ann.get(c, 0) for c in TRACKING_CLASSES}
     assert s["splits"]["synth_train"]["scenes"] == 1 and s["splits"]["synth_val"]["scenes"] == 1
-    assert s["splits"]["train"]["scenes"] + s["splits"]["val"]["scenes"] == 2  # official names, predefined splits
+    assert s["splits"]["synth_tune"]["scenes"] == 1
+    assert s["splits"]["train"]["scenes"] == 2 and s["splits"]["val"]["scenes"] == 1  # official names, predefined splits
     per = s["detections"]["per_class"]
     assert sum(d["matched"] for d in per.values()) < sum(d["kept"] for d in per.values())
 

@@ -148,17 +148,19 @@ def test_second_stage_picks_up_what_the_plan_left():
     assert ids[0] == ids[1] == ids[2]
 
 
-def test_tentative_tracks_report_after_min_hits_and_die_on_a_miss():
+def test_tentative_tracks_report_after_min_hits():
     car = (0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.9)
     blip = (20.0, 0.0, 0.0, 0.0, 0.0, 0, 0.9)
     frames = [_frame(0, [car]), _frame(1, [car]), _frame(2, [car]), _frame(3, [car, blip]), _frame(4, [car]),
               _frame(5, [car, blip]), _frame(6, [car, blip])]
     out = _run(OnlineConfig(match_prob=0.5, birth_score=0.1, min_hits=2), frames)
     reported = [len(b) for _, b in out]
-    # the scene's first min_hits frames report everything; later a new track waits for its 2nd match
-    assert reported == [1, 1, 1, 1, 1, 1, 2]
-    banks = [int(bank["mask"].sum()) for bank, _ in out]
-    assert banks[3] == 2 and banks[4] == 1  # the tentative blip died on its first miss
+    # the scene's first min_hits frames report everything; later a new track waits for its 2nd match: the
+    # blip is not reported when it appears (frame 3), survives its miss (a tentative track lives max_age
+    # frames, like the Kalman's) and is reported from its second match on (frame 5)
+    assert reported == [1, 1, 1, 1, 1, 2, 2]
+    assert int(out[3][0]["mask"].sum()) == 2
+    assert out[5][1].track_id.tolist() == out[6][1].track_id.tolist()
 
 
 def test_no_birth_on_top_of_a_live_track():

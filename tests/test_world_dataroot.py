@@ -27,7 +27,7 @@ def test_all_tables_written(synth_dataroot: Path):
 
 
 def test_devkit_loads_and_links_are_valid(nusc):
-    assert len(nusc.scene) == 2
+    assert len(nusc.scene) == 3
     for scene in nusc.scene:
         tok, seen, prev = scene["first_sample_token"], [], ""
         while tok:
@@ -84,8 +84,9 @@ def test_splits_and_prediction_set_readable_by_devkit(nusc, synth_dataroot: Path
     official = create_splits_scenes()
     train = get_scenes_of_split("synth_train", nusc)
     val = get_scenes_of_split("synth_val", nusc)
-    assert len(train) == 1 and len(val) == 1 and set(train + val) == names
-    assert set(train) <= set(official["train"]) and set(val) <= set(official["val"])
+    tune = get_scenes_of_split("synth_tune", nusc)  # carved out of the train scenes: official train names
+    assert len(train) == 1 and len(tune) == 1 and len(val) == 1 and set(train + tune + val) == names
+    assert set(train + tune) <= set(official["train"]) and set(val) <= set(official["val"])
     pred_train = get_prediction_challenge_split("train", str(synth_dataroot))
     pred_val = get_prediction_challenge_split("val", str(synth_dataroot))
     assert pred_train and pred_val

@@ -25,7 +25,7 @@ coast_score_decay: 0.5   # their tracking_score = last score * decay ** age
 assignment: greedy       # greedy: descending plan probability | hungarian: max log-likelihood, never against a dustbin
 gate_m: null             # per-class gate (m) around each track's predicted position now; null = no gate
 gate_growth: 0.5         # a track lost g frames gets gate * (1 + growth * (g - 1))
-min_hits: 1              # a track is reported once matched this often (tentative before; dies on its first miss)
+min_hits: 1              # a track is reported once matched this often (tentative before, as the Kalman's)
 second_stage_score: null # leftover proposals at or above this score meet the unmatched tracks by distance; null = off
 second_stage_gate_scale: 1.0   # ... inside gate_m * this
 birth_suppress_scale: null     # no birth within gate_m * this of a track of its class; null = off
@@ -50,6 +50,9 @@ kalman:
   omega_max: 1.0
   heading_min_speed: 1.0
   report_detection: true   # report the matched detection's centre (false: the KF posterior)
+  report_coasted: false    # also report lost confirmed tracks (up to max_age) at their KF prediction
+  coast_score_decay: 0.5   # ... their tracking_score = last score * decay ** misses
+  track_score_hits: 0.0    # > 0: tracking_score = detection score * (1 - exp(-hits / this))
   modes:   # K = 6 futures: CTRV, CV, CTRV +/- 0.15 rad/s, slower, faster
     - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.30}
     - {omega_scale: 0.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.25}

@@ -15,11 +15,13 @@ data:
   tracklets:
     mode: tracker
 eval:
-  assignment: hungarian
+  assignment: greedy       # hungarian (the dustbin rule) was tried: it drops a few true matches of this model
   gate_m: {car: 3.0, truck: 3.5, bus: 4.0, trailer: 4.0, motorcycle: 3.0, bicycle: 2.5, pedestrian: 2.0}
-  min_hits: 2
-  second_stage_score: 0.0
-  birth_suppress_scale: 0.5
+  min_hits: 1
+  max_age: 12
+  second_stage_score: null # a second geometric stage and birth suppression were tried: no gain on synth_tune
+  birth_suppress_scale: null
   coast_history: false
   coast_min_step_m: 0.3
-  track_score_hits: 0.0
+  output_coasted: true     # lost tracks are reported at their coasted box (tracking only: no prediction)
+  track_score_hits: 3.0

@@ -10,6 +10,8 @@ data:
     mode: previous
 eval:
   assignment: greedy
+  max_age: 3
+  output_coasted: false
   gate_m: null
   min_hits: 1
   second_stage_score: null

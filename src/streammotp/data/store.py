@@ -123,7 +123,7 @@ def load_frames(
     cfg = data if isinstance(data, DataConfig) else DataConfig.from_mapping(data)
     default = [cfg.train_split, cfg.val_split, *([cfg.tune_split] if cfg.tune_split else [])]
     split_names = list(dict.fromkeys(splits if splits is not None else default))
-    split_lists = {s: scenes_of_split(s, cfg.dataroot, cfg.version) for s in split_names}
+    split_lists = {s: _split_scenes(s, cfg) for s in split_names}
     det_path = Path(detections)
     if not det_path.is_file():
         raise DataError(f"{det_path}: detection file not found (detector.path)")
@@ -156,6 +156,16 @@ def load_frames(
     return FrameStore(TensorDict.load_memmap(str(final / "td")), index, final)
 
 
+def _split_scenes(split: str, cfg: DataConfig) -> list[str]:
+    try:
+        return scenes_of_split(split, cfg.dataroot, cfg.version)
+    except DataError as err:
+        if split != cfg.tune_split:
+            raise
+        raise DataError(f"data.tune_split={split!r}: {err} (a synthetic dataroot written before synth_tune existed? "
+                        f"re-run `motp-data synth`, or set data.tune_split=null to validate on data.val_split)") from None
+
+
 def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], ident: dict, key: str):
     root = read_dataroot(cfg.dataroot, cfg.version)
     by_name = root.scene_by_name()
@@ -163,6 +173,10 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
     missing: dict[str, int] = {}
     for split, names in split_lists.items():
         present = [n for n in names if n in by_name]
+        if not present and split == cfg.tune_split and split not in (cfg.train_split, cfg.val_split):
+            raise DataError(f"data.tune_split={split!r} has no scene in {cfg.dataroot} (a synthetic dataroot "
+                            f"written before synth_tune existed, or too few train scenes): re-run `motp-data synth`, "
+                            f"name another split, or set data.tune_split=null to validate on data.val_split")
         if not present:
             raise DataError(f"split {split!r}: none of its {len(names)} scenes is in "
                             f"{Path(cfg.dataroot) / cfg.version / 'scene.json'}")

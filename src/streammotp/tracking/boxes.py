@@ -70,6 +70,12 @@ class TrackedBoxes:
         return TrackedBoxes(**parts, modes=modes, probs=probs, extra=dict(self.extra))
 
 
+def concat_boxes(a: TrackedBoxes, b: TrackedBoxes) -> TrackedBoxes:
+    """The boxes of ``a`` then ``b`` (both with modes and probs)."""
+    names = ("xyz", "wlh", "yaw", "vel", "cls", "score", "track_id", "slot", "modes", "probs")
+    return TrackedBoxes(**{n: np.concatenate([getattr(a, n), getattr(b, n)]) for n in names})
+
+
 def _np(x) -> np.ndarray:
     return x.detach().cpu().numpy() if hasattr(x, "detach") else np.asarray(x)
 

@@ -15,7 +15,7 @@ import numpy as np
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import wrap_angle
 from streammotp.tracking.association import center_distance, hungarian_per_class
-from streammotp.tracking.boxes import Detections, TrackedBoxes
+from streammotp.tracking.boxes import Detections, TrackedBoxes, concat_boxes
 from streammotp.tracking.motion import MotionMode, rollout_modes
 
 
@@ -35,6 +35,9 @@ class KalmanConfig:
     omega_max: float = 1.0
     heading_min_speed: float = 1.0
     report_detection: bool = True  # report the matched detection's centre (else the KF posterior)
+    report_coasted: bool = False  # also report lost (confirmed) tracks at their KF prediction, no future
+    coast_score_decay: float = 0.5  # ... with tracking_score = last score * decay ** misses
+    track_score_hits: float = 0.0  # > 0: tracking_score = score * (1 - exp(-hits / this))
     modes: list[MotionMode] = field(default_factory=lambda: [
         MotionMode(1.0, 0.0, 1.0, 0.30), MotionMode(0.0, 0.0, 1.0, 0.25),
         MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
@@ -81,6 +84,7 @@ class KalmanTracker:
         self.omega = np.zeros(0)
         self.hits = np.zeros(0, np.int64)
         self.misses = np.zeros(0, np.int64)
+        self.score = np.zeros(0, np.float32)
         self.next_id = 0
         self.prev_t: float | None = None
         self.frame_count = 0
@@ -156,6 +160,7 @@ class KalmanTracker:
         self.heading[ti] = new_heading
         self.yaw[ti] = matched_det.yaw
         self.wlh[ti] = matched_det.wlh
+        self.score[ti] = matched_det.score
         self.hits[ti] += 1
         self.misses += 1
         self.misses[ti] = 0
@@ -190,6 +195,7 @@ class KalmanTracker:
             self.omega = np.concatenate([self.omega, np.zeros(nb)])
             self.hits = np.concatenate([self.hits, np.ones(nb, np.int64)])
             self.misses = np.concatenate([self.misses, np.zeros(nb, np.int64)])
+            self.score = np.concatenate([self.score, b.score])
 
         # which tracks report a box this frame: updated now, confirmed (or the scene just started)
         rows = np.concatenate([ti, np.arange(self.num_tracks - nb, self.num_tracks)])
@@ -197,14 +203,21 @@ class KalmanTracker:
         confirmed = (self.hits[rows] >= cfg.min_hits) | (self.frame_count < cfg.min_hits)
         rows, src = rows[confirmed], src[confirmed]
         out = self._boxes(rows, det, src)
+        if cfg.report_coasted:
+            lost = np.flatnonzero((self.misses > 0) & (self.misses <= cfg.max_age) & (self.hits >= cfg.min_hits))
+            out = concat_boxes(out, self._coasted(lost))
 
         # deaths
         alive = self.misses <= cfg.max_age
         if not alive.all():
-            for name in ("x", "P", "ids", "cls", "wlh", "yaw", "heading", "omega", "hits", "misses"):
+            for name in ("x", "P", "ids", "cls", "wlh", "yaw", "heading", "omega", "hits", "misses", "score"):
                 setattr(self, name, getattr(self, name)[alive])
         self.frame_count += 1
         return out
+
+    def _track_score(self, score: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        h = self.cfg.track_score_hits
+        return score if h <= 0 else (score * (1.0 - np.exp(-self.hits[rows] / h))).astype(np.float32)
 
     def _boxes(self, rows: np.ndarray, det: Detections, src: np.ndarray) -> TrackedBoxes:
         x = self.x[rows]
@@ -214,5 +227,17 @@ class KalmanTracker:
                                      self.horizon_steps, self.dt)
         return TrackedBoxes(
             xyz=np.array(xyz, dtype=np.float64), wlh=self.wlh[rows].copy(), yaw=self.yaw[rows].copy(),
-            vel=x[:, 3:5].astype(np.float32), cls=self.cls[rows].copy(), score=det.score[src].copy(),
+            vel=x[:, 3:5].astype(np.float32), cls=self.cls[rows].copy(),
+            score=self._track_score(det.score[src].copy(), rows),
             track_id=self.ids[rows].copy(), slot=det.slot[src].copy(), modes=modes, probs=probs)
+
+    def _coasted(self, rows: np.ndarray) -> TrackedBoxes:
+        """Lost tracks at their KF prediction (slot -1: no detection, so no predicted future is written)."""
+        x = self.x[rows]
+        k = len(self.cfg.modes)
+        score = self._track_score(self.score[rows], rows) * self.cfg.coast_score_decay ** self.misses[rows]
+        return TrackedBoxes(
+            xyz=x[:, :3].astype(np.float64), wlh=self.wlh[rows].copy(), yaw=self.yaw[rows].copy(),
+            vel=x[:, 3:5].astype(np.float32), cls=self.cls[rows].copy(), score=score.astype(np.float32),
+            track_id=self.ids[rows].copy(), slot=np.full(rows.size, -1, np.int64),
+            modes=np.zeros((rows.size, k, self.horizon_steps, 2)), probs=np.full((rows.size, k), 1.0 / k))

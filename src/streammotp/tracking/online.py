@@ -10,7 +10,8 @@ One frame (docs/KEYS.md) goes through:
    one-to-one either greedily by descending probability or by the dustbin-aware Hungarian
    (``assignment``); then a geometric second stage for leftover proposals (``second_stage_score``);
    births: unmatched proposals with score ``>= birth_score`` where no track already stands
-   (``birth_suppress_scale``), tentative until ``min_hits`` matches; lost tracks keep ``max_age``
+   (``birth_suppress_scale``), tentative (not reported) until ``min_hits`` matches, as the Kalman's;
+   lost tracks keep ``max_age``
    frames, coasting along the tracklet branch's best mode (``out/pred_trk``), so they can be
    re-associated after an occlusion. ``coast_history=false`` keeps a lost track's last observed box,
    time and history (the model then sees the real time gap); ``true`` writes the coasted boxes into
@@ -33,7 +34,7 @@ from tensordict import TensorDict
 
 from streammotp.tracking.association import greedy_above
 from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
-from streammotp.tracking.boxes import TrackedBoxes
+from streammotp.tracking.boxes import TrackedBoxes, concat_boxes
 
 BANK = "bank"
 
@@ -239,7 +240,7 @@ class OnlineTracker:
         return ti, dj
 
     def _coast(self, b: dict, lost: np.ndarray, path: np.ndarray, gap: np.ndarray, t_now: float) -> np.ndarray:
-        """Age the tracks missed this frame, drop the dead (past ``max_age``, or tentative); returns the
+        """Age the tracks missed this frame, drop the dead (past ``max_age``); returns the
         rows still alive. ``coast_history``: the coasted box becomes the track's box and history entry
         (the paper-era tracker); otherwise the track keeps its last observed box and time, and only
         ``coast_xy`` (this frame's prediction from that box) moves."""
@@ -251,7 +252,7 @@ class OnlineTracker:
         b["coast_xy"][refresh] = path[refresh]
         b["coast_yaw"][refresh] = self._path_yaw(path[refresh], b["yaw"][refresh])
         b["age"][lost] += 1
-        dead = lost & ((b["age"] > cfg.max_age) | (b["hits"] < cfg.min_hits))
+        dead = lost & (b["age"] > cfg.max_age)
         b["mask"][dead] = False
         b["id"][dead] = -1
         alive_lost = np.nonzero(lost & ~dead)[0]
@@ -396,9 +397,4 @@ class OnlineTracker:
             xyz=xyz, wlh=b["wlh"][r], yaw=yaw, vel=b["vel"][r], cls=b["cls"][r],
             score=(self._score(b["score"][r], b["hits"][r]) * self.cfg.coast_score_decay ** b["age"][r]).astype(np.float32),
             track_id=b["id"][r], slot=np.full(r.size, -1, np.int64), modes=cm, probs=np.full((r.size, k), 1.0 / k))
-        return _concat(boxes, coasted)
-
-
-def _concat(a: TrackedBoxes, b: TrackedBoxes) -> TrackedBoxes:
-    names = ("xyz", "wlh", "yaw", "vel", "cls", "score", "track_id", "slot", "modes", "probs")
-    return TrackedBoxes(**{n: np.concatenate([getattr(a, n), getattr(b, n)]) for n in names})
+        return concat_boxes(boxes, coasted)

@@ -87,7 +87,8 @@ class ResultsCollector:
                 "tracking_name": TRACKING_CLASSES[c],
                 "tracking_score": _r(score, 5),
             })
-            if boxes.modes is not None and (pred_mask is None or pred_mask[i]):
+            # futures are predicted for this frame's detected objects: a coasted box (slot -1) is tracking only
+            if boxes.modes is not None and boxes.slot[i] >= 0 and (pred_mask is None or pred_mask[i]):
                 pred.append(prediction_entry(tid, TRACKING_CLASSES[c], score, boxes.xyz[i],
                                              np.asarray(boxes.modes[i])[:, : self.horizon_steps], boxes.probs[i]))
         self.tracking[sample_token] = trk
