@@ -103,3 +103,33 @@ def test_geometric_affinity_sees_the_distance_to_the_prediction():
     changed = (geo_only - ref).abs() > 1e-7
     assert changed[..., 0].any() and not changed[..., 1:].any()
     assert torch.isfinite(base[torch.isfinite(base)]).all()
+
+
+def test_own_association_rows_build_tracklets_from_the_previous_plan():
+    """A row trained on its own association: its second frame's tracklets are its first frame's proposals
+    under the ids its own plan gave (births new, matches inherited), labelled with their GT instance;
+    the memory is written under those ids; rows that are not drawn keep the GT tracklets."""
+    from streammotp.model.self_tracking import BIRTH_ID_BASE, own_ids
+
+    window = make_window(batch=4, k=3, seed=8)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3)).eval()
+    with torch.no_grad():
+        torch.manual_seed(1)
+        gt = rollout(model, window, own_prob=0.0)
+        torch.manual_seed(1)
+        own = rollout(model, window, own_prob=1.0)
+    first = own[:, 0]
+    ids = own_ids(first, 0.3, 0)
+    nxt = own[:, 1]
+    m = nxt.get(("trk", "mask"))
+    has = ids >= 0
+    assert torch.equal(m & has, has)  # every proposal with a track is a tracklet in its own slot
+    assert torch.equal(nxt.get(("trk", "id"))[has], ids[has])
+    assert torch.equal(nxt.get(("trk", "gt_inst"))[has], first.get(("det", "gt_inst"))[has])
+    assert torch.equal(nxt.get(("trk", "xyz"))[has], first.get(("det", "xyz"))[has])
+    assert (ids[has] >= BIRTH_ID_BASE).any(), "an untrained model's plan leaves proposals unmatched: births"
+    assert torch.equal(own[:, 0].get(("det", "id")), ids)  # the memory was written under own ids
+    # the first frame is the cached one in both; later frames differ
+    assert torch.equal(gt[:, 0].get(("trk", "mask")), own[:, 0].get(("trk", "mask")))
+    assert not torch.equal(gt[:, 1].get(("trk", "id")), own[:, 1].get(("trk", "id")))

@@ -4,6 +4,7 @@
 # - model.motion_prior=cv: prediction modes as residuals over the constant-velocity path
 # - model.geo_affinity: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
 # - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
+# - train.own_assoc: later in training, rows whose tracklets and memory come from the model's own association
 # - eval.*: track management around the plan (gates, dustbin-aware Hungarian, second stage, tentative tracks,
 #   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
 model:
@@ -11,6 +12,9 @@ model:
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true
+train:
+  own_assoc:
+    enabled: true
 data:
   tracklets:
     mode: tracker

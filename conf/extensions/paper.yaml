@@ -5,6 +5,9 @@ model:
   vel_flag: false
   vel_dropout: 0.0
   geo_affinity: false
+train:
+  own_assoc:
+    enabled: false
 data:
   tracklets:
     mode: previous

@@ -17,6 +17,14 @@ memory_sampling:         # scheduled sampling of the memory bank (paper 'Trainin
   ramp_epochs: 6         # ... reaching 1 after this many epochs
   steepness: 10.0
   p_min: 0.0
+own_assoc:               # extension (extensions=full turns it on): rows trained on the model's own association
+  enabled: false         # (tracklets + memory ids from its previous frame's plan; model/self_tracking.py) ...
+  start_epoch: 1.0       # ... with a probability rising on a sigmoid from 0 here ...
+  ramp_epochs: 2.0
+  steepness: 10.0
+  p_max: 0.5             # ... to this
+  birth_score: 0.3       # its births and lost tracks
+  max_age: 3
 # Memory before a window's first frame: none (paper: each training slice starts empty, which keeps
 # the slice x memory comparison meaningful) | burn_in (extension: run the model without gradients
 # over the burn_in_frames preceding frames of the scene first).

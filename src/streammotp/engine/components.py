@@ -103,7 +103,8 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
         model.set_anchors(anchors)
     model = model.to(ctx.device)
     objective = WindowObjective(model, train_cfg.memory_warmup, train_cfg.burn_in_frames,
-                                frames=store.frames if train_cfg.memory_warmup == "burn_in" else None)
+                                frames=store.frames if train_cfg.memory_warmup == "burn_in" else None,
+                                own_birth_score=train_cfg.own_assoc.birth_score, own_max_age=train_cfg.own_assoc.max_age)
 
     val_buffer = make_window_buffer(store, val_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
                                     seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride, shuffle=False)

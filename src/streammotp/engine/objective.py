@@ -26,7 +26,7 @@ from streammotp.engine.assoc_metrics import association_counts
 
 class WindowObjective(nn.Module):
     def __init__(self, model: nn.Module, memory_warmup: str = "none", burn_in_frames: int = 4,
-                 frames: TensorDictBase | None = None):
+                 frames: TensorDictBase | None = None, own_birth_score: float = 0.3, own_max_age: int = 3):
         super().__init__()
         if memory_warmup not in ("none", "burn_in"):
             raise ValueError(f"train.memory_warmup={memory_warmup!r}; expected none or burn_in")
@@ -36,6 +36,7 @@ class WindowObjective(nn.Module):
         self.memory_warmup = memory_warmup
         self.burn_in_frames = int(burn_in_frames)
         self._frames = frames  # not a submodule: the memmap frame store [num_frames]
+        self.own_birth_score, self.own_max_age = float(own_birth_score), int(own_max_age)
 
     def model_state_dict(self) -> dict:
         return self.model.state_dict()
@@ -63,13 +64,16 @@ class WindowObjective(nn.Module):
         window.set("state", state.unsqueeze(1).expand(state.batch_size[0], k).clone())
         return window
 
-    def forward(self, window: TensorDictBase, keep_prob: float | None = None) -> dict[str, torch.Tensor]:
+    def forward(self, window: TensorDictBase, keep_prob: float | None = None,
+                own_prob: float = 0.0) -> dict[str, torch.Tensor]:
         from streammotp.model import window_loss
         from streammotp.model.losses import tracklet_labels
+        from streammotp.model.streaming import OwnAssociation
 
         if self.memory_warmup == "burn_in":
             window = self._burn_in(window, keep_prob)
-        losses, out = window_loss(self.model, window, keep_prob)
+        losses, out = window_loss(self.model, window, keep_prob, own_prob,
+                                  OwnAssociation(self.own_birth_score, self.own_max_age))
         with torch.no_grad():
             correct, total = association_counts(
                 out.get(("out", "log_plan")), out.get(("trk", "mask")).bool(), out.get(("det", "mask")).bool(),

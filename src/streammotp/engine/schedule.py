@@ -36,17 +36,48 @@ class MemorySampling:
     def keep_prob(self, epoch: float) -> float:
         if not self.enabled:
             return 1.0
-        if epoch <= self.start_epoch:
-            return self.p_min
-        if self.ramp_epochs <= 0 or epoch >= self.start_epoch + self.ramp_epochs:
-            return 1.0
-        x = (epoch - self.start_epoch) / self.ramp_epochs
+        return self.p_min + (1.0 - self.p_min) * sigmoid_ramp(epoch, self.start_epoch, self.ramp_epochs, self.steepness)
 
-        def s(v: float) -> float:
-            return 1.0 / (1.0 + math.exp(-self.steepness * (v - 0.5)))
 
-        frac = (s(x) - s(0.0)) / (s(1.0) - s(0.0))
-        return self.p_min + (1.0 - self.p_min) * min(max(frac, 0.0), 1.0)
+@dataclass(frozen=True)
+class OwnAssociationSampling:
+    """``train.own_assoc``: the probability that a window row trains on the model's own association
+    (tracklets and memory ids from its previous frame's plan, model.self_tracking) rises on the same
+    sigmoid as the memory sampling, from 0 at ``start_epoch`` to ``p_max``; births and lost tracks
+    there follow ``birth_score`` and ``max_age``. enabled=false: always the GT association."""
+
+    enabled: bool = False
+    start_epoch: float = 1.0
+    ramp_epochs: float = 2.0
+    steepness: float = 10.0
+    p_max: float = 0.5
+    birth_score: float = 0.3
+    max_age: int = 3
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.p_max <= 1.0:
+            raise ValueError(f"train.own_assoc.p_max must be in [0, 1], got {self.p_max}")
+        if self.max_age < 0:
+            raise ValueError(f"train.own_assoc.max_age must be >= 0, got {self.max_age}")
+
+    def prob(self, epoch: float) -> float:
+        if not self.enabled:
+            return 0.0
+        return self.p_max * sigmoid_ramp(epoch, self.start_epoch, self.ramp_epochs, self.steepness)
+
+
+def sigmoid_ramp(epoch: float, start: float, ramp: float, steepness: float) -> float:
+    """0 until ``start``, 1 from ``start + ramp``, a normalised sigmoid in between."""
+    if epoch <= start:
+        return 0.0
+    if ramp <= 0 or epoch >= start + ramp:
+        return 1.0
+    x = (epoch - start) / ramp
+
+    def s(v: float) -> float:
+        return 1.0 / (1.0 + math.exp(-steepness * (v - 0.5)))
+
+    return min(max((s(x) - s(0.0)) / (s(1.0) - s(0.0)), 0.0), 1.0)
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,8 @@ from torch import nn
 from streammotp.engine import checkpoint as ckpt
 from streammotp.engine import mlflow_store as ms
 from streammotp.engine.distributed import DistContext, all_reduce_max, all_reduce_min, all_reduce_sum, gather_objects
-from streammotp.engine.schedule import LRSchedule, MemorySampling, load_scheduler_state, make_scheduler, scheduler_state
+from streammotp.engine.schedule import (LRSchedule, MemorySampling, OwnAssociationSampling, load_scheduler_state,
+                                       make_scheduler, scheduler_state)
 from streammotp.engine.signals import StopRequest
 
 log = logging.getLogger("streammotp.train")
@@ -50,6 +51,7 @@ class TrainConfig:
     grad_clip: float | None = 5.0
     lr_schedule: LRSchedule = field(default_factory=LRSchedule)
     memory_sampling: MemorySampling = field(default_factory=MemorySampling)
+    own_assoc: OwnAssociationSampling = field(default_factory=OwnAssociationSampling)
     memory_warmup: str = "none"
     burn_in_frames: int = 4
     device: str = "auto"
@@ -86,6 +88,8 @@ class TrainConfig:
             values["lr_schedule"] = LRSchedule(**dict(values["lr_schedule"]))
         if "memory_sampling" in values:
             values["memory_sampling"] = MemorySampling(**dict(values["memory_sampling"]))
+        if "own_assoc" in values:
+            values["own_assoc"] = OwnAssociationSampling(**dict(values["own_assoc"]))
         if "betas" in values:
             values["betas"] = tuple(float(b) for b in values["betas"])
         return cls(**values)
@@ -257,15 +261,17 @@ class Trainer:
         ckpt.set_rng_state(state["rng"])
 
     # ---- one optimizer step ------------------------------------------------------------------
-    def _keep_prob(self, batch_index: int) -> float:
-        epoch_float = self.state.epoch + batch_index / self.steps_per_epoch
-        return self.cfg.memory_sampling.keep_prob(epoch_float)
+    def _epoch_float(self, batch_index: int) -> float:
+        return self.state.epoch + batch_index / self.steps_per_epoch
 
-    def _train_step(self, window, keep_prob: float) -> dict[str, float]:
+    def _keep_prob(self, batch_index: int) -> float:
+        return self.cfg.memory_sampling.keep_prob(self._epoch_float(batch_index))
+
+    def _train_step(self, window, keep_prob: float, own_prob: float = 0.0) -> dict[str, float]:
         self.module.train()
         window = window.to(self.ctx.device)
         with torch.autocast(self.ctx.device.type, dtype=self.amp_dtype, enabled=self.amp):
-            out = self.module(window, keep_prob)
+            out = self.module(window, keep_prob, own_prob)
         loss = out["loss"]
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite training loss {loss.item()} at step {self.state.step}")
@@ -314,6 +320,7 @@ class Trainer:
             metrics["train_assoc_acc"] = correct / total
         metrics["lr"] = self.optimizer.param_groups[0]["lr"]
         metrics["mem_keep_prob"] = self._keep_prob(self.steps_per_epoch)
+        metrics["own_assoc_prob"] = self.cfg.own_assoc.prob(self._epoch_float(self.steps_per_epoch))
         metrics["epoch_time_s"] = epoch_time
         metrics["frames_per_s"] = all_reduce_sum(self.ctx, {"f": frames})["f"] / max(epoch_time, 1e-9)
         epoch_number = self.state.epoch + 1
@@ -357,7 +364,8 @@ class Trainer:
             for batch_index in range(start, self.steps_per_epoch):
                 window = next(iterator)
                 keep = self._keep_prob(batch_index)
-                stats = self._train_step(window, keep)
+                own = self.cfg.own_assoc.prob(self._epoch_float(batch_index))
+                stats = self._train_step(window, keep, own)
                 frames += float(window.numel())
                 self.state.step += 1
                 self.state.batch_in_epoch = batch_index + 1
@@ -366,8 +374,8 @@ class Trainer:
                         self.state.sums[k] = self.state.sums.get(k, 0.0) + v
                 self.state.sums["_count"] = self.state.sums.get("_count", 0.0) + 1.0
                 if self.ctx.is_main and cfg.log_every and self.state.step % cfg.log_every == 0:
-                    self.run.log_metrics({f"step_{k}": v for k, v in stats.items()} | {"step_mem_keep_prob": keep},
-                                         step=self.state.step)
+                    self.run.log_metrics({f"step_{k}": v for k, v in stats.items()}
+                                         | {"step_mem_keep_prob": keep, "step_own_assoc_prob": own}, step=self.state.step)
                 step_bar.set_postfix(loss=f"{stats['loss']:.3f}", refresh=False)
                 step_bar.update(1)
                 # Every rank agrees on stopping after the same step (a signal may reach one rank only).
