@@ -152,8 +152,6 @@ def _time_once(model, cfg, base: TensorDict, sizes: list[int], n_frames: int, ka
 
 
 def main(argv: list[str]) -> int:
-    import yaml
-
     sys.path.insert(0, str(HERE))
     from bench_model import _calibration
 
@@ -163,7 +161,9 @@ def main(argv: list[str]) -> int:
     repeats = int(_arg(argv, "repeats", 2))
     ckpt = _arg(argv, "ckpt", None)
     model, cfg, conf = _model_and_knobs(ckpt)
-    kal_conf = yaml.safe_load((ROOT / "conf" / "eval" / "default.yaml").read_text())["kalman"]
+    from streammotp.tracking.kalman import kalman_preset
+
+    kal_conf = kalman_preset("synth")
     workdir = HERE / "results" / "tracking-work"
     workdir.mkdir(parents=True, exist_ok=True)
     base = base_scene(workdir)

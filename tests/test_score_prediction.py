@@ -91,6 +91,33 @@ def test_uniform_probabilities_rank_last_mode_first(gt):
     assert math.isnan(m["tc_3s"])
 
 
+def test_mode_calibration_knows_a_perfect_top_mode_from_a_useless_one(gt):
+    """mode_nll = -log p(the mode with the lowest ADE), mode_acc = the most probable mode is that mode."""
+    s = gt.scenes[0].samples[0]
+    ann = next(a for a in s.ann if len(gt.future_xy(a, 3)) == 6)
+    fut = gt.future_xy(ann, 3)
+    i = s.ann.index(ann)
+    modes = np.stack([fut, fut + 3.0, fut - 4.0])  # mode 0 is right
+
+    def metrics(probs):
+        entry = {"tracking_id": "x", "tracking_name": TRACKING_CLASSES[int(s.cls[i])], "tracking_score": 1.0,
+                 "translation": s.xyz[i].tolist(), "modes": modes.tolist(), "probs": probs}
+        res = {t: [] for t in gt.sample_tokens}
+        res[s.token] = [entry]
+        m, _ = evaluate_prediction(parse_predictions({"meta": {"dt": 0.5, "horizon": 6, "k": 3}, "results": res}, gt),
+                                   gt, horizons_s=(3,), ks=(1, 3))
+        return m
+
+    perfect = metrics([1.0, 0.0, 0.0])
+    assert perfect["mode_nll_3s"] == pytest.approx(0.0, abs=1e-9) and perfect["mode_acc_3s"] == 1.0
+    uniform = metrics([1.0, 1.0, 1.0])  # ties: the devkit ranks the last mode first, a wrong one
+    assert uniform["mode_nll_3s"] == pytest.approx(math.log(3)) and uniform["mode_acc_3s"] == 0.0
+    wrong = metrics([0.05, 0.9, 0.05])  # sure of a wrong mode: worse than knowing nothing
+    assert wrong["mode_nll_3s"] == pytest.approx(-math.log(0.05)) and wrong["mode_nll_3s"] > uniform["mode_nll_3s"]
+    assert wrong["mode_acc_3s"] == 0.0 and wrong["minade_k1_3s"] > 2.0 and wrong["minade_k3_3s"] == pytest.approx(0.0)
+    assert metrics([2.0, 1.0, 1.0])["mode_nll_3s"] == pytest.approx(math.log(2))  # probabilities are normalised
+
+
 def test_temporal_consistency(gt):
     """Two consecutive frames of one track whose top modes are 1 m apart on the overlap: tc = 1."""
     sc = gt.scenes[0]

@@ -28,10 +28,9 @@ def _env() -> dict:
 
 
 def _kalman_cfg(**kw) -> EvalConfig:
-    import yaml
+    from streammotp.tracking.kalman import kalman_preset
 
-    conf = yaml.safe_load((REPO / "conf" / "eval" / "default.yaml").read_text())
-    return EvalConfig(kalman=conf["kalman"], **kw)
+    return EvalConfig(kalman=kalman_preset("legacy"), **kw)
 
 
 def devkit_tracking(dataroot: Path, split: str, results: Path, out: Path) -> dict:

@@ -1,4 +1,8 @@
 # motp-eval: online tracking + prediction over whole scenes (streammotp.tracking).
+defaults:
+  - kalman: synth        # the Kalman baseline's preset (conf/eval/kalman/: legacy | synth)
+  - _self_
+
 setting: multi_step      # one_step (paper Setting 1: GT detections + GT past, 3 s) | multi_step (Setting 2: tracked histories, 6 s)
 split: ${data.val_split} # which scenes are run and scored
 out_dir: null            # where tracking_results.json / predictions.json go; null = the Hydra run folder
@@ -32,31 +36,3 @@ birth_suppress_scale: null     # no birth within gate_m * this of a track of its
 coast_history: true      # true: coasted boxes enter the track's history as observed | false: masked, real time gaps
 coast_min_step_m: 0.0    # a coasted step shorter than this keeps the last yaw (a parked car keeps its heading)
 track_score_hits: 0.0    # >0: tracking_score = detection score * (1 - exp(-hits / this))
-
-# Non-learned baseline (`baseline=kalman`; streammotp.tracking.kalman). Tuned on TRAIN scenes only by
-# `python -m streammotp.tracking.tune` (2 grids, 24 points: gate scale {0.75,1,1.5} x max_age {2,4,6,8} x
-# min_hits {1,2} x birth_score {0.2,0.4,0.5}) on a synthetic dataroot (synth.seed=1, 8 synth_train scenes,
-# centerpoint detector): best AMOTA 0.707 (max_age 4: 0.693, min_hits 1: 0.675, birth_score 0.2: 0.670).
-kalman:
-  match_distance: {car: 2.0, truck: 2.5, bus: 3.0, trailer: 3.0, motorcycle: 2.0, bicycle: 1.5, pedestrian: 1.0}
-  min_hits: 2
-  max_age: 8
-  birth_score: 0.4
-  accel_std: 2.0
-  pos_std: 0.3
-  vel_std: 1.0
-  use_det_velocity: true
-  omega_smoothing: 0.5
-  omega_max: 1.0
-  heading_min_speed: 1.0
-  report_detection: true   # report the matched detection's centre (false: the KF posterior)
-  report_coasted: false    # also report lost confirmed tracks (up to max_age) at their KF prediction
-  coast_score_decay: 0.5   # ... their tracking_score = last score * decay ** misses
-  track_score_hits: 0.0    # > 0: tracking_score = detection score * (1 - exp(-hits / this))
-  modes:   # K = 6 futures: CTRV, CV, CTRV +/- 0.15 rad/s, slower, faster
-    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.30}
-    - {omega_scale: 0.0, omega_offset: 0.0, speed_scale: 1.0, prob: 0.25}
-    - {omega_scale: 1.0, omega_offset: 0.15, speed_scale: 1.0, prob: 0.10}
-    - {omega_scale: 1.0, omega_offset: -0.15, speed_scale: 1.0, prob: 0.10}
-    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 0.6, prob: 0.15}
-    - {omega_scale: 1.0, omega_offset: 0.0, speed_scale: 1.3, prob: 0.10}

@@ -1,11 +1,14 @@
 """``make demo`` / ``python -m streammotp.demo [overrides]``: the whole pipeline on the default data.
 
 1. synthesize the default dataset (``data.dataroot``) when it is absent;
-2. train the small demo config (conf/demo.yaml + conf/train/demo.yaml, time-capped by
-   ``train.max_minutes``), logging to the embedded MLflow store;
-3. evaluate on val: the trained model (the trainer's final online validation over whole val scenes)
-   and the Kalman baseline through the same tracking path and metrics;
-4. print one results table (which is better, per metric) and how to open the run in MLflow.
+2. train the small demo config (conf/demo.yaml + conf/train/demo.yaml: a fixed number of steps,
+   ``train.max_minutes`` only a safety cap), logging to the embedded MLflow store; the trainer
+   validates on ``data.tune_split`` and keeps the best checkpoint by its AMOTA;
+3. evaluate on the val split, never used for any choice: the trained model and the Kalman baseline
+   through the same tracking path and metrics, in the paper's two settings: Setting 2 (tracked
+   histories, the demo's detector, prediction on vehicles at TP recall 0.6, 6 s) and Setting 1 (GT
+   detections and GT past, all classes, 3 s);
+4. print the results tables (which is better, per metric) and how to open the run in MLflow.
 """
 
 from __future__ import annotations
@@ -20,8 +23,12 @@ from streammotp.train import CONF_DIR
 
 # (key, higher is better) in the order the table shows them; DESIGN.md metric names.
 TABLE = [("amota", True), ("amotp", False), ("mota", True), ("recall", True), ("ids", False), ("frag", False),
-         ("minade_k6_3s", False), ("minfde_k6_3s", False), ("mr_k6_3s", False),
-         ("minade_k6_6s", False), ("minfde_k6_6s", False), ("mr_k6_6s", False), ("tc_3s", False)]
+         ("minade_k1_3s", False), ("minade_k6_3s", False), ("minfde_k6_3s", False), ("mr_k6_3s", False),
+         ("minade_k1_6s", False), ("minade_k6_6s", False), ("minfde_k6_6s", False), ("mr_k6_6s", False),
+         ("tc_3s", False), ("mode_nll_3s", False)]
+SETTING1_TABLE = [("minade_k1_3s", False), ("minfde_k1_3s", False), ("minade_k6_3s", False), ("minfde_k6_3s", False),
+                  ("mr_k6_3s", False), ("tc_3s", False), ("mode_nll_3s", False)]
+PRED_RECALL = 0.6  # Setting 2's prediction metrics on TP detections at this recall (the paper's protocol)
 
 
 def _compose(extra: list[str]):
@@ -50,10 +57,10 @@ def _ensure_dataset(cfg, workers: int) -> None:
         raise SystemExit(f"[demo] synthesis failed (exit {code})")
 
 
-def results_table(rows: dict[str, dict[str, float]]) -> str:
+def results_table(rows: dict[str, dict[str, float]], table: list[tuple[str, bool]] = TABLE) -> str:
     """Markdown table of the metrics every row has, with a last column naming the better row."""
     names = list(rows)
-    keys = [(k, hi) for k, hi in TABLE if all(k in rows[n] for n in names)]
+    keys = [(k, hi) for k, hi in table if all(k in rows[n] for n in names)]
     lines = ["| metric | " + " | ".join(names) + " | better |", "|---|" + "---|" * len(names) + "---|"]
     for key, higher in keys:
         vals = [float(rows[n][key]) for n in names]
@@ -81,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # Both trackers on the val split through the same path and metrics (training validated and chose its
     # checkpoint on data.tune_split, so nothing here was tuned on these scenes).
+    from omegaconf import OmegaConf
+
     from streammotp.data import load_frames_from_cfg
     from streammotp.evaluate import load_checkpoint_model
     from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
@@ -89,21 +98,30 @@ def main(argv: list[str] | None = None) -> int:
     best = run_dir / "best.pt"
     model, _ = load_checkpoint_model(best if best.exists() else run_dir / "last.pt")
     val = str(cfg.data.val_split)
+    setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
     store = load_frames_from_cfg(cfg, splits=[val])
-    rows = {"streammotp": evaluate_model(model, store, val, cfg.eval, run_dir / "streammotp_val"),
-            "kalman": evaluate_baseline(store, val, cfg.eval, run_dir / "kalman_val")}
+    rows2 = {"streammotp": evaluate_model(model, store, val, setting2, run_dir / "val_setting2_streammotp"),
+             "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
+    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step"])
+    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
+    store1 = load_frames_from_cfg(cfg1, splits=[val])
+    rows1 = {"streammotp": evaluate_model(model, store1, val, setting1, run_dir / "val_setting1_streammotp"),
+             "kalman": evaluate_baseline(store1, val, setting1, run_dir / "val_setting1_kalman")}
 
-    print("\n[demo] results on the val split "
-          f"({cfg.data.val_split}, detector={cfg.detector.name}, {metrics['step']} training steps, "
-          f"ended: {metrics['end_reason']})\n")
-    print(results_table(rows))
+    print(f"\n[demo] {metrics['step']} training steps (ended: {metrics['end_reason']}); results on the val split "
+          f"{val}, which nothing was tuned on\n")
+    print(f"Setting 2 (multi-step MOTP): {cfg.detector.name} detections, tracked histories; prediction on the "
+          f"vehicle classes, true positives at recall {PRED_RECALL}\n")
+    print(results_table(rows2))
+    print("\nSetting 1 (one-step MOTP): GT detections and GT past, all classes, 3 s\n")
+    print(results_table(rows1, SETTING1_TABLE))
     if metrics["end_reason"] != "finished":
         print(f"\n[demo] WARNING: training ended early ({metrics['end_reason']}, safety cap train.max_minutes="
-              f"{cfg.train.max_minutes}): the budget is a number of steps, so this table does not count.")
-    if "amota" in rows["kalman"] and "amota" in rows["streammotp"]:
-        better = max(rows, key=lambda n: rows[n]["amota"])
-        print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; the "
-              f"paper trains 180 epochs (conf/train/paper.yaml).")
+              f"{cfg.train.max_minutes}): the budget is a number of steps, so these tables do not count.")
+    if "amota" in rows2["kalman"] and "amota" in rows2["streammotp"]:
+        better = max(rows2, key=lambda n: rows2[n]["amota"])
+        print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; "
+              f"train=cpu_long trains longer, the paper 180 epochs (conf/train/paper.yaml).")
     print(f"\n[demo] MLflow run {metrics['run_id']}: run `make ui` and open http://127.0.0.1:5000 "
           f"(experiment '{cfg.logger.experiment}'); checkpoints in {metrics['run_dir']}")
     print(f"[demo] total wall time {(time.monotonic() - t0) / 60:.1f} min")

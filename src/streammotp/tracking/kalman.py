@@ -9,6 +9,7 @@ vectorised over arrays, so a frame costs a few small matrix products.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -61,6 +62,26 @@ class KalmanConfig:
             if not cfg.modes:
                 raise ValueError("eval baseline modes: at least one mode is needed")
         return cfg
+
+
+PRESETS_DIR = Path(__file__).resolve().parents[3] / "conf" / "eval" / "kalman"
+
+
+def kalman_preset(name: str, presets_dir: Path = PRESETS_DIR) -> dict:
+    """The ``eval.kalman`` mapping of a preset ``conf/eval/kalman/<name>.yaml`` (its ``defaults`` first)."""
+    import yaml
+
+    path = Path(presets_dir) / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(q.stem for q in Path(presets_dir).glob("*.yaml"))
+        raise ValueError(f"no Kalman preset {name!r} ({path}); known: {known}")
+    node = yaml.safe_load(path.read_text()) or {}
+    out: dict = {}
+    for base in node.pop("defaults", []):
+        if base != "_self_":
+            out.update(kalman_preset(str(base), presets_dir))
+    out.update(node)
+    return out
 
 
 class KalmanTracker:

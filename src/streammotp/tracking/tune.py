@@ -6,7 +6,8 @@
 
 Grid search over the product of the grid's lists (defaults below); each point runs the tracker
 through the same loop and metrics as ``motp-eval``. Without ``--ckpt`` it tunes the Kalman baseline
-(``eval.kalman.*``: print the winning overrides, record them as a preset under conf/eval/kalman/);
+(``eval.kalman.*``, from the ``--preset``: print the winning values, record them as a preset under
+conf/eval/kalman/);
 with ``--ckpt`` the learned tracker's knobs (``eval.*`` of the checkpoint's own run as the base), and
 writes the best ones beside the checkpoint (``tracker_knobs-<detector>.json``), where ``motp-eval``
 picks them up.
@@ -22,8 +23,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
-
 KALMAN_GRID = {
     "match_scale": [0.75, 1.0, 1.5],
     "max_age": [1, 2, 4],
@@ -36,7 +35,6 @@ MODEL_GRID = {
     "min_hits": [1, 2],
     "max_age": [3, 6],
 }
-CONF = Path(__file__).resolve().parents[3] / "conf" / "eval" / "default.yaml"
 COLUMNS = ("amota", "mota", "ids", "minade_k6_3s")
 
 
@@ -86,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--detections", default=None, help="default with --ckpt: the checkpoint's detector file")
     p.add_argument("--detector", default=None, help="name the knob file is saved under (default: the checkpoint's)")
     p.add_argument("--grid", default=None, help="JSON {param: [values]} replacing the default grid")
+    p.add_argument("--preset", default="legacy", help="the Kalman preset (conf/eval/kalman/) the grid starts from")
     p.add_argument("--cache", default=None)
     p.add_argument("--out", default=None, help="write every point's metrics here (JSON)")
     args = p.parse_args(argv)
@@ -97,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from streammotp.data.store import load_frames
     from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline, evaluate_tracker, make_model_tracker
+    from streammotp.tracking.kalman import kalman_preset
 
     torch.set_num_threads(1)
     model = saved = None
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error("the Kalman baseline needs --dataroot and --detections")
         data = {"dataroot": args.dataroot, "version": args.version or "v1.0-trainval"}
         detections, grid = args.detections, KALMAN_GRID
-        base = yaml.safe_load(CONF.read_text())["kalman"]
+        base = kalman_preset(args.preset)
     if args.dataroot:
         data["dataroot"] = args.dataroot
     if args.version:
@@ -141,8 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     best_point = {k: rows[0][k] for k in keys}
     if model is None:
         best = point_config(base, best_point)
-        print("\nbest on", args.split, ":", " ".join(f"eval.kalman.{k}={json.dumps(best[k], separators=(',', ':'))}"
-                                                     for k in ("match_distance", "max_age", "min_hits", "birth_score")))
+        changed = sorted({"match_distance" if k == "match_scale" else k for k in best_point})
+        print(f"\nbest on {args.split} (record it as a preset, conf/eval/kalman/<name>.yaml, on top of "
+              f"{args.preset}):\n" + "\n".join(f"{k}: {json.dumps(best[k], separators=(', ', ': '))}" for k in changed))
     else:
         from streammotp.tracking.knobs import knobs_path, save_knobs
 
