@@ -33,7 +33,8 @@ uncertainty_floor: 0.0  # U >= floor (softplus), so e^-U <= 1: U can only discou
 track_loss: nll       # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heteroscedastic: (-A_opt e^-U + U) . A_g / N_m,
                       # the paper's form; its optimum U = log(-A_opt) weighs each entry by 1/NLL, so the hard matches
                       # starve and the plan drifts onto the dustbins even with the floor (measured: docs in losses.py)
-motion_prior: none    # extension: cv = every mode is a residual over the constant-velocity path (detector or track velocity)
+motion_prior: none    # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
+prior_modes: null     # ... how many of the K modes (the first ones; null = all); the others stay absolute
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
 track_loss_weight: 30.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~100x L_track,
                         # and under grad clipping a smaller lambda starves the association)

@@ -2,9 +2,9 @@
 # Every number here shapes the simulated world; `python -m streammotp.world.realism` measures the result
 # against real nuScenes-mini (docs/realism.md). Units: metres, seconds, m/s, m/s^2, radians.
 seed: 0
-num_train_scenes: 24
-num_tune_scenes: 4        # the last 4 train scenes form synth_tune (tracker tuning, model selection), not synth_train
-                          # (at most half the train scenes)
+num_train_scenes: 32
+num_tune_scenes: 8        # the last 8 train scenes form synth_tune (tracker tuning, model selection), not synth_train
+                          # (at most half the train scenes): 24 synth_train + 8 synth_tune + 8 synth_val
 num_val_scenes: 8
 frames_per_scene: 40
 detectors: [gt, centerpoint, megvii]

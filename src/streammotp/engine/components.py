@@ -36,10 +36,9 @@ class Components:
 
 
 def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int, seed: int,
-                       prior_dt: float | None = None) -> torch.Tensor:
-    """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``);
-    with ``prior_dt`` (``model.motion_prior=cv``) relative to the CV prior's endpoint, the residuals the
-    anchors then stand for."""
+                       prior_dt: float | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``)
+    and, with ``prior_dt`` (a motion prior), the CV prior's endpoints of the same detections."""
     from streammotp.model import global_to_agent
     from streammotp.model.motion_prior import prior_endpoints
 
@@ -50,13 +49,37 @@ def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int,
     xy = det.get("xyz")[..., :2].to(torch.float64)
     end = global_to_agent(det.get("gt_future")[..., future_len - 1:future_len, :].to(torch.float64), xy,
                           det.get("yaw").to(torch.float64))[..., 0, :]
-    if prior_dt is not None:
-        end = end - prior_endpoints(frames, future_len, prior_dt).to(end.dtype)
     points = end[ok]
+    prior = None if prior_dt is None else prior_endpoints(frames, future_len, prior_dt).to(end.dtype)[ok]
     if points.shape[0] > limit:
         g = torch.Generator().manual_seed(seed)
-        points = points[torch.randperm(points.shape[0], generator=g)[:limit]]
-    return points
+        pick = torch.randperm(points.shape[0], generator=g)[:limit]
+        points = points[pick]
+        prior = None if prior is None else prior[pick]
+    return points, prior
+
+
+def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, seed: int, cache_dir: Path,
+                split: str) -> torch.Tensor | None:
+    """k-means anchors ``[K, 2]``: the first ``model.prior_modes`` of the residuals over the motion prior,
+    the rest of the absolute endpoints (cached per frame store); None when too few endpoints."""
+    from streammotp.model import load_or_compute_anchors
+
+    k, m = model_cfg.num_modes, model_cfg.n_prior_modes
+    points, prior = training_endpoints(store, train_ids, model_cfg.future_len, train_cfg.anchor_endpoints, seed,
+                                       model_cfg.dt if m else None)
+    if torch.unique(points, dim=0).shape[0] < 4 * k:
+        log.warning("only %d training detections have a full %d-step GT future: keeping the model's default "
+                    "anchors instead of k-means ones", points.shape[0], model_cfg.future_len)
+        return None
+    key = {"frames": store.key, "split": split, "tf": model_cfg.future_len, "limit": train_cfg.anchor_endpoints}
+    parts = []
+    if m:
+        parts.append(load_or_compute_anchors(cache_dir / f"{store.key}-k{m}-residual.pt", {**key, "over": "cv"},
+                                             lambda: points - prior, m, seed))
+    if k - m:
+        parts.append(load_or_compute_anchors(cache_dir / f"{store.key}-k{k - m}.pt", key, lambda: points, k - m, seed))
+    return torch.cat(parts)
 
 
 def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None,
@@ -64,7 +87,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     from omegaconf import OmegaConf
 
     from streammotp.data import DataConfig, load_frames_from_cfg, make_window_buffer
-    from streammotp.model import build_model, load_or_compute_anchors
+    from streammotp.model import build_model
 
     store = load_frames_from_cfg(cfg)
     data_cfg = cfg.data
@@ -83,22 +106,12 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
     model = build_model(model_cfg)
     if saved_state is None:
-        k = model.cfg.num_modes
         anchors = None
         if ctx.is_main:
-            cache = Path(str(cfg.paths.cache)) / "anchors" / f"{store.key}.pt"
-            prior_dt = model.cfg.dt if model.cfg.motion_prior == "cv" else None
-            points = training_endpoints(store, train_ids, model.cfg.future_len, train_cfg.anchor_endpoints, seed,
-                                        prior_dt)
-            if torch.unique(points, dim=0).shape[0] < 4 * k:
-                log.warning("only %d training detections have a full %d-step GT future: keeping the model's default "
-                            "anchors instead of k-means ones", points.shape[0], model.cfg.future_len)
+            anchors = fit_anchors(store, train_ids, model.cfg, train_cfg, seed, Path(str(cfg.paths.cache)) / "anchors",
+                                  str(data_cfg.train_split))
+            if anchors is None:
                 anchors = model.core.anchors.detach().clone()
-        if ctx.is_main and anchors is None:
-            anchors = load_or_compute_anchors(
-                cache, {"frames": store.key, "split": str(data_cfg.train_split), "tf": model.cfg.future_len,
-                        "limit": train_cfg.anchor_endpoints, "prior": model.cfg.motion_prior},
-                lambda: points, k, seed)
         anchors = broadcast_object(ctx, anchors)
         model.set_anchors(anchors)
     model = model.to(ctx.device)

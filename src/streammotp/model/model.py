@@ -138,7 +138,7 @@ class StreamMOTPCore(TensorDictModuleBase):
         pred_trk = logit_trk = None
         if cfg.dual_stream:
             tt = sets["tt"]
-            prior_trk = cv_path(trk_vel, trk.yaw, cfg.future_len + 1, cfg.dt) if cfg.motion_prior == "cv" else None
+            prior_trk = cv_path(trk_vel, trk.yaw, cfg.future_len + 1, cfg.dt) if cfg.n_prior_modes else None
             pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask,
                                                 prior=prior_trk)
         geo = None
@@ -160,7 +160,7 @@ class StreamMOTPCore(TensorDictModuleBase):
             td.set(("out", "prob_trk"), scatter_slots(_probs(logit_trk, trk.mask), trk_idx, trk_slots))
         dd = sets["dd"]
         prior_det = None
-        if cfg.motion_prior == "cv":
+        if cfg.n_prior_modes:
             prior_det = cv_path(proposal_velocity(det, trk, assoc, vel_known, trk_vel, cfg.dt), det.yaw,
                                 cfg.future_len, cfg.dt)
         pred_det, logit_det = self.det_pred(c_det, dd.idx, dd.valid, dd.delta, self.anchors, det.mask,

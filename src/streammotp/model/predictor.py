@@ -54,8 +54,9 @@ class DecoderLayer(nn.Module):
                 ctx_rel: Tensor | None, aux: Tensor | None, aux_valid: Tensor | None,
                 prior: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """``h [B, A, K, D]``, ``prev_end [B, A, K, 2]`` (first layer: ``[K, D]``, ``[K, 2]``), context rows ``ctx_idx [B, A, c]`` of
-        ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``. ``prior [B, A, T, 2]``
-        (motion prior): the means are offsets from it, and ``prev_end`` is an endpoint relative to it."""
+        ``ctx [B, S, D]`` -> h, gmm ``[B, A, K, T, 5]``, logit ``[B, A, K]``. ``prior [B, A, K, T, 2]``
+        (motion prior, zero for modes without one): the means are offsets from it, and ``prev_end`` is an
+        endpoint relative to it."""
         q = h + self.pos(prev_end)
         # STPE of the context tokens is per (agent, token): shared by the K queries.
         q = self.ctx_attn.forward_neighbours(q, ctx, ctx_idx, ctx_valid, ctx_rel)
@@ -68,7 +69,7 @@ class DecoderLayer(nn.Module):
         # Means are offsets from the straight path to the previous endpoint (the anchor at layer 1).
         mu = self.path.to(gmm.dtype).unsqueeze(-1) * prev_end.unsqueeze(-2) + gmm[..., :2] * c.pos_scale
         if prior is not None:
-            mu = mu + prior.unsqueeze(-3)
+            mu = mu + prior
         log_sigma = gmm[..., 2:4].clamp(c.log_sigma_min, c.log_sigma_max)
         rho = 0.95 * torch.tanh(gmm[..., 4:5])
         return q, torch.cat([mu, log_sigma, rho], -1), out[..., -1]
@@ -83,6 +84,7 @@ class GMMPredictor(nn.Module):
         self.anchor_enc = PointEncoding(cfg)
         self.layers = nn.ModuleList(DecoderLayer(cfg, horizon, aux) for _ in range(cfg.pred_layers))
         self.cfg = cfg
+        self.register_buffer("mode_prior", torch.arange(cfg.num_modes) < cfg.n_prior_modes, persistent=False)
 
     def forward(self, ctx: Tensor, ctx_idx: Tensor, ctx_valid: Tensor, ctx_rel: Tensor | None, anchors: Tensor,
                 agent_mask: Tensor, aux: Tensor | None = None, aux_valid: Tensor | None = None,
@@ -90,20 +92,24 @@ class GMMPredictor(nn.Module):
         """Context features ``ctx [B, A, D]``, each agent's context tokens = its neighbours ``ctx_idx
         [B, A, c]`` (itself included) with STPE hidden ``ctx_rel``; ``anchors [K, 2]`` -> gmm
         ``[B, A, K, T, 5]``, logits ``[B, A, K]``. With a motion ``prior [B, A, T, 2]`` (agent frame)
-        the anchors are endpoints relative to the prior's, and every mean is an offset from the prior:
-        a head that outputs zeros and zero anchors give exactly the prior."""
+        the first ``model.prior_modes`` modes are residuals over it (their anchors are endpoints relative
+        to the prior's, their means offsets from the prior: a head that outputs zeros and zero anchors give
+        exactly the prior); the other modes stay absolute, so the K modes can still cover a stop or a
+        turn that a residual around a fast CV path cannot reach."""
         anchors = anchors.to(ctx.dtype)
         # The first layer's queries are the same K for every agent ([K, D]): they are normalised and
         # projected once; its context attention makes them per agent ([B, A, K, D]).
         h = self.intention + self.anchor_enc(anchors)
         end = anchors
+        if prior is not None:
+            prior = prior.unsqueeze(-3) * self.mode_prior.to(prior.dtype)[:, None, None]  # [B, A, K, T, 2]
         if aux_valid is not None:
             aux_valid = aux_valid & agent_mask.unsqueeze(-1)
         ctx_valid = ctx_valid & agent_mask.unsqueeze(-1)
         gmm = logit = None
         for layer in self.layers:
             h, gmm, logit = layer(h, end, ctx, ctx_idx, ctx_valid, ctx_rel, aux, aux_valid, prior)
-            end = gmm[..., -1, :2] if prior is None else gmm[..., -1, :2] - prior[..., -1, :].unsqueeze(-2)
+            end = gmm[..., -1, :2] if prior is None else gmm[..., -1, :2] - prior[..., -1, :]
         m = agent_mask.to(gmm.dtype)
         return gmm * m[..., None, None, None], logit * m[..., None]
 
