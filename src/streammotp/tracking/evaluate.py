@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import tempfile
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -111,7 +111,10 @@ def model_step(model) -> ModelStep:
 
 def make_model_tracker(model, store, cfg: EvalConfig) -> ModelSceneTracker:
     one_step = cfg.setting == "one_step"
-    online = OnlineTracker(model_step(model), cfg.online(), capacity=store.max_objects, gt_birth_ids=one_step)
+    knobs = cfg.online()
+    if one_step:  # tracklets are rebuilt from the GT every frame (Setting 1): nothing is ever lost or coasted
+        knobs = replace(knobs, max_age=0, output_coasted=False)
+    online = OnlineTracker(model_step(model), knobs, capacity=store.max_objects, gt_birth_ids=one_step)
     return ModelSceneTracker(online, gt_tracklets=one_step)
 
 

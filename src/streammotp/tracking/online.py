@@ -286,8 +286,16 @@ class OnlineTracker:
     def _births(self, td: TensorDict, b: dict, det: dict, det_id: np.ndarray, det_row: np.ndarray,
                 born: np.ndarray, alive_lost: np.ndarray, t_now: float) -> np.ndarray:
         """Start a track for each proposal of ``born`` (highest score first) in a free slot, making room
-        by dropping the longest-lost tracks when the bank is full; returns the lost rows still alive."""
+        by dropping the longest-lost tracks when the bank is full; returns the lost rows still alive.
+        With ``gt_birth_ids`` a birth on a GT instance whose track the plan left unmatched replaces it
+        (one object, one id)."""
         born = born[np.argsort(-det["score"][born], kind="stable")]
+        if self.gt_birth_ids and born.size and alive_lost.size:
+            gt = _np(td["det", "gt_inst"])[born]
+            stale = alive_lost[np.isin(b["id"][alive_lost], gt[gt >= 0])]
+            b["mask"][stale] = False
+            b["id"][stale] = -1
+            alive_lost = np.setdiff1d(alive_lost, stale)
         free_slots = np.nonzero(~b["mask"])[0]
         if born.size > free_slots.size and alive_lost.size:
             need = min(born.size - free_slots.size, alive_lost.size)
