@@ -2,6 +2,8 @@
 
 - ``motp-data info dataroot=D version=V [detections=J] [format=json]`` (config ``conf/data_info.yaml``)
 - ``motp-data synth out=DIR ...`` (the synthetic world: ``streammotp.world.cli``)
+- ``motp-data detect dataroot=D version=V profile=P seed=S out=J [points=auto|known|unknown] [force=true]``
+  (config ``conf/data_detect.yaml``): a detector profile applied to the GT of any dataroot
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from .errors import DataError
 
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 USAGE = ("usage: motp-data info dataroot=D version=V [detections=J] [format=json|text]\n"
-         "       motp-data synth out=DIR [key=value ...]")
+         "       motp-data synth out=DIR [key=value ...]\n"
+         "       motp-data detect dataroot=D version=V profile=NAME seed=S out=J [points=auto|known|unknown] "
+         "[force=true]")
 
 
 def _compose(name: str, overrides: list[str]):
@@ -46,6 +50,41 @@ def info(argv: list[str]) -> int:
     return 0
 
 
+def detect(argv: list[str]) -> int:
+    import time
+
+    from omegaconf import OmegaConf
+
+    from streammotp.world.detect import detect_dataroot, load_profile, read_frames, resolve_points
+    from streammotp.world.detections import write_detections
+
+    cfg = _compose("data_detect", argv)
+    missing = [k for k in ("dataroot", "out") if OmegaConf.is_missing(cfg, k)]
+    if missing:
+        print(f"motp-data detect: missing {' and '.join(missing)}=...\n{USAGE}", file=sys.stderr)
+        return 2
+    out = Path(str(cfg.out)).expanduser()
+    if out.exists() and not cfg.force:
+        print(f"motp-data detect: {out} exists; pass force=true to overwrite it", file=sys.stderr)
+        return 2
+    try:
+        profile = load_profile(str(cfg.profile))
+        t0 = time.perf_counter()
+        gt = read_frames(cfg.dataroot, str(cfg.version))
+        points_known = resolve_points(str(cfg.points), gt)
+    except ValueError as e:  # DataError is a ValueError
+        print(f"motp-data detect: {e}", file=sys.stderr)
+        return 2
+    results = detect_dataroot(gt, Path(str(cfg.profile)).stem, profile, int(cfg.seed), points_known)
+    write_detections(out, results)
+    n = sum(len(b) for b in results.values())
+    mode = "known" if points_known else "unknown (profile's points_unknown values)"
+    print(f"wrote {out}: profile {cfg.profile}, seed {cfg.seed}, {len(results)} samples, {n} boxes "
+          f"({n / max(len(results), 1):.1f} per sample); lidar point counts {mode} "
+          f"[{time.perf_counter() - t0:.1f} s]")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -56,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         from streammotp.world.cli import main as synth_main
 
         return synth_main(rest)
+    if action == "detect":
+        return detect(rest)
     if action == "info":
         try:
             return info(rest)

@@ -48,6 +48,21 @@ _CYCLE = frozenset({"motorcycle", "bicycle"})
 
 
 @dataclass(frozen=True)
+class PointsUnknown:
+    """What replaces the lidar point count where the GT has none (``motp-data detect points=unknown``,
+    e.g. the real mini tables, whose every box has ``num_lidar_pts = 1``): the detection probability's
+    point term becomes the visible fraction of the GT box's range bin, and the score's point term
+    uses ``score_points``. ``motp-data synth`` never uses these values."""
+
+    range_edges_m: tuple[float, ...] = (20.0, 30.0)
+    visible_fraction: tuple[float, ...] = (1.0, 1.0, 1.0)
+    score_points: float = 0.0
+
+    def visible(self, dist: np.ndarray) -> np.ndarray:
+        return np.asarray(self.visible_fraction)[np.searchsorted(self.range_edges_m, dist, side="right")]
+
+
+@dataclass(frozen=True)
 class DetectorProfile:
     perfect: bool = False
     range_m: float = 54.0
@@ -78,6 +93,8 @@ class DetectorProfile:
     fp_classes: dict[str, float] = field(default_factory=lambda: {"car": 0.4, "pedestrian": 0.3, "barrier": 0.1,
                                                                    "traffic_cone": 0.1, "truck": 0.05, "bicycle": 0.05})
     max_boxes: int = 500
+    score_min: float = 0.0
+    points_unknown: PointsUnknown = field(default_factory=PointsUnknown)
 
     @staticmethod
     def from_mapping(data, where: str = "detector.profile") -> "DetectorProfile":
@@ -86,6 +103,10 @@ class DetectorProfile:
         bad |= set(prof.fp_classes) - set(DETECTION_CLASSES)
         if bad:
             raise ValueError(f"{where}: unknown detection class(es) {sorted(bad)}")
+        pu = prof.points_unknown
+        if len(pu.visible_fraction) != len(pu.range_edges_m) + 1 or not all(0 <= v <= 1 for v in pu.visible_fraction):
+            raise ValueError(f"{where}.points_unknown.visible_fraction must be {len(pu.range_edges_m) + 1} values in "
+                             f"[0, 1] (one per range bin of range_edges_m), got {list(pu.visible_fraction)}")
         if not 0 < prof.max_boxes <= 500:
             raise ValueError(f"{where}.max_boxes must be in 1..500 (the submission limit), got {prof.max_boxes}")
         return prof
@@ -105,89 +126,119 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
+@dataclass
+class FrameGT:
+    """The GT boxes of one keyframe a detector may see (detection classes only) and the ego pose.
+    ``num_lidar`` / ``num_radar`` are None when the GT carries no point counts (points-unknown mode)."""
+
+    sample_token: str
+    ego: tuple[float, float, float]   # x, y, yaw of the LIDAR_TOP keyframe's ego pose
+    names: np.ndarray                 # [n] object: detection class
+    xy: np.ndarray                    # [n, 2] global
+    z: np.ndarray                     # [n]
+    size: np.ndarray                  # [n, 3] w, l, h
+    yaw: np.ndarray                   # [n]
+    vel: np.ndarray                   # [n, 2] devkit-style GT velocity (NaN where undefined)
+    num_lidar: np.ndarray | None = None
+    num_radar: np.ndarray | None = None
+
+
 def detect_scene(prof: DetectorProfile, scene: SceneData, sensed: Sensed, written: WrittenScene,
                  class_sizes: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, list[dict]]:
-    """Detection boxes of every sample of one scene: ``{sample_token: [box, ...]}``."""
+    """Detection boxes of every sample of one simulated scene: ``{sample_token: [box, ...]}``."""
     det_name = np.asarray([CATEGORY_TO_DETECTION.get(c, "") for c in scene.category], dtype=object)
-    N, T = sensed.annotated.shape
     out: dict[str, list[dict]] = {}
-    for t in range(T):
-        sample = written.sample_tokens[t]
-        ex, ey, eyaw = scene.ego_xy[t, 0], scene.ego_xy[t, 1], scene.ego_yaw[t]
-        rel = scene.xy[:, t] - scene.ego_xy[t]
-        c, s = np.cos(eyaw), np.sin(eyaw)
-        local = np.stack([rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c], axis=1)
-        inside = np.all(np.abs(local) < prof.range_m, axis=1)
-        pts = sensed.num_lidar[:, t] + sensed.num_radar[:, t]
-        cand = sensed.annotated[:, t] & inside & (det_name != "") & (pts > 0)
-        idx = np.nonzero(cand)[0]
-        dist = np.linalg.norm(rel[idx], axis=1)
-        vel = np.nan_to_num(written.velocity[idx, t], nan=0.0)
-        names = np.asarray(det_name[idx], dtype=object)
-        xy = scene.xy[idx, t].copy()
-        yaw = scene.yaw[idx, t].copy()
-        size = scene.size[idx].copy()
-        z = scene.z[idx].copy()
-        if prof.perfect:
-            score = np.ones(len(idx))
-        else:
-            cls_r = np.asarray([prof.class_recall.get(n, 1.0) for n in names])
-            p = prof.recall_max * cls_r * _sigmoid((prof.recall_range_m - dist) / prof.recall_range_scale_m)
-            p *= 1.0 - np.exp(-np.log(2.0) * sensed.num_lidar[idx, t] / prof.min_points_half)
-            keep = rng.random(len(idx)) < p
-            idx, dist, vel, names = idx[keep], dist[keep], vel[keep], names[keep]
-            xy, yaw, size, z = xy[keep], yaw[keep], size[keep], z[keep]
-            n = len(idx)
-            std = prof.pos_std_m + prof.pos_std_per_m * dist
-            outlier = rng.random(n) < prof.pos_outlier_prob
-            std = np.where(outlier, np.hypot(std, prof.pos_outlier_std_m), std)
-            xy = xy + std[:, None] * rng.standard_normal((n, 2))
-            z = z + 0.5 * std * rng.standard_normal(n)
-            size = size * np.exp(prof.size_std_frac * rng.standard_normal((n, 3)))
-            ystd = np.where(names == "pedestrian", prof.pedestrian_yaw_std_rad, prof.yaw_std_rad)
-            yaw = yaw + ystd * rng.standard_normal(n) + np.pi * (rng.random(n) < prof.yaw_flip_prob)
-            vel = vel * (1 + prof.vel_std_frac * rng.standard_normal((n, 2))) + prof.vel_std * rng.standard_normal((n, 2))
-            conf = rng.random(n) < prof.class_confusion_prob
-            for q in np.nonzero(conf)[0]:
-                alts = _CONFUSION[names[q]]
-                names[q] = alts[int(rng.integers(len(alts)))]
-            logit = (prof.score_logit_mean - prof.score_logit_per_m * dist
-                     + prof.score_points_gain * np.log1p(sensed.num_lidar[idx, t]) - 1.0 * conf
-                     + prof.score_logit_std * rng.standard_normal(n))
-            score = _sigmoid(logit)
-            # false positives: near-duplicates of true objects and clutter
-            n_fp = int(rng.poisson(prof.fp_per_sample))
-            n_dup = min(int(rng.binomial(n_fp, prof.fp_duplicate_frac)), len(idx))
-            fp_names = list(rng.choice(list(prof.fp_classes), size=n_fp - n_dup,
-                                       p=_norm(list(prof.fp_classes.values()))))
-            dup = rng.choice(len(idx), size=n_dup, replace=False) if n_dup else np.zeros(0, np.int64)
-            local_fp = rng.uniform(-prof.range_m, prof.range_m, size=(n_fp - n_dup, 2))
-            fp_xy = np.concatenate([
-                xy[dup] + rng.normal(0, 1.0, (n_dup, 2)) * np.sign(rng.standard_normal((n_dup, 1))),
-                np.stack([ex + local_fp[:, 0] * c - local_fp[:, 1] * s, ey + local_fp[:, 0] * s + local_fp[:, 1] * c], 1)])
-            fp_size = np.concatenate([size[dup], np.asarray([class_sizes[n] for n in fp_names]).reshape(-1, 3)])
-            fp_size = fp_size * np.exp(0.15 * rng.standard_normal(fp_size.shape))
-            fp_yaw = np.concatenate([yaw[dup] + rng.normal(0, 0.3, n_dup), rng.uniform(-np.pi, np.pi, n_fp - n_dup)])
-            fp_vel = np.concatenate([vel[dup], rng.normal(0, 0.3, (n_fp - n_dup, 2))]) if n_fp else np.zeros((0, 2))
-            fp_score = _sigmoid(prof.fp_score_logit_mean + prof.fp_score_logit_std * rng.standard_normal(n_fp))
-            names = np.concatenate([names, names[dup], np.asarray(fp_names, dtype=object)])
-            xy = np.concatenate([xy, fp_xy])
-            z = np.concatenate([z, fp_size[:, 2] / 2])
-            size = np.concatenate([size, fp_size])
-            yaw = np.concatenate([yaw, fp_yaw])
-            vel = np.concatenate([vel, fp_vel])
-            score = np.concatenate([score, fp_score])
-        order = np.argsort(-score, kind="stable")[: prof.max_boxes]
-        quat = yaw_to_quaternion(wrap_angle(yaw[order])).tolist()
-        trans = np.column_stack([xy[order], z[order]]).tolist()
-        sz, vv = size[order].tolist(), vel[order].tolist()
-        sc, nm = score[order].tolist(), [str(names[q]) for q in order]
-        speed = np.hypot(vel[order, 0], vel[order, 1]).tolist()
-        boxes = [{"sample_token": sample, "translation": trans[q], "size": sz[q], "rotation": quat[q],
-                  "velocity": vv[q], "detection_name": nm[q], "detection_score": sc[q],
-                  "attribute_name": _attribute(nm[q], speed[q])} for q in range(len(order))]
-        out[sample] = boxes
+    for t in range(sensed.annotated.shape[1]):
+        idx = np.nonzero(sensed.annotated[:, t] & (det_name != ""))[0]
+        frame = FrameGT(sample_token=written.sample_tokens[t],
+                        ego=(float(scene.ego_xy[t, 0]), float(scene.ego_xy[t, 1]), float(scene.ego_yaw[t])),
+                        names=det_name[idx], xy=scene.xy[idx, t], z=scene.z[idx], size=scene.size[idx],
+                        yaw=scene.yaw[idx, t], vel=written.velocity[idx, t],
+                        num_lidar=sensed.num_lidar[idx, t], num_radar=sensed.num_radar[idx, t])
+        out[frame.sample_token] = detect_frame(prof, frame, class_sizes, rng)
     return out
+
+
+def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.ndarray],
+                 rng: np.random.Generator) -> list[dict]:
+    """The detection boxes of one keyframe (the one implementation behind ``motp-data synth`` and
+    ``motp-data detect``), sorted by descending score."""
+    ex, ey, eyaw = gt.ego
+    rel = gt.xy - np.asarray([ex, ey])
+    c, s = np.cos(eyaw), np.sin(eyaw)
+    local = np.stack([rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c], axis=1)
+    cand = np.all(np.abs(local) < prof.range_m, axis=1)
+    known = gt.num_lidar is not None
+    if known:
+        cand &= (gt.num_lidar + gt.num_radar) > 0
+    idx = np.nonzero(cand)[0]
+    dist = np.linalg.norm(rel[idx], axis=1)
+    vel = np.nan_to_num(gt.vel[idx], nan=0.0)
+    names = np.asarray(gt.names[idx], dtype=object)
+    xy, yaw, size, z = gt.xy[idx].copy(), gt.yaw[idx].copy(), gt.size[idx].copy(), gt.z[idx].copy()
+    lidar = gt.num_lidar[idx] if known else None
+    if prof.perfect:
+        score = np.ones(len(idx))
+    else:
+        cls_r = np.asarray([prof.class_recall.get(n, 1.0) for n in names])
+        p = prof.recall_max * cls_r * _sigmoid((prof.recall_range_m - dist) / prof.recall_range_scale_m)
+        if known:
+            p *= 1.0 - np.exp(-np.log(2.0) * lidar / prof.min_points_half)
+        else:
+            p *= prof.points_unknown.visible(dist)
+        keep = rng.random(len(idx)) < p
+        idx, dist, vel, names = idx[keep], dist[keep], vel[keep], names[keep]
+        xy, yaw, size, z = xy[keep], yaw[keep], size[keep], z[keep]
+        n = len(idx)
+        std = prof.pos_std_m + prof.pos_std_per_m * dist
+        outlier = rng.random(n) < prof.pos_outlier_prob
+        std = np.where(outlier, np.hypot(std, prof.pos_outlier_std_m), std)
+        xy = xy + std[:, None] * rng.standard_normal((n, 2))
+        z = z + 0.5 * std * rng.standard_normal(n)
+        size = size * np.exp(prof.size_std_frac * rng.standard_normal((n, 3)))
+        ystd = np.where(names == "pedestrian", prof.pedestrian_yaw_std_rad, prof.yaw_std_rad)
+        yaw = yaw + ystd * rng.standard_normal(n) + np.pi * (rng.random(n) < prof.yaw_flip_prob)
+        vel = vel * (1 + prof.vel_std_frac * rng.standard_normal((n, 2))) + prof.vel_std * rng.standard_normal((n, 2))
+        conf = rng.random(n) < prof.class_confusion_prob
+        for q in np.nonzero(conf)[0]:
+            alts = _CONFUSION[names[q]]
+            names[q] = alts[int(rng.integers(len(alts)))]
+        points = np.log1p(lidar[keep]) if known else np.full(n, np.log1p(prof.points_unknown.score_points))
+        logit = (prof.score_logit_mean - prof.score_logit_per_m * dist + prof.score_points_gain * points
+                 - 1.0 * conf + prof.score_logit_std * rng.standard_normal(n))
+        score = _sigmoid(logit)
+        # false positives: near-duplicates of true objects and clutter
+        n_fp = int(rng.poisson(prof.fp_per_sample))
+        n_dup = min(int(rng.binomial(n_fp, prof.fp_duplicate_frac)), len(idx))
+        fp_names = list(rng.choice(list(prof.fp_classes), size=n_fp - n_dup,
+                                   p=_norm(list(prof.fp_classes.values()))))
+        dup = rng.choice(len(idx), size=n_dup, replace=False) if n_dup else np.zeros(0, np.int64)
+        local_fp = rng.uniform(-prof.range_m, prof.range_m, size=(n_fp - n_dup, 2))
+        fp_xy = np.concatenate([
+            xy[dup] + rng.normal(0, 1.0, (n_dup, 2)) * np.sign(rng.standard_normal((n_dup, 1))),
+            np.stack([ex + local_fp[:, 0] * c - local_fp[:, 1] * s, ey + local_fp[:, 0] * s + local_fp[:, 1] * c], 1)])
+        fp_size = np.concatenate([size[dup], np.asarray([class_sizes[n] for n in fp_names]).reshape(-1, 3)])
+        fp_size = fp_size * np.exp(0.15 * rng.standard_normal(fp_size.shape))
+        fp_yaw = np.concatenate([yaw[dup] + rng.normal(0, 0.3, n_dup), rng.uniform(-np.pi, np.pi, n_fp - n_dup)])
+        fp_vel = np.concatenate([vel[dup], rng.normal(0, 0.3, (n_fp - n_dup, 2))]) if n_fp else np.zeros((0, 2))
+        fp_score = _sigmoid(prof.fp_score_logit_mean + prof.fp_score_logit_std * rng.standard_normal(n_fp))
+        names = np.concatenate([names, names[dup], np.asarray(fp_names, dtype=object)])
+        xy = np.concatenate([xy, fp_xy])
+        z = np.concatenate([z, fp_size[:, 2] / 2])
+        size = np.concatenate([size, fp_size])
+        yaw = np.concatenate([yaw, fp_yaw])
+        vel = np.concatenate([vel, fp_vel])
+        score = np.concatenate([score, fp_score])
+    order = np.argsort(-score, kind="stable")
+    order = order[score[order] >= prof.score_min][: prof.max_boxes]
+    quat = yaw_to_quaternion(wrap_angle(yaw[order])).tolist()
+    trans = np.column_stack([xy[order], z[order]]).tolist()
+    sz, vv = size[order].tolist(), vel[order].tolist()
+    sc, nm = score[order].tolist(), [str(names[q]) for q in order]
+    speed = np.hypot(vel[order, 0], vel[order, 1]).tolist()
+    return [{"sample_token": gt.sample_token, "translation": trans[q], "size": sz[q], "rotation": quat[q],
+             "velocity": vv[q], "detection_name": nm[q], "detection_score": sc[q],
+             "attribute_name": _attribute(nm[q], speed[q])} for q in range(len(order))]
 
 
 def _norm(p: list[float]) -> np.ndarray:

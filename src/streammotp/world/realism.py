@@ -13,6 +13,7 @@ import argparse
 import json
 import sys
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -215,16 +216,155 @@ def detector_quality(dataroot: Path, detections: Path, version: str | None = Non
             "tp_score_p50": _pct(tp_s)["p50"], "fp_score_p50": _pct(fp_s)["p50"]}
 
 
+def _read_alignment(path: Path, real_file: Path) -> set[str]:
+    """Samples whose frame correction was fitted, from ``alignment.json`` (``{file name: {sample: {"fitted"}}}``)."""
+    from streammotp.data.errors import DataError
+    from streammotp.nusc.jsonfile import load_json
+
+    data = load_json(path, DataError, "alignment file not found")
+    entry = data.get(real_file.name) if isinstance(data, dict) else None
+    if not isinstance(entry, dict):
+        raise DataError(f"{path}: no entry {real_file.name!r} (the reference file's name)")
+    try:
+        return {tok for tok, rec in entry.items() if rec["fitted"]}
+    except (KeyError, TypeError):
+        raise DataError(f"{path}: entry {real_file.name!r}: every sample needs a 'fitted' field") from None
+
+
+@dataclass
+class DetectorComparison:
+    """A candidate detection file (or profile) judged against a reference detector on the same GT."""
+
+    reference: str
+    candidate: str
+    samples: int
+    centre_samples: int
+    verdicts: list
+
+    @property
+    def passed(self) -> bool:
+        return all(v.passed for v in self.verdicts if v.judged)
+
+    def as_dict(self) -> dict:
+        return {"reference": self.reference, "candidate": self.candidate, "samples": self.samples,
+                "centre_samples": self.centre_samples, "passed": self.passed,
+                "judged": sum(v.judged for v in self.verdicts),
+                "failed": [v.name for v in self.verdicts if v.judged and not v.passed],
+                "figures": [v.as_dict() for v in self.verdicts]}
+
+
+def compare_detectors(dataroot: Path, version: str, real_detections: Path, *, profile: str | None = None,
+                      candidate: Path | None = None, seed: int = 0, points: str = "auto",
+                      alignment: Path | None = None) -> DetectorComparison:
+    """Judge a profile (applied to the dataroot's GT by ``motp-data detect``'s code) or a candidate
+    file against ``real_detections`` on the samples of ``real_detections``."""
+    from streammotp.data.detections import read_detections
+    from streammotp.data.tables import read_dataroot
+    from streammotp.nusc.jsonfile import load_json
+    from streammotp.world import compare
+    from streammotp.world.detect import detect_dataroot, load_profile, read_frames, resolve_points
+    from streammotp.world.detections import write_detections
+
+    root = read_dataroot(dataroot, version)
+    tokens = [t for s in root.scenes for t in s.sample_tokens]
+    from streammotp.data.errors import DataError
+
+    real_results = load_json(real_detections, DataError, "detection file not found")
+    if not isinstance(real_results, dict) or not isinstance(real_results.get("results"), dict):
+        raise DataError(f"{real_detections}: expected an object with a 'results' object (nuScenes submission format)")
+    samples = [t for t in tokens if t in real_results["results"]]
+    real, _ = read_detections(real_detections, tokens)
+    if (profile is None) == (candidate is None):
+        raise ValueError("give exactly one of a profile and a candidate detection file")
+    if candidate is None:
+        gt = read_frames(dataroot, version)
+        res = detect_dataroot(gt, Path(profile).stem, load_profile(profile), seed, resolve_points(points, gt),
+                              only_samples=set(samples))
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "candidate.json"
+            write_detections(path, {t: res.get(t, []) for t in samples})
+            cand, _ = read_detections(path, tokens)
+        name = f"profile {profile} (seed {seed}, points={points})"
+    else:
+        cand, _ = read_detections(candidate, tokens)
+        name = str(candidate)
+    fitted = _read_alignment(alignment, real_detections) if alignment is not None else None
+    centre = None if fitted is None else fitted & set(samples)
+    m_real = compare.match(root, real, samples, centre)
+    m_cand = compare.match(root, cand, samples, centre)
+    return DetectorComparison(reference=str(real_detections), candidate=name, samples=len(samples),
+                              centre_samples=len(samples) if centre is None else len(centre),
+                              verdicts=compare.compare(m_real, m_cand))
+
+
+def _fmt(v: float) -> str:
+    return "-" if v != v else f"{v:.3f}"
+
+
+def comparison_table(c: DetectorComparison, judged_only: bool = False) -> str:
+    lines = [f"reference: {c.reference}", f"candidate: {c.candidate}",
+             f"{c.samples} samples, centre errors on {c.centre_samples}", "",
+             "| figure | reference | candidate | n ref | n cand | rule | result |", "|---|---|---|---|---|---|---|"]
+    for v in c.verdicts:
+        if judged_only and not v.judged:
+            continue
+        result = "PASS" if v.passed else ("FAIL" if v.judged else "not judged")
+        lines.append(f"| {v.name} | {_fmt(v.reference)} | {_fmt(v.candidate)} | {v.n_reference} | {v.n_candidate} "
+                     f"| {v.rule} | {result} |")
+    judged = [v for v in c.verdicts if v.judged]
+    lines.append(f"\n{sum(v.passed for v in judged)} of {len(judged)} judged figures pass"
+                 + ("" if c.passed else ": FAIL " + ", ".join(v.name for v in judged if not v.passed)))
+    return "\n".join(lines)
+
+
+def _detector_main(a: argparse.Namespace) -> int:
+    real = a.real_detections
+    dataroot = a.dataroot or real.resolve().parent.parent
+    alignment = a.alignment
+    if alignment is None and (real.parent / "alignment.json").exists():
+        alignment = real.parent / "alignment.json"
+    try:
+        version = a.version or find_version(dataroot)
+        c = compare_detectors(dataroot, version, real, profile=a.profile, candidate=a.candidate, seed=a.seed,
+                              points=a.points, alignment=alignment)
+    except (ValueError, FileNotFoundError) as e:  # DataError is a ValueError
+        print(f"realism: {e}", file=sys.stderr)
+        return 2
+    print(comparison_table(c, judged_only=a.judged_only))
+    if a.json:
+        a.json.write_text(json.dumps(c.as_dict(), indent=1))
+    return 0 if c.passed else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m streammotp.world.realism", description=__doc__.split("\n\n")[0])
-    p.add_argument("--synth", type=Path, required=True, help="synthetic dataroot")
-    p.add_argument("--real", type=Path, required=True, help="real nuScenes-format dataroot")
+    p.add_argument("--synth", type=Path, default=None, help="synthetic dataroot (motion and density tables)")
+    p.add_argument("--real", type=Path, default=None, help="real nuScenes-format dataroot (motion and density tables)")
     p.add_argument("--synth-version", default=None)
     p.add_argument("--real-version", default=None)
-    p.add_argument("--json", type=Path, default=None, help="also write the statistics here")
+    p.add_argument("--json", type=Path, default=None, help="also write the statistics / verdicts here")
     p.add_argument("--detections", action="store_true",
                    help="also measure each synthetic detector profile (<synth>/detections/*.json) against the GT")
+    g = p.add_argument_group("a detector profile against a real detector on the same GT (exit 0 pass, 1 fail, 2 bad input)")
+    g.add_argument("--real-detections", type=Path, default=None, help="the real detector's detection-results JSON")
+    g.add_argument("--profile", default=None, help="detector profile: a conf/detector name or a YAML path")
+    g.add_argument("--candidate", type=Path, default=None, help="judge this detection file instead of a profile")
+    g.add_argument("--dataroot", type=Path, default=None, help="GT dataroot (default: the folder above the real file's)")
+    g.add_argument("--version", default=None, help="table folder (default: the dataroot's only v1.0-*)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--points", default="auto", choices=("auto", "known", "unknown"))
+    g.add_argument("--alignment", type=Path, default=None,
+                   help="alignment.json: centre errors on its fitted samples only (default: beside the real file)")
+    g.add_argument("--judged-only", action="store_true", help="print only the judged figures")
     a = p.parse_args(argv)
+    if a.real_detections is not None:
+        if (a.profile is None) == (a.candidate is None):
+            p.error("--real-detections needs exactly one of --profile and --candidate")
+        return _detector_main(a)
+    if a.synth is None or a.real is None:
+        p.error("give --synth and --real (motion tables), or --real-detections with --profile (detector figures)")
     stats = {"synth": measure(a.synth, a.synth_version), "real": measure(a.real, a.real_version)}
     for n, s in stats.items():
         m = s["_meta"]
