@@ -12,10 +12,15 @@ within 2 m, else clutter.
 Figures (range bins are the GT box's distance to the ego): boxes per sample (every tracking-class box
 of the file, any range; also per class); recall per class and range bin; FPs per sample by score bin;
 the KS distance between the two files' TP scores (also per range bin) and FP scores; centre, size
-(1 - IoU of the aligned boxes, the devkit's scale error) and yaw (|wrapped difference|, the devkit's
-orientation error) errors of TPs per range bin, mean and p90 (centre errors only on samples whose
-frame correction was fitted, when the caller names them); duplicates per TP; confusions per GT box
-of each class.
+(1 - IoU of the aligned boxes, the devkit's scale error) and yaw errors of TPs per range bin, mean and
+p90 (centre errors only on samples whose frame correction was fitted, when the caller names them);
+the share of TPs whose heading is flipped (|wrapped difference| > pi/2); duplicates per TP;
+confusions per GT box of each class.
+
+The yaw error is folded, ``min(e, pi - e)`` of the devkit's orientation error ``e``: flips are their
+own figure. Unfolded, a p90 falls in the gap between heading noise (< 0.5 rad) and flips (~pi) where
+the real files' error distribution is nearly empty, so it jumps by radians with a change of half a
+percent in the flip share, and no file could be judged on it.
 
 Judging: a figure computed over fewer than ``MIN_POPULATION`` items is reported, not judged (for a
 count the larger side's items, for a rate or an error statistic the smaller side's); a rate whose
@@ -68,7 +73,7 @@ class Matched:
     tp_score: list = field(default_factory=list)
     tp_centre: list = field(default_factory=list)     # NaN on samples whose centre errors are not used
     tp_size: list = field(default_factory=list)
-    tp_yaw: list = field(default_factory=list)
+    tp_yaw: list = field(default_factory=list)       # |wrapped difference| in [0, pi]
     fp_score: list = field(default_factory=list)      # per FP in range
     fp_kind: list = field(default_factory=list)       # 0 clutter, 1 duplicate, 2 confusion
     fp_cls: list = field(default_factory=list)
@@ -193,13 +198,17 @@ def figures(m: Matched) -> list[Figure]:
         s = tp_score[(tp_dist >= b[0]) & (tp_dist < b[1])]
         figs.append(Figure(f"score_ks/tp/{range_bin_name(b)}", "ks", float("nan"), len(s), s))
     figs.append(Figure("score_ks/fp", "ks", float("nan"), len(fp_score), fp_score))
-    for err in ("centre", "size", "yaw"):
-        e = a[f"tp_{err}"]
+    yaw = a["tp_yaw"]
+    errors = {"centre": a["tp_centre"], "size": a["tp_size"], "yaw": np.minimum(yaw, np.pi - yaw)}
+    for err, e in errors.items():
         for b in RANGE_BINS_M:
             sel = (tp_dist >= b[0]) & (tp_dist < b[1])
             for how in ("mean", "p90"):
-                f = _stat(f"{err}_err_{how}/{range_bin_name(b)}", e[sel] if e.size else e, how)
-                figs.append(f)
+                figs.append(_stat(f"{err}_err_{how}/{range_bin_name(b)}", e[sel], how))
+    for b in RANGE_BINS_M:
+        flips = yaw[(tp_dist >= b[0]) & (tp_dist < b[1])] > np.pi / 2
+        figs.append(Figure(f"yaw_flip_rate/{range_bin_name(b)}", "rate",
+                           float(flips.mean()) if flips.size else float("nan"), int(flips.size)))
     kind = a["fp_kind"]
     n_tp = len(tp_score)
     figs.append(Figure("duplicates_per_tp", "rate", float((kind == 1).sum()) / n_tp if n_tp else float("nan"), n_tp))

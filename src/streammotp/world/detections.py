@@ -4,12 +4,15 @@ detection submission format, with a noise model per profile (``conf/detector/<na
 
 Noise model, per GT box inside the detection area: it is detected with probability
 ``recall_max * class_recall * range term * point term`` (misses at range and under occlusion); its
-centre is perturbed with a standard deviation growing with range (plus rare outliers), its size
-multiplicatively, its yaw by Gaussian noise and sometimes by pi (a flipped heading), its velocity by
-absolute + relative noise, and its class is sometimes confused with a similar one. Scores are
-sigmoids of a logit that falls with range and rises with lidar points. False positives (clutter and
-near-duplicates of real objects) get low scores. ``perfect: true`` (the ``gt`` profile) copies every
-visible GT box exactly, with score 1 and the devkit-style GT velocity.
+centre is perturbed with a standard deviation growing with range (plus outliers), its size
+multiplicatively, its yaw by Gaussian noise (plus outliers growing with range) and sometimes by pi (a flipped heading, more often at
+range; for some classes, e.g. standing pedestrians, sometimes any heading), its velocity by absolute + relative noise, and its class is sometimes confused with a
+similar one. Scores are sigmoids of a logit with a per-class level and spread that falls with range
+and rises with lidar points. False positives, all with their own score distributions: *siblings*
+(a box of another class on a detected object, as multi-head detectors emit), *duplicates* (a second
+box of the same class on it), near misses around objects and clutter. Boxes below ``score_min`` are
+not written (the real reference files are cut at 0.1). ``perfect: true`` (the ``gt`` profile) copies
+every visible GT box exactly, with score 1 and the devkit-style GT velocity.
 """
 
 from __future__ import annotations
@@ -52,14 +55,36 @@ class PointsUnknown:
     """What replaces the lidar point count where the GT has none (``motp-data detect points=unknown``,
     e.g. the real mini tables, whose every box has ``num_lidar_pts = 1``): the detection probability's
     point term becomes the visible fraction of the GT box's range bin, and the score's point term
-    uses ``score_points``. ``motp-data synth`` never uses these values."""
+    is left out (as for a box with ``score_points_ref`` points). ``motp-data synth`` never uses these values."""
 
     range_edges_m: tuple[float, ...] = (20.0, 30.0)
     visible_fraction: tuple[float, ...] = (1.0, 1.0, 1.0)
-    score_points: float = 0.0
 
     def visible(self, dist: np.ndarray) -> np.ndarray:
         return np.asarray(self.visible_fraction)[np.searchsorted(self.range_edges_m, dist, side="right")]
+
+
+@dataclass(frozen=True)
+class ExtraBoxes:
+    """False positives attached to objects: per object of class c the detector sees (siblings) or
+    detects (duplicates), one extra box of class d with probability ``prob[c][d]`` (siblings: d != c;
+    duplicates: d == c), at a distance in ``offset_m`` (min, max) from the true centre, scored by
+    ``sigmoid(N(score_logit_mean, score_logit_std))``."""
+
+    prob: dict[str, dict[str, float]] = field(default_factory=dict)
+    offset_m: tuple[float, float] = (0.0, 0.5)
+    score_logit_mean: float = -2.0
+    score_logit_std: float = 0.8
+
+
+@dataclass(frozen=True)
+class TPScore:
+    """A class's true-positive score: ``sigmoid(logit_mean - logit_per_m * range + N(0, logit_std))``
+    (plus the profile's points term)."""
+
+    logit_mean: float
+    logit_per_m: float
+    logit_std: float
 
 
 @dataclass(frozen=True)
@@ -94,6 +119,25 @@ class DetectorProfile:
                                                                    "traffic_cone": 0.1, "truck": 0.05, "bicycle": 0.05})
     max_boxes: int = 500
     score_min: float = 0.0
+    class_recall_range_m: dict[str, float] = field(default_factory=dict)
+    class_score: dict[str, TPScore] = field(default_factory=dict)
+    score_points_ref: float = 0.0
+    class_pos_std_scale: dict[str, float] = field(default_factory=dict)
+    pos_outlier_prob_per_m: float = 0.0
+    yaw_flip_prob_per_m: float = 0.0
+    yaw_std_per_m: float = 0.0
+    pedestrian_yaw_laplace_rad: float = 0.0
+    yaw_outlier_prob_per_m: float = 0.0
+    yaw_outlier_std_rad: float = 0.0
+    class_yaw_flip_scale: dict[str, float] = field(default_factory=dict)
+    class_yaw_uniform_prob: dict[str, float] = field(default_factory=dict)
+    siblings: ExtraBoxes = field(default_factory=ExtraBoxes)
+    duplicates: ExtraBoxes = field(default_factory=ExtraBoxes)
+    fp_range_m: float = float("inf")
+    fp_clear_m: float = 0.0
+    fp_score_high_frac: float = 0.0
+    fp_score_high_logit_mean: float = 0.0
+    fp_score_high_logit_std: float = 1.0
     points_unknown: PointsUnknown = field(default_factory=PointsUnknown)
 
     @staticmethod
@@ -101,12 +145,22 @@ class DetectorProfile:
         prof = _build(DetectorProfile, data, where)
         bad = set(prof.class_recall) - set(DETECTION_CLASSES)
         bad |= set(prof.fp_classes) - set(DETECTION_CLASSES)
+        for d in (prof.class_recall_range_m, prof.class_score, prof.class_pos_std_scale, prof.class_yaw_flip_scale,
+                  prof.class_yaw_uniform_prob):
+            bad |= set(d) - set(DETECTION_CLASSES)
+        for extra in (prof.siblings, prof.duplicates):
+            bad |= set(extra.prob) - set(DETECTION_CLASSES)
+            bad |= {k for v in extra.prob.values() for k in v} - set(DETECTION_CLASSES)
         if bad:
             raise ValueError(f"{where}: unknown detection class(es) {sorted(bad)}")
         pu = prof.points_unknown
         if len(pu.visible_fraction) != len(pu.range_edges_m) + 1 or not all(0 <= v <= 1 for v in pu.visible_fraction):
             raise ValueError(f"{where}.points_unknown.visible_fraction must be {len(pu.range_edges_m) + 1} values in "
                              f"[0, 1] (one per range bin of range_edges_m), got {list(pu.visible_fraction)}")
+        if any(c != d for c, v in prof.duplicates.prob.items() for d in v):
+            raise ValueError(f"{where}.duplicates.prob: a duplicate has its object's class (prob[c][c] only)")
+        if any(c == d for c, v in prof.siblings.prob.items() for d in v):
+            raise ValueError(f"{where}.siblings.prob: a sibling has another class than its object (prob[c][d], d != c)")
         if not 0 < prof.max_boxes <= 500:
             raise ValueError(f"{where}.max_boxes must be in 1..500 (the submission limit), got {prof.max_boxes}")
         return prof
@@ -171,7 +225,7 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
     known = gt.num_lidar is not None
     if known:
         cand &= (gt.num_lidar + gt.num_radar) > 0
-    idx = np.nonzero(cand)[0]
+    idx = idx_all = np.nonzero(cand)[0]
     dist = np.linalg.norm(rel[idx], axis=1)
     vel = np.nan_to_num(gt.vel[idx], nan=0.0)
     names = np.asarray(gt.names[idx], dtype=object)
@@ -181,39 +235,61 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
         score = np.ones(len(idx))
     else:
         cls_r = np.asarray([prof.class_recall.get(n, 1.0) for n in names])
-        p = prof.recall_max * cls_r * _sigmoid((prof.recall_range_m - dist) / prof.recall_range_scale_m)
+        r50 = np.asarray([prof.class_recall_range_m.get(n, prof.recall_range_m) for n in names])
+        p = prof.recall_max * cls_r * _sigmoid((r50 - dist) / prof.recall_range_scale_m)
         if known:
-            p *= 1.0 - np.exp(-np.log(2.0) * lidar / prof.min_points_half)
+            seen = 1.0 - np.exp(-np.log(2.0) * lidar / prof.min_points_half)
         else:
-            p *= prof.points_unknown.visible(dist)
+            seen = prof.points_unknown.visible(dist)
+        p *= seen
+        siblings = _extra_boxes(prof.siblings, names, xy, yaw, vel, seen, class_sizes, rng)
         keep = rng.random(len(idx)) < p
         idx, dist, vel, names = idx[keep], dist[keep], vel[keep], names[keep]
         xy, yaw, size, z = xy[keep], yaw[keep], size[keep], z[keep]
         n = len(idx)
-        std = prof.pos_std_m + prof.pos_std_per_m * dist
-        outlier = rng.random(n) < prof.pos_outlier_prob
+        std = (prof.pos_std_m + prof.pos_std_per_m * dist) * np.asarray([prof.class_pos_std_scale.get(c, 1.0)
+                                                                          for c in names])
+        outlier = rng.random(n) < prof.pos_outlier_prob + prof.pos_outlier_prob_per_m * dist
         std = np.where(outlier, np.hypot(std, prof.pos_outlier_std_m), std)
+        true_xy, true_yaw, true_names = xy, yaw, names.copy()
         xy = xy + std[:, None] * rng.standard_normal((n, 2))
         z = z + 0.5 * std * rng.standard_normal(n)
         size = size * np.exp(prof.size_std_frac * rng.standard_normal((n, 3)))
-        ystd = np.where(names == "pedestrian", prof.pedestrian_yaw_std_rad, prof.yaw_std_rad)
-        yaw = yaw + ystd * rng.standard_normal(n) + np.pi * (rng.random(n) < prof.yaw_flip_prob)
+        ped = names == "pedestrian"
+        ystd = np.where(ped, prof.pedestrian_yaw_std_rad, prof.yaw_std_rad + prof.yaw_std_per_m * dist)
+        yaw = yaw + ystd * rng.standard_normal(n)
+        if prof.pedestrian_yaw_laplace_rad > 0:
+            yaw = np.where(ped, yaw + rng.laplace(0.0, prof.pedestrian_yaw_laplace_rad, n), yaw)
+        flip = (prof.yaw_flip_prob + prof.yaw_flip_prob_per_m * dist) * np.asarray(
+            [prof.class_yaw_flip_scale.get(c, 1.0) for c in names])
+        yaw = yaw + np.pi * (rng.random(n) < flip)
+        if prof.yaw_outlier_prob_per_m > 0:
+            off = (rng.random(n) < prof.yaw_outlier_prob_per_m * dist) & ~ped
+            yaw = yaw + np.where(off, prof.yaw_outlier_std_rad * rng.standard_normal(n), 0.0)
+        if prof.class_yaw_uniform_prob:
+            lost = rng.random(n) < np.asarray([prof.class_yaw_uniform_prob.get(c, 0.0) for c in names])
+            yaw = np.where(lost, rng.uniform(-np.pi, np.pi, n), yaw)
         vel = vel * (1 + prof.vel_std_frac * rng.standard_normal((n, 2))) + prof.vel_std * rng.standard_normal((n, 2))
         conf = rng.random(n) < prof.class_confusion_prob
         for q in np.nonzero(conf)[0]:
             alts = _CONFUSION[names[q]]
             names[q] = alts[int(rng.integers(len(alts)))]
-        points = np.log1p(lidar[keep]) if known else np.full(n, np.log1p(prof.points_unknown.score_points))
-        logit = (prof.score_logit_mean - prof.score_logit_per_m * dist + prof.score_points_gain * points
-                 - 1.0 * conf + prof.score_logit_std * rng.standard_normal(n))
+        points = np.log1p(lidar[keep]) - np.log1p(prof.score_points_ref) if known else np.zeros(n)
+        base = TPScore(prof.score_logit_mean, prof.score_logit_per_m, prof.score_logit_std)
+        sm = [prof.class_score.get(c, base) for c in true_names]
+        logit = (np.asarray([m.logit_mean for m in sm]) - np.asarray([m.logit_per_m for m in sm]) * dist
+                 + prof.score_points_gain * points - 1.0 * conf
+                 + np.asarray([m.logit_std for m in sm]) * rng.standard_normal(n))
         score = _sigmoid(logit)
-        # false positives: near-duplicates of true objects and clutter
+        extra = [siblings, _extra_boxes(prof.duplicates, true_names, true_xy, true_yaw, vel, np.ones(n), class_sizes, rng)]
+        # near misses around detected objects and clutter
         n_fp = int(rng.poisson(prof.fp_per_sample))
         n_dup = min(int(rng.binomial(n_fp, prof.fp_duplicate_frac)), len(idx))
         fp_names = list(rng.choice(list(prof.fp_classes), size=n_fp - n_dup,
                                    p=_norm(list(prof.fp_classes.values()))))
         dup = rng.choice(len(idx), size=n_dup, replace=False) if n_dup else np.zeros(0, np.int64)
-        local_fp = rng.uniform(-prof.range_m, prof.range_m, size=(n_fp - n_dup, 2))
+        clear = local[idx_all] if prof.fp_clear_m > 0 else np.zeros((0, 2))
+        local_fp = _clutter_positions(n_fp - n_dup, prof.range_m, prof.fp_range_m, clear, prof.fp_clear_m, rng)
         fp_xy = np.concatenate([
             xy[dup] + rng.normal(0, 1.0, (n_dup, 2)) * np.sign(rng.standard_normal((n_dup, 1))),
             np.stack([ex + local_fp[:, 0] * c - local_fp[:, 1] * s, ey + local_fp[:, 0] * s + local_fp[:, 1] * c], 1)])
@@ -222,13 +298,14 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
         fp_yaw = np.concatenate([yaw[dup] + rng.normal(0, 0.3, n_dup), rng.uniform(-np.pi, np.pi, n_fp - n_dup)])
         fp_vel = np.concatenate([vel[dup], rng.normal(0, 0.3, (n_fp - n_dup, 2))]) if n_fp else np.zeros((0, 2))
         fp_score = _sigmoid(prof.fp_score_logit_mean + prof.fp_score_logit_std * rng.standard_normal(n_fp))
-        names = np.concatenate([names, names[dup], np.asarray(fp_names, dtype=object)])
-        xy = np.concatenate([xy, fp_xy])
-        z = np.concatenate([z, fp_size[:, 2] / 2])
-        size = np.concatenate([size, fp_size])
-        yaw = np.concatenate([yaw, fp_yaw])
-        vel = np.concatenate([vel, fp_vel])
-        score = np.concatenate([score, fp_score])
+        if prof.fp_score_high_frac > 0:
+            high = rng.random(n_fp) < prof.fp_score_high_frac
+            fp_score = np.where(high, _sigmoid(prof.fp_score_high_logit_mean
+                                               + prof.fp_score_high_logit_std * rng.standard_normal(n_fp)), fp_score)
+        extra.append((np.concatenate([names[dup], np.asarray(fp_names, dtype=object)]), fp_xy, fp_size[:, 2] / 2,
+                      fp_size, fp_yaw, fp_vel, fp_score))
+        parts = [(names, xy, z, size, yaw, vel, score), *extra]
+        names, xy, z, size, yaw, vel, score = (np.concatenate([p[k] for p in parts]) for k in range(7))
     order = np.argsort(-score, kind="stable")
     order = order[score[order] >= prof.score_min][: prof.max_boxes]
     quat = yaw_to_quaternion(wrap_angle(yaw[order])).tolist()
@@ -239,6 +316,42 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
     return [{"sample_token": gt.sample_token, "translation": trans[q], "size": sz[q], "rotation": quat[q],
              "velocity": vv[q], "detection_name": nm[q], "detection_score": sc[q],
              "attribute_name": _attribute(nm[q], speed[q])} for q in range(len(order))]
+
+
+def _extra_boxes(extra: ExtraBoxes, names: np.ndarray, xy: np.ndarray, yaw: np.ndarray, vel: np.ndarray,
+                 seen: np.ndarray, class_sizes: dict[str, np.ndarray], rng: np.random.Generator) -> tuple:
+    """Siblings or duplicates of the objects ``names`` at true positions ``xy``; each object's
+    probabilities are scaled by how well it is seen (``seen``, the occlusion term)."""
+    obj, cls = [], []
+    for d in DETECTION_CLASSES:
+        p = np.asarray([extra.prob.get(c, {}).get(d, 0.0) for c in names]) * seen
+        if p.any():
+            hit = np.nonzero(rng.random(len(names)) < p)[0]
+            obj.append(hit)
+            cls += [d] * len(hit)
+    obj = np.concatenate(obj) if obj else np.zeros(0, np.int64)
+    m = len(obj)
+    r = rng.uniform(extra.offset_m[0], extra.offset_m[1], m)
+    a = rng.uniform(-np.pi, np.pi, m)
+    out_xy = xy[obj] + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    size = np.asarray([class_sizes[d] for d in cls]).reshape(m, 3) * np.exp(0.1 * rng.standard_normal((m, 3)))
+    score = _sigmoid(extra.score_logit_mean + extra.score_logit_std * rng.standard_normal(m))
+    return (np.asarray(cls, dtype=object), out_xy, size[:, 2] / 2, size, yaw[obj] + rng.normal(0, 0.2, m),
+            vel[obj], score)
+
+
+def _clutter_positions(n: int, half_width_m: float, max_range_m: float, objects: np.ndarray, clear_m: float,
+                       rng: np.random.Generator) -> np.ndarray:
+    """``n`` ego-frame points uniform in the square of half width ``half_width_m``, within ``max_range_m``
+    of the ego and at least ``clear_m`` from every point of ``objects`` [k, 2]."""
+    out = np.zeros((0, 2))
+    while len(out) < n:
+        p = rng.uniform(-half_width_m, half_width_m, size=(n, 2))
+        ok = np.hypot(p[:, 0], p[:, 1]) < max_range_m
+        if len(objects):
+            ok &= np.min(np.hypot(p[:, None, 0] - objects[None, :, 0], p[:, None, 1] - objects[None, :, 1]), axis=1) >= clear_m
+        out = np.concatenate([out, p[ok]])
+    return out[:n]
 
 
 def _norm(p: list[float]) -> np.ndarray:

@@ -12,11 +12,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+
+from streammotp.data.detections import read_detections
+from streammotp.data.errors import DataError
+from streammotp.data.tables import Dataroot, read_dataroot
+from streammotp.nusc.jsonfile import load_json
+from streammotp.world import compare
+from streammotp.world.detect import DatarootGT, detect_dataroot, load_profile, read_frames, resolve_points
+from streammotp.world.detections import DetectorProfile, write_detections
 
 from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES, category_to_tracking_name
 from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
@@ -218,9 +227,6 @@ def detector_quality(dataroot: Path, detections: Path, version: str | None = Non
 
 def _read_alignment(path: Path, real_file: Path) -> set[str]:
     """Samples whose frame correction was fitted, from ``alignment.json`` (``{file name: {sample: {"fitted"}}}``)."""
-    from streammotp.data.errors import DataError
-    from streammotp.nusc.jsonfile import load_json
-
     data = load_json(path, DataError, "alignment file not found")
     entry = data.get(real_file.name) if isinstance(data, dict) else None
     if not isinstance(entry, dict):
@@ -232,6 +238,50 @@ def _read_alignment(path: Path, real_file: Path) -> set[str]:
 
 
 @dataclass
+class Reference:
+    """A reference detection file matched against a dataroot's GT, on the samples it covers."""
+
+    path: Path
+    root: Dataroot
+    tokens: list[str]              # every keyframe of the dataroot
+    samples: list[str]             # the keyframes the reference covers, in dataroot order
+    centre_samples: set[str] | None
+    matched: compare.Matched
+
+
+def load_reference(dataroot: Path, version: str, real_detections: Path, alignment: Path | None = None) -> Reference:
+    """Read the GT and the reference file; centre errors only on ``alignment``'s fitted samples."""
+    root = read_dataroot(dataroot, version)
+    tokens = [t for s in root.scenes for t in s.sample_tokens]
+    raw = load_json(real_detections, DataError, "detection file not found")
+    if not isinstance(raw, dict) or not isinstance(raw.get("results"), dict):
+        raise DataError(f"{real_detections}: expected an object with a 'results' object (nuScenes submission format)")
+    dets, _ = read_detections(real_detections, tokens)
+    samples = [t for t in tokens if t in raw["results"]]
+    centre = None if alignment is None else _read_alignment(alignment, real_detections) & set(samples)
+    return Reference(Path(real_detections), root, tokens, samples, centre, compare.match(root, dets, samples, centre))
+
+
+def profile_detections(ref: Reference, gt: DatarootGT, name: str, profile: DetectorProfile, seed: int,
+                       points_known: bool) -> dict[str, list[dict]]:
+    """A profile applied to the reference's scenes, by ``motp-data detect``'s code."""
+    res = detect_dataroot(gt, name, profile, seed, points_known, only_samples=set(ref.samples))
+    return {t: res.get(t, []) for t in ref.samples}
+
+
+def match_candidate(ref: Reference, results: dict[str, list[dict]] | Path) -> compare.Matched:
+    """Match a candidate (a results mapping, written and read back as any file is, or a file)."""
+    if isinstance(results, Path):
+        cand, _ = read_detections(results, ref.tokens)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "candidate.json"
+            write_detections(path, results)
+            cand, _ = read_detections(path, ref.tokens)
+    return compare.match(ref.root, cand, ref.samples, ref.centre_samples)
+
+
+@dataclass
 class DetectorComparison:
     """A candidate detection file (or profile) judged against a reference detector on the same GT."""
 
@@ -239,7 +289,7 @@ class DetectorComparison:
     candidate: str
     samples: int
     centre_samples: int
-    verdicts: list
+    verdicts: list[compare.Verdict]
 
     @property
     def passed(self) -> bool:
@@ -253,50 +303,32 @@ class DetectorComparison:
                 "figures": [v.as_dict() for v in self.verdicts]}
 
 
-def compare_detectors(dataroot: Path, version: str, real_detections: Path, *, profile: str | None = None,
-                      candidate: Path | None = None, seed: int = 0, points: str = "auto",
-                      alignment: Path | None = None) -> DetectorComparison:
-    """Judge a profile (applied to the dataroot's GT by ``motp-data detect``'s code) or a candidate
-    file against ``real_detections`` on the samples of ``real_detections``."""
-    from streammotp.data.detections import read_detections
-    from streammotp.data.tables import read_dataroot
-    from streammotp.nusc.jsonfile import load_json
-    from streammotp.world import compare
-    from streammotp.world.detect import detect_dataroot, load_profile, read_frames, resolve_points
-    from streammotp.world.detections import write_detections
+def judge(ref: Reference, results: dict[str, list[dict]] | Path, name: str) -> DetectorComparison:
+    """Judge a candidate against the reference, figure by figure."""
+    n_centre = len(ref.samples if ref.centre_samples is None else ref.centre_samples)
+    return DetectorComparison(str(ref.path), name, len(ref.samples), n_centre,
+                              compare.compare(ref.matched, match_candidate(ref, results)))
 
-    root = read_dataroot(dataroot, version)
-    tokens = [t for s in root.scenes for t in s.sample_tokens]
-    from streammotp.data.errors import DataError
 
-    real_results = load_json(real_detections, DataError, "detection file not found")
-    if not isinstance(real_results, dict) or not isinstance(real_results.get("results"), dict):
-        raise DataError(f"{real_detections}: expected an object with a 'results' object (nuScenes submission format)")
-    samples = [t for t in tokens if t in real_results["results"]]
-    real, _ = read_detections(real_detections, tokens)
-    if (profile is None) == (candidate is None):
-        raise ValueError("give exactly one of a profile and a candidate detection file")
-    if candidate is None:
-        gt = read_frames(dataroot, version)
-        res = detect_dataroot(gt, Path(profile).stem, load_profile(profile), seed, resolve_points(points, gt),
-                              only_samples=set(samples))
-        import tempfile
+def fit_visible_fraction(ref: Reference, gt: DatarootGT, name: str, profile: DetectorProfile,
+                         seeds: list[int]) -> tuple[float, ...]:
+    """``points_unknown.visible_fraction`` fitted to the reference: per range bin of the profile's
+    ``range_edges_m``, the reference's recall (all tracking classes, GT inside the class range)
+    divided by the profile's with every visible fraction 1 (mean over ``seeds``). Detection
+    probability is proportional to the visible fraction, so one step fits it in expectation."""
+    pu = replace(profile.points_unknown, visible_fraction=(1.0,) * len(profile.points_unknown.visible_fraction))
+    flat = replace(profile, points_unknown=pu)
+    edges = np.asarray(pu.range_edges_m)
 
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "candidate.json"
-            write_detections(path, {t: res.get(t, []) for t in samples})
-            cand, _ = read_detections(path, tokens)
-        name = f"profile {profile} (seed {seed}, points={points})"
-    else:
-        cand, _ = read_detections(candidate, tokens)
-        name = str(candidate)
-    fitted = _read_alignment(alignment, real_detections) if alignment is not None else None
-    centre = None if fitted is None else fitted & set(samples)
-    m_real = compare.match(root, real, samples, centre)
-    m_cand = compare.match(root, cand, samples, centre)
-    return DetectorComparison(reference=str(real_detections), candidate=name, samples=len(samples),
-                              centre_samples=len(samples) if centre is None else len(centre),
-                              verdicts=compare.compare(m_real, m_cand))
+    def recall(m: compare.Matched) -> np.ndarray:
+        a = m.arrays()
+        b = np.searchsorted(edges, a["gt_dist"], side="right")
+        return np.asarray([a["gt_hit"][b == k].mean() if (b == k).any() else np.nan for k in range(len(edges) + 1)])
+
+    real = recall(ref.matched)
+    ours = np.mean([recall(match_candidate(ref, profile_detections(ref, gt, name, flat, s, False))) for s in seeds],
+                   axis=0)
+    return tuple(float(np.clip(r / o, 0.0, 1.0)) if o > 0 else 1.0 for r, o in zip(real, ours))
 
 
 def _fmt(v: float) -> str:
@@ -320,6 +352,7 @@ def comparison_table(c: DetectorComparison, judged_only: bool = False) -> str:
 
 
 def _detector_main(a: argparse.Namespace) -> int:
+    """The ``--real-detections`` mode: exit 0 when every judged figure passes, 1 otherwise, 2 on bad input."""
     real = a.real_detections
     dataroot = a.dataroot or real.resolve().parent.parent
     alignment = a.alignment
@@ -327,8 +360,21 @@ def _detector_main(a: argparse.Namespace) -> int:
         alignment = real.parent / "alignment.json"
     try:
         version = a.version or find_version(dataroot)
-        c = compare_detectors(dataroot, version, real, profile=a.profile, candidate=a.candidate, seed=a.seed,
-                              points=a.points, alignment=alignment)
+        ref = load_reference(dataroot, version, real, alignment)
+        if a.candidate is not None:
+            c = judge(ref, a.candidate, str(a.candidate))
+        else:
+            profile, name = load_profile(a.profile), Path(a.profile).stem
+            gt = read_frames(dataroot, version)
+            points_known = resolve_points(a.points, gt)
+            if a.fit_visible:
+                v = fit_visible_fraction(ref, gt, name, profile, list(range(a.fit_seeds)))
+                print(f"points_unknown.visible_fraction fitted on {len(ref.samples)} samples of {real} "
+                      f"(range edges {list(profile.points_unknown.range_edges_m)} m, seeds 0..{a.fit_seeds - 1}):\n"
+                      f"    visible_fraction: [{', '.join(f'{x:.3f}' for x in v)}]")
+                return 0
+            c = judge(ref, profile_detections(ref, gt, name, profile, a.seed, points_known),
+                      f"profile {a.profile} (seed {a.seed}, points {'known' if points_known else 'unknown'})")
     except (ValueError, FileNotFoundError) as e:  # DataError is a ValueError
         print(f"realism: {e}", file=sys.stderr)
         return 2
@@ -358,6 +404,9 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--alignment", type=Path, default=None,
                    help="alignment.json: centre errors on its fitted samples only (default: beside the real file)")
     g.add_argument("--judged-only", action="store_true", help="print only the judged figures")
+    g.add_argument("--fit-visible", action="store_true",
+                   help="print the profile's points_unknown.visible_fraction fitted to the real file, and stop")
+    g.add_argument("--fit-seeds", type=int, default=4, help="seeds 0..N-1 averaged by --fit-visible")
     a = p.parse_args(argv)
     if a.real_detections is not None:
         if (a.profile is None) == (a.candidate is None):
