@@ -64,6 +64,7 @@ class Matched:
     """Per-box outcome of matching one detection file against the GT, flattened over samples."""
 
     samples: int = 0
+    draws: int = 1                                    # files pooled into this record
     boxes_per_class: np.ndarray = field(default_factory=lambda: np.zeros(len(TRACKING_CLASSES), np.int64))
     gt_cls: list = field(default_factory=list)        # per GT box in range
     gt_dist: list = field(default_factory=list)
@@ -80,6 +81,15 @@ class Matched:
     fp_dist: list = field(default_factory=list)
     fp_gt_cls: list = field(default_factory=list)     # class of the confused GT box (-1 unless a confusion)
     tp_cls: list = field(default_factory=list)
+
+    def merged(self, other: "Matched") -> "Matched":
+        """Both files' boxes together (e.g. several draws of one profile on the same GT)."""
+        out = Matched(samples=self.samples + other.samples, draws=self.draws + other.draws,
+                      boxes_per_class=self.boxes_per_class + other.boxes_per_class)
+        for k, v in self.__dict__.items():
+            if isinstance(v, list):
+                setattr(out, k, v + getattr(other, k))
+        return out
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items() if isinstance(v, list)}
@@ -179,8 +189,10 @@ def figures(m: Matched) -> list[Figure]:
     """Every figure of one matched file, in report order."""
     a = m.arrays()
     ns = max(m.samples, 1)
-    figs = [Figure("boxes_per_sample", "count", float(m.boxes_per_class.sum()) / ns, int(m.boxes_per_class.sum()))]
-    figs += [Figure(f"boxes_per_sample/{c}", "count", float(m.boxes_per_class[i]) / ns, int(m.boxes_per_class[i]))
+    per_draw = lambda k: int(round(k / m.draws))  # noqa: E731  (a count's population is one file's)
+    box = m.boxes_per_class
+    figs = [Figure("boxes_per_sample", "count", float(box.sum()) / ns, per_draw(box.sum()))]
+    figs += [Figure(f"boxes_per_sample/{c}", "count", float(box[i]) / ns, per_draw(box[i]))
              for i, c in enumerate(TRACKING_CLASSES)]
     gt_cls, gt_dist, hit = a["gt_cls"].astype(np.int64), a["gt_dist"], a["gt_hit"].astype(bool)
     for ci, c in [(-1, "all"), *enumerate(TRACKING_CLASSES)]:
@@ -191,7 +203,7 @@ def figures(m: Matched) -> list[Figure]:
     fp_score = a["fp_score"]
     for b in SCORE_BINS:
         k = int(((fp_score >= b[0]) & (fp_score < b[1])).sum())
-        figs.append(Figure(f"fp_per_sample/score_{score_bin_name(b)}", "count", k / ns, k))
+        figs.append(Figure(f"fp_per_sample/score_{score_bin_name(b)}", "count", k / ns, per_draw(k)))
     tp_dist, tp_score = a["tp_dist"], a["tp_score"]
     figs.append(Figure("score_ks/tp", "ks", float("nan"), len(tp_score), tp_score))
     for b in RANGE_BINS_M:

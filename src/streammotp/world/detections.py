@@ -4,7 +4,8 @@ detection submission format, with a noise model per profile (``conf/detector/<na
 
 Noise model, per GT box inside the detection area: it is detected with probability
 ``recall_max * class_recall * range term * point term`` (misses at range and under occlusion); its
-centre is perturbed with a standard deviation growing with range (plus outliers), its size
+centre is perturbed with a standard deviation growing with range (plus moderate misplacements and
+outliers growing with range), its size
 multiplicatively, its yaw by Gaussian noise (plus outliers growing with range) and sometimes by pi (a flipped heading, more often at
 range; for some classes, e.g. standing pedestrians, sometimes any heading), its velocity by absolute + relative noise, and its class is sometimes confused with a
 similar one. Scores are sigmoids of a logit with a per-class level and spread that falls with range
@@ -55,10 +56,14 @@ class PointsUnknown:
     """What replaces the lidar point count where the GT has none (``motp-data detect points=unknown``,
     e.g. the real mini tables, whose every box has ``num_lidar_pts = 1``): the detection probability's
     point term becomes the visible fraction of the GT box's range bin, and the score's point term
-    is left out (as for a box with ``score_points_ref`` points). ``motp-data synth`` never uses these values."""
+    becomes a share ``hidden_frac[class]`` of boxes scored as partly hidden (their logit moved by
+    ``hidden_logit_shift``; the others as a box with ``score_points_ref`` points). ``motp-data synth``
+    never uses these values."""
 
     range_edges_m: tuple[float, ...] = (20.0, 30.0)
     visible_fraction: tuple[float, ...] = (1.0, 1.0, 1.0)
+    hidden_frac: dict[str, float] = field(default_factory=dict)
+    hidden_logit_shift: float = 0.0
 
     def visible(self, dist: np.ndarray) -> np.ndarray:
         return np.asarray(self.visible_fraction)[np.searchsorted(self.range_edges_m, dist, side="right")]
@@ -67,11 +72,12 @@ class PointsUnknown:
 @dataclass(frozen=True)
 class ExtraBoxes:
     """False positives attached to objects: per object of class c the detector sees (siblings) or
-    detects (duplicates), one extra box of class d with probability ``prob[c][d]`` (siblings: d != c;
-    duplicates: d == c), at a distance in ``offset_m`` (min, max) from the true centre, scored by
+    detects (duplicates), ``rate[c][d]`` extra boxes of class d on average (siblings: d != c;
+    duplicates: d == c; the integer part always, one more with the fractional part's probability),
+    each at a distance in ``offset_m`` (min, max) from the true centre, scored by
     ``sigmoid(N(score_logit_mean, score_logit_std))``."""
 
-    prob: dict[str, dict[str, float]] = field(default_factory=dict)
+    rate: dict[str, dict[str, float]] = field(default_factory=dict)
     offset_m: tuple[float, float] = (0.0, 0.5)
     score_logit_mean: float = -2.0
     score_logit_std: float = 0.8
@@ -124,6 +130,8 @@ class DetectorProfile:
     score_points_ref: float = 0.0
     class_pos_std_scale: dict[str, float] = field(default_factory=dict)
     pos_outlier_prob_per_m: float = 0.0
+    pos_tail_prob: float = 0.0
+    pos_tail_std_m: float = 0.0
     yaw_flip_prob_per_m: float = 0.0
     yaw_std_per_m: float = 0.0
     pedestrian_yaw_laplace_rad: float = 0.0
@@ -149,18 +157,19 @@ class DetectorProfile:
                   prof.class_yaw_uniform_prob):
             bad |= set(d) - set(DETECTION_CLASSES)
         for extra in (prof.siblings, prof.duplicates):
-            bad |= set(extra.prob) - set(DETECTION_CLASSES)
-            bad |= {k for v in extra.prob.values() for k in v} - set(DETECTION_CLASSES)
+            bad |= set(extra.rate) - set(DETECTION_CLASSES)
+            bad |= {k for v in extra.rate.values() for k in v} - set(DETECTION_CLASSES)
+        bad |= set(prof.points_unknown.hidden_frac) - set(DETECTION_CLASSES)
         if bad:
             raise ValueError(f"{where}: unknown detection class(es) {sorted(bad)}")
         pu = prof.points_unknown
         if len(pu.visible_fraction) != len(pu.range_edges_m) + 1 or not all(0 <= v <= 1 for v in pu.visible_fraction):
             raise ValueError(f"{where}.points_unknown.visible_fraction must be {len(pu.range_edges_m) + 1} values in "
                              f"[0, 1] (one per range bin of range_edges_m), got {list(pu.visible_fraction)}")
-        if any(c != d for c, v in prof.duplicates.prob.items() for d in v):
-            raise ValueError(f"{where}.duplicates.prob: a duplicate has its object's class (prob[c][c] only)")
-        if any(c == d for c, v in prof.siblings.prob.items() for d in v):
-            raise ValueError(f"{where}.siblings.prob: a sibling has another class than its object (prob[c][d], d != c)")
+        if any(c != d for c, v in prof.duplicates.rate.items() for d in v):
+            raise ValueError(f"{where}.duplicates.rate: a duplicate has its object's class (rate[c][c] only)")
+        if any(c == d for c, v in prof.siblings.rate.items() for d in v):
+            raise ValueError(f"{where}.siblings.rate: a sibling has another class than its object (rate[c][d], d != c)")
         if not 0 < prof.max_boxes <= 500:
             raise ValueError(f"{where}.max_boxes must be in 1..500 (the submission limit), got {prof.max_boxes}")
         return prof
@@ -247,10 +256,12 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
         idx, dist, vel, names = idx[keep], dist[keep], vel[keep], names[keep]
         xy, yaw, size, z = xy[keep], yaw[keep], size[keep], z[keep]
         n = len(idx)
-        std = (prof.pos_std_m + prof.pos_std_per_m * dist) * np.asarray([prof.class_pos_std_scale.get(c, 1.0)
-                                                                          for c in names])
-        outlier = rng.random(n) < prof.pos_outlier_prob + prof.pos_outlier_prob_per_m * dist
+        std = prof.pos_std_m + prof.pos_std_per_m * dist
+        outlier = rng.random(n) < prof.pos_outlier_prob + prof.pos_outlier_prob_per_m * dist  # < 0: none
         std = np.where(outlier, np.hypot(std, prof.pos_outlier_std_m), std)
+        if prof.pos_tail_prob > 0:
+            std = np.where(rng.random(n) < prof.pos_tail_prob, np.hypot(std, prof.pos_tail_std_m), std)
+        std = std * np.asarray([prof.class_pos_std_scale.get(c, 1.0) for c in names])
         true_xy, true_yaw, true_names = xy, yaw, names.copy()
         xy = xy + std[:, None] * rng.standard_normal((n, 2))
         z = z + 0.5 * std * rng.standard_normal(n)
@@ -274,11 +285,17 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
         for q in np.nonzero(conf)[0]:
             alts = _CONFUSION[names[q]]
             names[q] = alts[int(rng.integers(len(alts)))]
-        points = np.log1p(lidar[keep]) - np.log1p(prof.score_points_ref) if known else np.zeros(n)
+        if known:
+            points = prof.score_points_gain * (np.log1p(lidar[keep]) - np.log1p(prof.score_points_ref))
+        elif prof.points_unknown.hidden_frac:
+            hidden = rng.random(n) < np.asarray([prof.points_unknown.hidden_frac.get(c, 0.0) for c in true_names])
+            points = prof.points_unknown.hidden_logit_shift * hidden
+        else:
+            points = np.zeros(n)
         base = TPScore(prof.score_logit_mean, prof.score_logit_per_m, prof.score_logit_std)
         sm = [prof.class_score.get(c, base) for c in true_names]
         logit = (np.asarray([m.logit_mean for m in sm]) - np.asarray([m.logit_per_m for m in sm]) * dist
-                 + prof.score_points_gain * points - 1.0 * conf
+                 + points - 1.0 * conf
                  + np.asarray([m.logit_std for m in sm]) * rng.standard_normal(n))
         score = _sigmoid(logit)
         extra = [siblings, _extra_boxes(prof.duplicates, true_names, true_xy, true_yaw, vel, np.ones(n), class_sizes, rng)]
@@ -321,12 +338,13 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
 def _extra_boxes(extra: ExtraBoxes, names: np.ndarray, xy: np.ndarray, yaw: np.ndarray, vel: np.ndarray,
                  seen: np.ndarray, class_sizes: dict[str, np.ndarray], rng: np.random.Generator) -> tuple:
     """Siblings or duplicates of the objects ``names`` at true positions ``xy``; each object's
-    probabilities are scaled by how well it is seen (``seen``, the occlusion term)."""
+    rates are scaled by how well it is seen (``seen``, the occlusion term)."""
     obj, cls = [], []
     for d in DETECTION_CLASSES:
-        p = np.asarray([extra.prob.get(c, {}).get(d, 0.0) for c in names]) * seen
-        if p.any():
-            hit = np.nonzero(rng.random(len(names)) < p)[0]
+        rate = np.asarray([extra.rate.get(c, {}).get(d, 0.0) for c in names]) * seen
+        if rate.any():
+            whole = np.floor(rate)
+            hit = np.repeat(np.arange(len(names)), (whole + (rng.random(len(names)) < rate - whole)).astype(np.int64))
             obj.append(hit)
             cls += [d] * len(hit)
     obj = np.concatenate(obj) if obj else np.zeros(0, np.int64)

@@ -303,11 +303,15 @@ class DetectorComparison:
                 "figures": [v.as_dict() for v in self.verdicts]}
 
 
-def judge(ref: Reference, results: dict[str, list[dict]] | Path, name: str) -> DetectorComparison:
-    """Judge a candidate against the reference, figure by figure."""
+def judge(ref: Reference, results: list[dict[str, list[dict]] | Path], name: str) -> DetectorComparison:
+    """Judge a candidate against the reference, figure by figure; several candidates (draws of one
+    profile) are pooled into one set of figures."""
     n_centre = len(ref.samples if ref.centre_samples is None else ref.centre_samples)
-    return DetectorComparison(str(ref.path), name, len(ref.samples), n_centre,
-                              compare.compare(ref.matched, match_candidate(ref, results)))
+    matched = [match_candidate(ref, r) for r in results]
+    pooled = matched[0]
+    for m in matched[1:]:
+        pooled = pooled.merged(m)
+    return DetectorComparison(str(ref.path), name, len(ref.samples), n_centre, compare.compare(ref.matched, pooled))
 
 
 def fit_visible_fraction(ref: Reference, gt: DatarootGT, name: str, profile: DetectorProfile,
@@ -362,7 +366,7 @@ def _detector_main(a: argparse.Namespace) -> int:
         version = a.version or find_version(dataroot)
         ref = load_reference(dataroot, version, real, alignment)
         if a.candidate is not None:
-            c = judge(ref, a.candidate, str(a.candidate))
+            c = judge(ref, [a.candidate], str(a.candidate))
         else:
             profile, name = load_profile(a.profile), Path(a.profile).stem
             gt = read_frames(dataroot, version)
@@ -373,8 +377,10 @@ def _detector_main(a: argparse.Namespace) -> int:
                       f"(range edges {list(profile.points_unknown.range_edges_m)} m, seeds 0..{a.fit_seeds - 1}):\n"
                       f"    visible_fraction: [{', '.join(f'{x:.3f}' for x in v)}]")
                 return 0
-            c = judge(ref, profile_detections(ref, gt, name, profile, a.seed, points_known),
-                      f"profile {a.profile} (seed {a.seed}, points {'known' if points_known else 'unknown'})")
+            seeds = list(range(a.seed, a.seed + a.draws))
+            c = judge(ref, [profile_detections(ref, gt, name, profile, s, points_known) for s in seeds],
+                      f"profile {a.profile} (seeds {seeds[0]}..{seeds[-1]} pooled, "
+                      f"points {'known' if points_known else 'unknown'})")
     except (ValueError, FileNotFoundError) as e:  # DataError is a ValueError
         print(f"realism: {e}", file=sys.stderr)
         return 2
@@ -399,7 +405,9 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--candidate", type=Path, default=None, help="judge this detection file instead of a profile")
     g.add_argument("--dataroot", type=Path, default=None, help="GT dataroot (default: the folder above the real file's)")
     g.add_argument("--version", default=None, help="table folder (default: the dataroot's only v1.0-*)")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=int, default=0, help="first seed of the profile's draws")
+    g.add_argument("--draws", type=int, default=3,
+                   help="apply the profile with seeds seed..seed+N-1 and judge the draws pooled (default 3)")
     g.add_argument("--points", default="auto", choices=("auto", "known", "unknown"))
     g.add_argument("--alignment", type=Path, default=None,
                    help="alignment.json: centre errors on its fitted samples only (default: beside the real file)")
