@@ -1,5 +1,5 @@
 """Synthetic detection JSONs: devkit-loadable, and the profiles are ordered gt < centerpoint < megvii in
-every noise term we can measure against the GT tables."""
+recall and centre error, as the real detectors they are calibrated on (docs/realism.md)."""
 
 import json
 from pathlib import Path
@@ -148,7 +148,8 @@ def test_noise_ordering(quality):
     cp, mg = quality["centerpoint"], quality["megvii"]
     assert 1.0 > cp["recall"] > mg["recall"] > 0.3
     assert 0.0 < np.median(cp["err"]) < np.median(mg["err"])
-    assert 0 < len(cp["fp"]) < len(mg["fp"])
+    # as the real files: CenterPoint writes more (mostly low-score) boxes than MEGVII
+    assert 0 < len(mg["fp"]) and mg["n_det"] < cp["n_det"]
 
 
 def test_noise_grows_with_range_and_occlusion(quality):
