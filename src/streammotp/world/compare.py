@@ -126,41 +126,35 @@ def match(dataroot: Dataroot, detections: dict[str, FrameDetections], samples: l
         d_in = np.flatnonzero(d_dist < _CLASS_RANGE[det.cls])     # already sorted by descending score
         dist = np.hypot(d_xy[d_in, None, 0] - g_xy[None, :, 0], d_xy[d_in, None, 1] - g_xy[None, :, 1])
         same = det.cls[d_in, None] == g_cls[None, :]
+        near = dist < MATCH_DIST_M
         free = np.ones(len(g_cls), bool)
         taken = np.full(len(d_in), -1)
-        for k in range(len(d_in)):
+        for k in np.flatnonzero((near & same).any(axis=1)):  # greedy, in descending score
             cand = np.where(same[k] & free, dist[k], np.inf)
-            if len(cand) and cand.min() < MATCH_DIST_M:
-                j = int(np.argmin(cand))
+            if cand.min() < MATCH_DIST_M:
+                taken[k] = j = int(np.argmin(cand))
                 free[j] = False
-                taken[k] = j
-        confused = np.zeros(len(g_cls), bool)
+        tp, fp = np.flatnonzero(taken >= 0), np.flatnonzero(taken < 0)
+        j, i = taken[tp], d_in[tp]
+        out.tp_dist.extend(g_dist[j].tolist())
+        out.tp_cls.extend(g_cls[j].tolist())
+        out.tp_score.extend(det.score[i].astype(np.float64).tolist())
         use_centre = centre_samples is None or token in centre_samples
-        for k, j in enumerate(taken):
-            i = d_in[k]
-            if j >= 0:
-                out.tp_dist.append(g_dist[j])
-                out.tp_cls.append(int(g_cls[j]))
-                out.tp_score.append(float(det.score[i]))
-                out.tp_centre.append(dist[k, j] if use_centre else np.nan)
-                out.tp_size.append(_scale_error(det.wlh[i:i + 1].astype(np.float64), g_wlh[j:j + 1])[0])
-                out.tp_yaw.append(abs(float(wrap_angle(det.yaw[i] - g_yaw[j]))))
-                continue
-            out.fp_score.append(float(det.score[i]))
-            out.fp_cls.append(int(det.cls[i]))
-            out.fp_dist.append(float(d_dist[i]))
-            near = dist[k] < MATCH_DIST_M
-            gt_of = -1
-            if (near & same[k]).any():
-                out.fp_kind.append(1)
-            elif (near & ~same[k]).any():
-                out.fp_kind.append(2)
-                j = int(np.argmin(np.where(near & ~same[k], dist[k], np.inf)))
-                confused[j] = True
-                gt_of = int(g_cls[j])
-            else:
-                out.fp_kind.append(0)
-            out.fp_gt_cls.append(gt_of)
+        out.tp_centre.extend((dist[tp, j] if use_centre else np.full(len(tp), np.nan)).tolist())
+        out.tp_size.extend(_scale_error(det.wlh[i].astype(np.float64), g_wlh[j]).tolist())
+        out.tp_yaw.extend(np.abs(wrap_angle(det.yaw[i] - g_yaw[j])).tolist())
+        i = d_in[fp]
+        out.fp_score.extend(det.score[i].astype(np.float64).tolist())
+        out.fp_cls.extend(det.cls[i].tolist())
+        out.fp_dist.extend(d_dist[i].tolist())
+        dup = (near[fp] & same[fp]).any(axis=1)
+        other = near[fp] & ~same[fp]
+        conf = ~dup & other.any(axis=1)
+        nearest = np.argmin(np.where(other, dist[fp], np.inf), axis=1) if len(g_cls) else np.zeros(len(fp), np.int64)
+        out.fp_kind.extend(np.where(dup, 1, np.where(conf, 2, 0)).tolist())
+        out.fp_gt_cls.extend(np.where(conf, g_cls[nearest] if len(g_cls) else -1, -1).tolist())
+        confused = np.zeros(len(g_cls), bool)
+        confused[nearest[conf]] = True
         out.gt_cls.extend(g_cls.tolist())
         out.gt_dist.extend(g_dist.tolist())
         out.gt_hit.extend((~free).tolist())

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,7 @@ CATEGORY_TO_DETECTION: dict[str, str] = {
 }
 """The devkit's ``category_to_detection_name`` mapping (kept here so synthesis never imports the devkit,
 whose import takes seconds; a test checks it against the devkit)."""
+_DETECTION_INDEX = {c: i for i, c in enumerate(DETECTION_CLASSES)}
 _VEHICLE = frozenset({"car", "truck", "bus", "trailer", "construction_vehicle"})
 _CYCLE = frozenset({"motorcycle", "bicycle"})
 
@@ -81,6 +83,11 @@ class ExtraBoxes:
     offset_m: tuple[float, float] = (0.0, 0.5)
     score_logit_mean: float = -2.0
     score_logit_std: float = 0.8
+
+    @cached_property
+    def table(self) -> np.ndarray:
+        """``rate`` as a [object class, extra class] array over DETECTION_CLASSES."""
+        return np.asarray([[self.rate.get(c, {}).get(d, 0.0) for d in DETECTION_CLASSES] for c in DETECTION_CLASSES])
 
 
 @dataclass(frozen=True)
@@ -340,8 +347,9 @@ def _extra_boxes(extra: ExtraBoxes, names: np.ndarray, xy: np.ndarray, yaw: np.n
     """Siblings or duplicates of the objects ``names`` at true positions ``xy``; each object's
     rates are scaled by how well it is seen (``seen``, the occlusion term)."""
     obj, cls = [], []
-    for d in DETECTION_CLASSES:
-        rate = np.asarray([extra.rate.get(c, {}).get(d, 0.0) for c in names]) * seen
+    rows = extra.table[np.asarray([_DETECTION_INDEX[c] for c in names], dtype=np.int64)] * np.asarray(seen)[:, None]
+    for k, d in enumerate(DETECTION_CLASSES):
+        rate = rows[:, k]
         if rate.any():
             whole = np.floor(rate)
             hit = np.repeat(np.arange(len(names)), (whole + (rng.random(len(names)) < rate - whole)).astype(np.int64))
