@@ -28,15 +28,21 @@ def _compose(name: str, overrides: list[str]):
         return compose(config_name=name, overrides=overrides)
 
 
-def info(argv: list[str]) -> int:
+def _missing(cfg, keys: tuple[str, ...], action: str) -> bool:
+    """Whether a required key is unset (said on stderr with the usage)."""
     from omegaconf import OmegaConf
 
+    missing = [k for k in keys if OmegaConf.is_missing(cfg, k)]
+    if missing:
+        print(f"motp-data {action}: missing {' and '.join(missing)}=...\n{USAGE}", file=sys.stderr)
+    return bool(missing)
+
+
+def info(argv: list[str]) -> int:
     from .info import format_text, summarize
 
     cfg = _compose("data_info", argv)
-    missing = [k for k in ("dataroot", "version") if OmegaConf.is_missing(cfg, k)]
-    if missing:
-        print(f"motp-data info: missing {' and '.join(missing)}=...\n{USAGE}", file=sys.stderr)
+    if _missing(cfg, ("dataroot", "version"), "info"):
         return 2
     if cfg.format not in ("json", "text"):
         print(f"motp-data info: format must be json or text, got {cfg.format!r}", file=sys.stderr)
@@ -53,15 +59,11 @@ def info(argv: list[str]) -> int:
 def detect(argv: list[str]) -> int:
     import time
 
-    from omegaconf import OmegaConf
-
     from streammotp.world.detect import detect_dataroot, load_profile, read_frames, resolve_points
     from streammotp.world.detections import write_detections
 
     cfg = _compose("data_detect", argv)
-    missing = [k for k in ("dataroot", "out") if OmegaConf.is_missing(cfg, k)]
-    if missing:
-        print(f"motp-data detect: missing {' and '.join(missing)}=...\n{USAGE}", file=sys.stderr)
+    if _missing(cfg, ("dataroot", "out"), "detect"):
         return 2
     out = Path(str(cfg.out)).expanduser()
     if out.exists() and not cfg.force:

@@ -29,18 +29,12 @@ def compose(argv: list[str]) -> DictConfig:
 
 def load_profiles(names: tuple[str, ...], conf_dir: Path = CONF_DIR) -> dict[str, DetectorProfile]:
     """The ``profile`` block of ``conf/detector/<name>.yaml`` for each name."""
-    profiles = {}
-    for name in names:
-        path = conf_dir / "detector" / f"{name}.yaml"
-        if not path.exists():
-            available = sorted(p.stem for p in (conf_dir / "detector").glob("*.yaml"))
-            raise ValueError(f"synth.detectors: no detector profile {name!r} ({path} missing); available: {available}")
-        node = OmegaConf.load(path)
-        if "profile" not in node:
-            raise ValueError(f"{path}: detector {name!r} has no 'profile' block, so it cannot be synthesized")
-        profiles[name] = DetectorProfile.from_mapping(OmegaConf.to_container(node.profile, resolve=True),
-                                                      where=f"{path}:profile")
-    return profiles
+    from streammotp.world.detect import load_profile
+
+    try:
+        return {name: load_profile(name, conf_dir) for name in names}
+    except ValueError as e:
+        raise ValueError(f"synth.detectors: {e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:

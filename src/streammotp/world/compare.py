@@ -193,7 +193,8 @@ def figures(m: Matched) -> list[Figure]:
         for b in RANGE_BINS_M:
             sel = (gt_dist >= b[0]) & (gt_dist < b[1]) & ((gt_cls == ci) if ci >= 0 else True)
             n = int(sel.sum())
-            figs.append(Figure(f"recall/{c}/{range_bin_name(b)}", "rate", float(hit[sel].mean()) if n else float("nan"), n))
+            value = float(hit[sel].mean()) if n else float("nan")
+            figs.append(Figure(f"recall/{c}/{range_bin_name(b)}", "rate", value, n))
     fp_score = a["fp_score"]
     for b in SCORE_BINS:
         k = int(((fp_score >= b[0]) & (fp_score < b[1])).sum())
@@ -260,7 +261,7 @@ def judge(ref: Figure, cand: Figure) -> Verdict:
     ok = pop >= MIN_POPULATION and np.isfinite(ref.value) and np.isfinite(cand.value)
     diff = abs(cand.value - ref.value)
     if ref.kind == "rate" and ref.value < SMALL_RATE:
-        rule, passed = f"|diff| <= {SMALL_RATE_TOL}", diff <= SMALL_RATE_TOL + 1e-12
+        rule, passed = f"abs diff <= {SMALL_RATE_TOL}", diff <= SMALL_RATE_TOL + 1e-12
     else:
         rule, passed = f"within {REL_TOL:.0%}", diff <= REL_TOL * abs(ref.value) + 1e-12
     return Verdict(ref.name, ref.value, cand.value, ref.n, cand.n, bool(ok), bool(passed) if ok else None, rule)

@@ -5,15 +5,16 @@ detection submission format, with a noise model per profile (``conf/detector/<na
 Noise model, per GT box inside the detection area: it is detected with probability
 ``recall_max * class_recall * range term * point term`` (misses at range and under occlusion); its
 centre is perturbed with a standard deviation growing with range (plus moderate misplacements and
-outliers growing with range), its size
-multiplicatively, its yaw by Gaussian noise (plus outliers growing with range) and sometimes by pi (a flipped heading, more often at
-range; for some classes, e.g. standing pedestrians, sometimes any heading), its velocity by absolute + relative noise, and its class is sometimes confused with a
-similar one. Scores are sigmoids of a logit with a per-class level and spread that falls with range
-and rises with lidar points. False positives, all with their own score distributions: *siblings*
-(a box of another class on a detected object, as multi-head detectors emit), *duplicates* (a second
-box of the same class on it), near misses around objects and clutter. Boxes below ``score_min`` are
-not written (the real reference files are cut at 0.1). ``perfect: true`` (the ``gt`` profile) copies
-every visible GT box exactly, with score 1 and the devkit-style GT velocity.
+outliers growing with range), its size multiplicatively, its yaw by Gaussian noise (plus outliers
+growing with range) and sometimes by pi (a flipped heading, more often at range; for some classes,
+e.g. standing pedestrians, sometimes any heading), its velocity by absolute + relative noise, and its
+class is sometimes confused with a similar one. Scores are sigmoids of a logit with a per-class level
+and spread that falls with range and rises with lidar points. False positives, all with their own
+score distributions: *siblings* (a box of another class on a detected object, as multi-head
+detectors emit), *duplicates* (a second box of the same class on it), near misses around objects
+and clutter. Boxes below ``score_min`` are not written (the real reference files are cut at 0.1).
+``perfect: true`` (the ``gt`` profile) copies every visible GT box exactly, with score 1 and the
+devkit-style GT velocity.
 """
 
 from __future__ import annotations
@@ -305,7 +306,8 @@ def detect_frame(prof: DetectorProfile, gt: FrameGT, class_sizes: dict[str, np.n
                  + points - 1.0 * conf
                  + np.asarray([m.logit_std for m in sm]) * rng.standard_normal(n))
         score = _sigmoid(logit)
-        extra = [siblings, _extra_boxes(prof.duplicates, true_names, true_xy, true_yaw, vel, np.ones(n), class_sizes, rng)]
+        duplicates = _extra_boxes(prof.duplicates, true_names, true_xy, true_yaw, vel, np.ones(n), class_sizes, rng)
+        extra = [siblings, duplicates]
         # near misses around detected objects and clutter
         n_fp = int(rng.poisson(prof.fp_per_sample))
         n_dup = min(int(rng.binomial(n_fp, prof.fp_duplicate_frac)), len(idx))
@@ -375,7 +377,8 @@ def _clutter_positions(n: int, half_width_m: float, max_range_m: float, objects:
         p = rng.uniform(-half_width_m, half_width_m, size=(n, 2))
         ok = np.hypot(p[:, 0], p[:, 1]) < max_range_m
         if len(objects):
-            ok &= np.min(np.hypot(p[:, None, 0] - objects[None, :, 0], p[:, None, 1] - objects[None, :, 1]), axis=1) >= clear_m
+            gap = np.hypot(p[:, None, 0] - objects[None, :, 0], p[:, None, 1] - objects[None, :, 1])
+            ok &= gap.min(axis=1) >= clear_m
         out = np.concatenate([out, p[ok]])
     return out[:n]
 

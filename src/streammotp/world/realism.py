@@ -1,8 +1,18 @@
-"""Measure how real a dataroot's motion looks: per tracking class, speed, acceleration and yaw rate
-(from consecutive keyframe annotations), objects per keyframe inside the evaluation range (50 m for
-vehicles, 40 m for pedestrians and cycles), and track lengths; for two dataroots side by side.
+"""How real a dataroot and its detections look, measured against real data (docs/realism.md).
+
+Motion and density: per tracking class, speed, acceleration and yaw rate (from consecutive keyframe
+annotations), objects per keyframe inside the evaluation range (50 m for vehicles, 40 m for
+pedestrians and cycles), and track lengths; for two dataroots side by side (``--detections`` adds a
+few figures of each synthetic detection file against its own GT):
 
     python -m streammotp.world.realism --synth DIR --real /work/shared/data/nuscenes-mini-keyframes
+
+Detectors: a detector profile applied to the GT of a real dataroot (``motp-data detect``'s code),
+judged against a real detector's file on the same GT and samples, figure by figure with pass / fail
+(:mod:`streammotp.world.compare`); exit 0 when every judged figure passes, 1 otherwise, 2 on bad input:
+
+    python -m streammotp.world.realism --real-detections DATAROOT/detections/megvii_mini_train.json \
+        --profile megvii [--json OUT] [--fit-visible]
 
 Reads the JSON tables directly (no devkit load), so it works on any nuScenes-format dataroot.
 """
@@ -22,13 +32,12 @@ import numpy as np
 from streammotp.data.detections import read_detections
 from streammotp.data.errors import DataError
 from streammotp.data.tables import Dataroot, read_dataroot
+from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES, category_to_tracking_name
+from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
 from streammotp.nusc.jsonfile import load_json
 from streammotp.world import compare
 from streammotp.world.detect import DatarootGT, detect_dataroot, load_profile, read_frames, resolve_points
 from streammotp.world.detections import DetectorProfile, write_detections
-
-from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES, category_to_tracking_name
-from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
 
 MAX_GAP_S = 1.5
 """Consecutive annotations further apart than this are not differenced."""
@@ -169,60 +178,22 @@ def table(stats: dict[str, dict[str, dict]]) -> str:
     return "\n".join(lines)
 
 
-def detector_quality(dataroot: Path, detections: Path, version: str | None = None, area_m: float = 54.0) -> dict:
-    """Measured quality of a detection JSON against the GT of a dataroot: recall of visible GT boxes
-    (lidar + radar points > 0) inside the +-``area_m`` square around the ego, centre error and heading
-    flips of matches (same detection class, centre < 2 m, greedy by descending score), false positives
-    per sample and the score distributions of true and false positives."""
-    from streammotp.world.detections import CATEGORY_TO_DETECTION
-
-    dataroot = Path(dataroot)
-    version = version or find_version(dataroot)
-    cats = {c["token"]: c["name"] for c in _load(dataroot, version, "category")}
-    inst_cat = {i["token"]: cats[i["category_token"]] for i in _load(dataroot, version, "instance")}
-    poses = {p["token"]: p for p in _load(dataroot, version, "ego_pose")}
-    ego = {sd["sample_token"]: poses[sd["ego_pose_token"]] for sd in _load(dataroot, version, "sample_data")
-           if sd["is_key_frame"]}
-    gt: dict[str, list] = defaultdict(list)
-    for a in _load(dataroot, version, "sample_annotation"):
-        name = CATEGORY_TO_DETECTION.get(inst_cat[a["instance_token"]])
-        if name is None or a["num_lidar_pts"] + a["num_radar_pts"] == 0:
-            continue
-        gt[a["sample_token"]].append((name, a["translation"][0], a["translation"][1],
-                                      float(quaternion_to_yaw(np.asarray(a["rotation"])))))
-    res = json.loads(Path(detections).read_text())["results"]
-    n_gt = n_tp = 0
-    err, flips, tp_s, fp_s = [], [], [], []
-    for st, pose in ego.items():
-        ex, ey = pose["translation"][:2]
-        eyaw = float(quaternion_to_yaw(np.asarray(pose["rotation"])))
-        c, s = np.cos(eyaw), np.sin(eyaw)
-        boxes = [g for g in gt.get(st, []) if max(abs((g[1] - ex) * c + (g[2] - ey) * s),
-                                                   abs(-(g[1] - ex) * s + (g[2] - ey) * c)) < area_m]
-        n_gt += len(boxes)
-        used: set[int] = set()
-        for d in sorted(res.get(st, []), key=lambda b: -b["detection_score"]):
-            best, best_e = -1, 2.0
-            for k, g in enumerate(boxes):
-                if k not in used and g[0] == d["detection_name"]:
-                    e = float(np.hypot(d["translation"][0] - g[1], d["translation"][1] - g[2]))
-                    if e < best_e:
-                        best, best_e = k, e
-            if best < 0:
-                fp_s.append(d["detection_score"])
-                continue
-            used.add(best)
-            n_tp += 1
-            err.append(best_e)
-            tp_s.append(d["detection_score"])
-            dyaw = float(quaternion_to_yaw(np.asarray(d["rotation"])))
-            flips.append(abs(float(wrap_angle(dyaw - boxes[best][3]))) > np.pi / 2)
-    n_samples = max(len(ego), 1)
-    return {"recall": n_tp / max(n_gt, 1), "centre_err_p50": _pct(err)["p50"], "centre_err_p90": _pct(err)["p90"],
-            "yaw_flip_frac": float(np.mean(flips)) if flips else float("nan"),
-            "fp_per_sample": len(fp_s) / n_samples,
-            "fp_over_0.3_per_sample": float(np.sum(np.asarray(fp_s) > 0.3)) / n_samples,
-            "tp_score_p50": _pct(tp_s)["p50"], "fp_score_p50": _pct(fp_s)["p50"]}
+def detector_quality(dataroot: Path, detections: Path, version: str | None = None) -> dict:
+    """A few figures of a detection JSON against the GT of its dataroot (the devkit-style matching
+    of :mod:`streammotp.world.compare`: tracking classes, class range, GT with points): boxes per
+    sample, recall, centre error and heading flips of true positives, false positives per sample (all
+    and over score 0.3) and median scores."""
+    version = version or find_version(Path(dataroot))
+    root = read_dataroot(dataroot, version)
+    tokens = [t for s in root.scenes for t in s.sample_tokens]
+    m = compare.match(root, read_detections(detections, tokens)[0], tokens)
+    a, ns = m.arrays(), max(m.samples, 1)
+    return {"boxes_per_sample": float(m.boxes_per_class.sum()) / ns,
+            "recall": float(a["gt_hit"].mean()) if a["gt_hit"].size else float("nan"),
+            "centre_err_p50": _pct(a["tp_centre"])["p50"], "centre_err_p90": _pct(a["tp_centre"])["p90"],
+            "yaw_flip_frac": float(np.mean(a["tp_yaw"] > np.pi / 2)) if a["tp_yaw"].size else float("nan"),
+            "fp_per_sample": len(a["fp_score"]) / ns, "fp_over_0.3_per_sample": float(np.sum(a["fp_score"] > 0.3)) / ns,
+            "tp_score_p50": _pct(a["tp_score"])["p50"], "fp_score_p50": _pct(a["fp_score"])["p50"]}
 
 
 def _read_alignment(path: Path, real_file: Path) -> set[str]:
@@ -399,11 +370,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=None, help="also write the statistics / verdicts here")
     p.add_argument("--detections", action="store_true",
                    help="also measure each synthetic detector profile (<synth>/detections/*.json) against the GT")
-    g = p.add_argument_group("a detector profile against a real detector on the same GT (exit 0 pass, 1 fail, 2 bad input)")
+    g = p.add_argument_group("a detector profile against a real detector on the same GT "
+                             "(exit 0 pass, 1 fail, 2 bad input)")
     g.add_argument("--real-detections", type=Path, default=None, help="the real detector's detection-results JSON")
     g.add_argument("--profile", default=None, help="detector profile: a conf/detector name or a YAML path")
     g.add_argument("--candidate", type=Path, default=None, help="judge this detection file instead of a profile")
-    g.add_argument("--dataroot", type=Path, default=None, help="GT dataroot (default: the folder above the real file's)")
+    g.add_argument("--dataroot", type=Path, default=None,
+                   help="GT dataroot (default: the folder above the real file's)")
     g.add_argument("--version", default=None, help="table folder (default: the dataroot's only v1.0-*)")
     g.add_argument("--seed", type=int, default=0, help="first seed of the profile's draws")
     g.add_argument("--draws", type=int, default=3,
@@ -433,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
     if dets:
         quality = {d.stem: detector_quality(a.synth, d, a.synth_version) for d in dets}
         keys = list(next(iter(quality.values())))
-        print("\ndetector profiles measured against the synthetic GT (visible boxes within +-54 m):\n")
+        print("\ndetector profiles measured against the synthetic GT "
+              "(tracking classes, class range, GT with points):\n")
         print("| profile | " + " | ".join(keys) + " |")
         print("|" + "---|" * (len(keys) + 1))
         for name, q in quality.items():
