@@ -125,6 +125,9 @@ def test_profile_values_are_checked(tmp_path: Path):
     bad.write_text("profile:\n  class_score: {lorry: {logit_mean: 1.0, logit_per_m: 0.0, logit_std: 1.0}}\n")
     with pytest.raises(ValueError, match="lorry"):
         load_profile(str(bad))
+    bad.write_text("profile: [1, 2\n")
+    with pytest.raises(ValueError, match="bad.yaml: not a readable YAML"):
+        load_profile(str(bad))
 
 
 def test_visible_fraction_scales_recall_per_range_bin(tiny_dataroot: Path):  # noqa: F811

@@ -40,7 +40,10 @@ def load_profile(name_or_path: str, conf_dir: Path = CONF_DIR) -> DetectorProfil
             raise ValueError(f"no detector profile {name_or_path!r} ({path} missing); available: {available}")
     elif not path.exists():
         raise ValueError(f"{path}: detector profile file not found")
-    node = OmegaConf.load(path)
+    try:
+        node = OmegaConf.load(path)
+    except Exception as e:  # a YAML syntax error: name the file
+        raise ValueError(f"{path}: not a readable YAML file ({e})") from None
     if "profile" not in node:
         raise ValueError(f"{path}: detector {name_or_path!r} has no 'profile' block, so it cannot make detections")
     return DetectorProfile.from_mapping(OmegaConf.to_container(node.profile, resolve=True), where=f"{path}:profile")
