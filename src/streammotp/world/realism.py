@@ -1,8 +1,18 @@
-"""Measure how real a dataroot's motion looks: per tracking class, speed, acceleration and yaw rate
-(from consecutive keyframe annotations), objects per keyframe inside the evaluation range (50 m for
-vehicles, 40 m for pedestrians and cycles), and track lengths; for two dataroots side by side.
+"""How real a dataroot and its detections look, measured against real data (docs/realism.md).
+
+Motion and density: per tracking class, speed, acceleration and yaw rate (from consecutive keyframe
+annotations), objects per keyframe inside the evaluation range (50 m for vehicles, 40 m for
+pedestrians and cycles), and track lengths; for two dataroots side by side (``--detections`` adds a
+few figures of each synthetic detection file against its own GT):
 
     python -m streammotp.world.realism --synth DIR --real /work/shared/data/nuscenes-mini-keyframes
+
+Detectors: a detector profile applied to the GT of a real dataroot (``motp-data detect``'s code),
+judged against a real detector's file on the same GT and samples, figure by figure with pass / fail
+(:mod:`streammotp.world.compare`); exit 0 when every judged figure passes, 1 otherwise, 2 on bad input:
+
+    python -m streammotp.world.realism --real-detections DATAROOT/detections/megvii_mini_train.json \
+        --profile megvii [--json OUT] [--fit-visible]
 
 Reads the JSON tables directly (no devkit load), so it works on any nuScenes-format dataroot.
 """
@@ -12,13 +22,22 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from collections import defaultdict
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from streammotp.data.detections import read_detections
+from streammotp.data.errors import DataError
+from streammotp.data.tables import Dataroot, read_dataroot
 from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES, category_to_tracking_name
 from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
+from streammotp.nusc.jsonfile import load_json
+from streammotp.world import compare
+from streammotp.world.detect import DatarootGT, detect_dataroot, load_profile, read_frames, resolve_points
+from streammotp.world.detections import DetectorProfile, write_detections
 
 MAX_GAP_S = 1.5
 """Consecutive annotations further apart than this are not differenced."""
@@ -159,72 +178,223 @@ def table(stats: dict[str, dict[str, dict]]) -> str:
     return "\n".join(lines)
 
 
-def detector_quality(dataroot: Path, detections: Path, version: str | None = None, area_m: float = 54.0) -> dict:
-    """Measured quality of a detection JSON against the GT of a dataroot: recall of visible GT boxes
-    (lidar + radar points > 0) inside the +-``area_m`` square around the ego, centre error and heading
-    flips of matches (same detection class, centre < 2 m, greedy by descending score), false positives
-    per sample and the score distributions of true and false positives."""
-    from streammotp.world.detections import CATEGORY_TO_DETECTION
+def detector_quality(dataroot: Path, detections: Path, version: str | None = None) -> dict:
+    """A few figures of a detection JSON against the GT of its dataroot (the devkit-style matching
+    of :mod:`streammotp.world.compare`: tracking classes, class range, GT with points): boxes per
+    sample, recall, centre error and heading flips of true positives, false positives per sample (all
+    and over score 0.3) and median scores."""
+    version = version or find_version(Path(dataroot))
+    root = read_dataroot(dataroot, version)
+    tokens = [t for s in root.scenes for t in s.sample_tokens]
+    m = compare.match(root, read_detections(detections, tokens)[0], tokens)
+    a, ns = m.arrays(), max(m.samples, 1)
+    return {"boxes_per_sample": float(m.boxes_per_class.sum()) / ns,
+            "recall": float(a["gt_hit"].mean()) if a["gt_hit"].size else float("nan"),
+            "centre_err_p50": _pct(a["tp_centre"])["p50"], "centre_err_p90": _pct(a["tp_centre"])["p90"],
+            "yaw_flip_frac": float(np.mean(a["tp_yaw"] > np.pi / 2)) if a["tp_yaw"].size else float("nan"),
+            "fp_per_sample": len(a["fp_score"]) / ns, "fp_over_0.3_per_sample": float(np.sum(a["fp_score"] > 0.3)) / ns,
+            "tp_score_p50": _pct(a["tp_score"])["p50"], "fp_score_p50": _pct(a["fp_score"])["p50"]}
 
-    dataroot = Path(dataroot)
-    version = version or find_version(dataroot)
-    cats = {c["token"]: c["name"] for c in _load(dataroot, version, "category")}
-    inst_cat = {i["token"]: cats[i["category_token"]] for i in _load(dataroot, version, "instance")}
-    poses = {p["token"]: p for p in _load(dataroot, version, "ego_pose")}
-    ego = {sd["sample_token"]: poses[sd["ego_pose_token"]] for sd in _load(dataroot, version, "sample_data")
-           if sd["is_key_frame"]}
-    gt: dict[str, list] = defaultdict(list)
-    for a in _load(dataroot, version, "sample_annotation"):
-        name = CATEGORY_TO_DETECTION.get(inst_cat[a["instance_token"]])
-        if name is None or a["num_lidar_pts"] + a["num_radar_pts"] == 0:
+
+def _read_alignment(path: Path, real_file: Path) -> set[str]:
+    """Samples whose frame correction was fitted, from ``alignment.json`` (``{file name: {sample: {"fitted"}}}``)."""
+    data = load_json(path, DataError, "alignment file not found")
+    entry = data.get(real_file.name) if isinstance(data, dict) else None
+    if not isinstance(entry, dict):
+        raise DataError(f"{path}: no entry {real_file.name!r} (the reference file's name)")
+    try:
+        return {tok for tok, rec in entry.items() if rec["fitted"]}
+    except (KeyError, TypeError):
+        raise DataError(f"{path}: entry {real_file.name!r}: every sample needs a 'fitted' field") from None
+
+
+@dataclass
+class Reference:
+    """A reference detection file matched against a dataroot's GT, on the samples it covers."""
+
+    path: Path
+    root: Dataroot
+    tokens: list[str]              # every keyframe of the dataroot
+    samples: list[str]             # the keyframes the reference covers, in dataroot order
+    centre_samples: set[str] | None
+    matched: compare.Matched
+
+
+def load_reference(dataroot: Path, version: str, real_detections: Path, alignment: Path | None = None) -> Reference:
+    """Read the GT and the reference file; centre errors only on ``alignment``'s fitted samples."""
+    root = read_dataroot(dataroot, version)
+    tokens = [t for s in root.scenes for t in s.sample_tokens]
+    raw = load_json(real_detections, DataError, "detection file not found")
+    if not isinstance(raw, dict) or not isinstance(raw.get("results"), dict):
+        raise DataError(f"{real_detections}: expected an object with a 'results' object (nuScenes submission format)")
+    dets, _ = read_detections(real_detections, tokens)
+    samples = [t for t in tokens if t in raw["results"]]
+    centre = None if alignment is None else _read_alignment(alignment, real_detections) & set(samples)
+    return Reference(Path(real_detections), root, tokens, samples, centre, compare.match(root, dets, samples, centre))
+
+
+def profile_detections(ref: Reference, gt: DatarootGT, name: str, profile: DetectorProfile, seed: int,
+                       points_known: bool) -> dict[str, list[dict]]:
+    """A profile applied to the reference's scenes, by ``motp-data detect``'s code."""
+    res = detect_dataroot(gt, name, profile, seed, points_known, only_samples=set(ref.samples))
+    return {t: res.get(t, []) for t in ref.samples}
+
+
+def match_candidate(ref: Reference, results: dict[str, list[dict]] | Path) -> compare.Matched:
+    """Match a candidate (a results mapping, written and read back as any file is, or a file)."""
+    if isinstance(results, Path):
+        cand, _ = read_detections(results, ref.tokens)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "candidate.json"
+            write_detections(path, results)
+            cand, _ = read_detections(path, ref.tokens)
+    return compare.match(ref.root, cand, ref.samples, ref.centre_samples)
+
+
+@dataclass
+class DetectorComparison:
+    """A candidate detection file (or profile) judged against a reference detector on the same GT."""
+
+    reference: str
+    candidate: str
+    samples: int
+    centre_samples: int
+    verdicts: list[compare.Verdict]
+
+    @property
+    def passed(self) -> bool:
+        return all(v.passed for v in self.verdicts if v.judged)
+
+    def as_dict(self) -> dict:
+        return {"reference": self.reference, "candidate": self.candidate, "samples": self.samples,
+                "centre_samples": self.centre_samples, "passed": self.passed,
+                "judged": sum(v.judged for v in self.verdicts),
+                "failed": [v.name for v in self.verdicts if v.judged and not v.passed],
+                "figures": [v.as_dict() for v in self.verdicts]}
+
+
+def judge(ref: Reference, results: list[dict[str, list[dict]] | Path], name: str) -> DetectorComparison:
+    """Judge a candidate against the reference, figure by figure; several candidates (draws of one
+    profile) are pooled into one set of figures."""
+    n_centre = len(ref.samples if ref.centre_samples is None else ref.centre_samples)
+    matched = [match_candidate(ref, r) for r in results]
+    pooled = matched[0]
+    for m in matched[1:]:
+        pooled = pooled.merged(m)
+    return DetectorComparison(str(ref.path), name, len(ref.samples), n_centre, compare.compare(ref.matched, pooled))
+
+
+def fit_visible_fraction(ref: Reference, gt: DatarootGT, name: str, profile: DetectorProfile,
+                         seeds: list[int]) -> tuple[float, ...]:
+    """``points_unknown.visible_fraction`` fitted to the reference: per range bin of the profile's
+    ``range_edges_m``, the reference's recall (all tracking classes, GT inside the class range)
+    divided by the profile's with every visible fraction 1 (mean over ``seeds``). Detection
+    probability is proportional to the visible fraction, so one step fits it in expectation."""
+    pu = replace(profile.points_unknown, visible_fraction=(1.0,) * len(profile.points_unknown.visible_fraction))
+    flat = replace(profile, points_unknown=pu)
+    edges = np.asarray(pu.range_edges_m)
+
+    def recall(m: compare.Matched) -> np.ndarray:
+        a = m.arrays()
+        b = np.searchsorted(edges, a["gt_dist"], side="right")
+        return np.asarray([a["gt_hit"][b == k].mean() if (b == k).any() else np.nan for k in range(len(edges) + 1)])
+
+    real = recall(ref.matched)
+    ours = np.mean([recall(match_candidate(ref, profile_detections(ref, gt, name, flat, s, False))) for s in seeds],
+                   axis=0)
+    return tuple(float(np.clip(r / o, 0.0, 1.0)) if o > 0 else 1.0 for r, o in zip(real, ours))
+
+
+def _fmt(v: float) -> str:
+    return "-" if v != v else f"{v:.3f}"
+
+
+def comparison_table(c: DetectorComparison, judged_only: bool = False) -> str:
+    lines = [f"reference: {c.reference}", f"candidate: {c.candidate}",
+             f"{c.samples} samples, centre errors on {c.centre_samples}", "",
+             "| figure | reference | candidate | n ref | n cand | rule | result |", "|---|---|---|---|---|---|---|"]
+    for v in c.verdicts:
+        if judged_only and not v.judged:
             continue
-        gt[a["sample_token"]].append((name, a["translation"][0], a["translation"][1],
-                                      float(quaternion_to_yaw(np.asarray(a["rotation"])))))
-    res = json.loads(Path(detections).read_text())["results"]
-    n_gt = n_tp = 0
-    err, flips, tp_s, fp_s = [], [], [], []
-    for st, pose in ego.items():
-        ex, ey = pose["translation"][:2]
-        eyaw = float(quaternion_to_yaw(np.asarray(pose["rotation"])))
-        c, s = np.cos(eyaw), np.sin(eyaw)
-        boxes = [g for g in gt.get(st, []) if max(abs((g[1] - ex) * c + (g[2] - ey) * s),
-                                                   abs(-(g[1] - ex) * s + (g[2] - ey) * c)) < area_m]
-        n_gt += len(boxes)
-        used: set[int] = set()
-        for d in sorted(res.get(st, []), key=lambda b: -b["detection_score"]):
-            best, best_e = -1, 2.0
-            for k, g in enumerate(boxes):
-                if k not in used and g[0] == d["detection_name"]:
-                    e = float(np.hypot(d["translation"][0] - g[1], d["translation"][1] - g[2]))
-                    if e < best_e:
-                        best, best_e = k, e
-            if best < 0:
-                fp_s.append(d["detection_score"])
-                continue
-            used.add(best)
-            n_tp += 1
-            err.append(best_e)
-            tp_s.append(d["detection_score"])
-            dyaw = float(quaternion_to_yaw(np.asarray(d["rotation"])))
-            flips.append(abs(float(wrap_angle(dyaw - boxes[best][3]))) > np.pi / 2)
-    n_samples = max(len(ego), 1)
-    return {"recall": n_tp / max(n_gt, 1), "centre_err_p50": _pct(err)["p50"], "centre_err_p90": _pct(err)["p90"],
-            "yaw_flip_frac": float(np.mean(flips)) if flips else float("nan"),
-            "fp_per_sample": len(fp_s) / n_samples,
-            "fp_over_0.3_per_sample": float(np.sum(np.asarray(fp_s) > 0.3)) / n_samples,
-            "tp_score_p50": _pct(tp_s)["p50"], "fp_score_p50": _pct(fp_s)["p50"]}
+        result = "PASS" if v.passed else ("FAIL" if v.judged else "not judged")
+        lines.append(f"| {v.name} | {_fmt(v.reference)} | {_fmt(v.candidate)} | {v.n_reference} | {v.n_candidate} "
+                     f"| {v.rule} | {result} |")
+    judged = [v for v in c.verdicts if v.judged]
+    lines.append(f"\n{sum(v.passed for v in judged)} of {len(judged)} judged figures pass"
+                 + ("" if c.passed else ": FAIL " + ", ".join(v.name for v in judged if not v.passed)))
+    return "\n".join(lines)
+
+
+def _detector_main(a: argparse.Namespace) -> int:
+    """The ``--real-detections`` mode: exit 0 when every judged figure passes, 1 otherwise, 2 on bad input."""
+    real = a.real_detections
+    dataroot = a.dataroot or real.resolve().parent.parent
+    alignment = a.alignment
+    if alignment is None and (real.parent / "alignment.json").exists():
+        alignment = real.parent / "alignment.json"
+    try:
+        version = a.version or find_version(dataroot)
+        ref = load_reference(dataroot, version, real, alignment)
+        if a.candidate is not None:
+            c = judge(ref, [a.candidate], str(a.candidate))
+        else:
+            profile, name = load_profile(a.profile), Path(a.profile).stem
+            gt = read_frames(dataroot, version)
+            points_known = resolve_points(a.points, gt)
+            if a.fit_visible:
+                v = fit_visible_fraction(ref, gt, name, profile, list(range(a.fit_seeds)))
+                print(f"points_unknown.visible_fraction fitted on {len(ref.samples)} samples of {real} "
+                      f"(range edges {list(profile.points_unknown.range_edges_m)} m, seeds 0..{a.fit_seeds - 1}):\n"
+                      f"    visible_fraction: [{', '.join(f'{x:.3f}' for x in v)}]")
+                return 0
+            seeds = list(range(a.seed, a.seed + a.draws))
+            c = judge(ref, [profile_detections(ref, gt, name, profile, s, points_known) for s in seeds],
+                      f"profile {a.profile} (seeds {seeds[0]}..{seeds[-1]} pooled, "
+                      f"points {'known' if points_known else 'unknown'})")
+    except (ValueError, FileNotFoundError) as e:  # DataError is a ValueError
+        print(f"realism: {e}", file=sys.stderr)
+        return 2
+    print(comparison_table(c, judged_only=a.judged_only))
+    if a.json:
+        a.json.write_text(json.dumps(c.as_dict(), indent=1))
+    return 0 if c.passed else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m streammotp.world.realism", description=__doc__.split("\n\n")[0])
-    p.add_argument("--synth", type=Path, required=True, help="synthetic dataroot")
-    p.add_argument("--real", type=Path, required=True, help="real nuScenes-format dataroot")
+    p.add_argument("--synth", type=Path, default=None, help="synthetic dataroot (motion and density tables)")
+    p.add_argument("--real", type=Path, default=None, help="real nuScenes-format dataroot (motion and density tables)")
     p.add_argument("--synth-version", default=None)
     p.add_argument("--real-version", default=None)
-    p.add_argument("--json", type=Path, default=None, help="also write the statistics here")
+    p.add_argument("--json", type=Path, default=None, help="also write the statistics / verdicts here")
     p.add_argument("--detections", action="store_true",
                    help="also measure each synthetic detector profile (<synth>/detections/*.json) against the GT")
+    g = p.add_argument_group("a detector profile against a real detector on the same GT "
+                             "(exit 0 pass, 1 fail, 2 bad input)")
+    g.add_argument("--real-detections", type=Path, default=None, help="the real detector's detection-results JSON")
+    g.add_argument("--profile", default=None, help="detector profile: a conf/detector name or a YAML path")
+    g.add_argument("--candidate", type=Path, default=None, help="judge this detection file instead of a profile")
+    g.add_argument("--dataroot", type=Path, default=None,
+                   help="GT dataroot (default: the folder above the real file's)")
+    g.add_argument("--version", default=None, help="table folder (default: the dataroot's only v1.0-*)")
+    g.add_argument("--seed", type=int, default=0, help="first seed of the profile's draws")
+    g.add_argument("--draws", type=int, default=3,
+                   help="apply the profile with seeds seed..seed+N-1 and judge the draws pooled (default 3)")
+    g.add_argument("--points", default="auto", choices=("auto", "known", "unknown"))
+    g.add_argument("--alignment", type=Path, default=None,
+                   help="alignment.json: centre errors on its fitted samples only (default: beside the real file)")
+    g.add_argument("--judged-only", action="store_true", help="print only the judged figures")
+    g.add_argument("--fit-visible", action="store_true",
+                   help="print the profile's points_unknown.visible_fraction fitted to the real file, and stop")
+    g.add_argument("--fit-seeds", type=int, default=4, help="seeds 0..N-1 averaged by --fit-visible")
     a = p.parse_args(argv)
+    if a.real_detections is not None:
+        if (a.profile is None) == (a.candidate is None):
+            p.error("--real-detections needs exactly one of --profile and --candidate")
+        return _detector_main(a)
+    if a.synth is None or a.real is None:
+        p.error("give --synth and --real (motion tables), or --real-detections with --profile (detector figures)")
     stats = {"synth": measure(a.synth, a.synth_version), "real": measure(a.real, a.real_version)}
     for n, s in stats.items():
         m = s["_meta"]
@@ -236,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
     if dets:
         quality = {d.stem: detector_quality(a.synth, d, a.synth_version) for d in dets}
         keys = list(next(iter(quality.values())))
-        print("\ndetector profiles measured against the synthetic GT (visible boxes within +-54 m):\n")
+        print("\ndetector profiles measured against the synthetic GT "
+              "(tracking classes, class range, GT with points):\n")
         print("| profile | " + " | ".join(keys) + " |")
         print("|" + "---|" * (len(keys) + 1))
         for name, q in quality.items():
