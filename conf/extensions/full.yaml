@@ -9,7 +9,7 @@
 #   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
 model:
   motion_prior: cv
-  prior_modes: 3           # 3 of the 6 modes are residuals over CV; the other 3 stay free (stops, turns)
+  prior_modes: 5           # 5 of the 6 modes are residuals over CV; one stays free (a stop, a turn CV cannot reach)
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true

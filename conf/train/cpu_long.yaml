@@ -1,15 +1,15 @@
-# A longer CPU run with a fixed step budget (6 epochs of every training window: 1140 optimizer steps on the
-# default synthetic dataset), so results do not depend on the machine's speed. max_minutes is only a safety
+# A longer CPU run with a fixed step budget (5 epochs of every training window: 1140 optimizer steps on the
+# default synthetic dataset's 24 train scenes), so results do not depend on the machine's speed. max_minutes is only a safety
 # cap: a run that hits it ends `time_limit` and does not count as a cpu_long result.
 defaults:
   - default
   - _self_
 name: cpu_long
-epochs: 6
+epochs: 5
 batch_size: 4
 lr: 1.0e-3
 max_minutes: 90
-val_every: 2
+val_every: 1
 val_max_windows: 64
 best_metric: amota       # chosen on data.tune_split's online evaluation
 best_mode: max

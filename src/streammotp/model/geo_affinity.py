@@ -20,24 +20,31 @@ PAIR_FEATURES = 13
 
 
 def predicted_position(trk: Objects, now: Tensor, pred_trk: Tensor | None, prob_logit: Tensor | None,
-                       velocity: Tensor, dt: float) -> Tensor:
+                       velocity: Tensor, dt: float, prior_modes: int = 0) -> Tensor:
     """Where each tracklet is at ``now [B]``, global xy float64 ``[B, M, 2]``.
 
     From the tracklet branch (``pred_trk [B, M, K, Tf+1, 5]``, agent frame of the tracklet's box; its
-    most probable mode at the step ``gap`` frames after the box), else constant velocity
-    (``velocity [B, M, 2]`` global, zero where unknown). Detached: the geometric term must not bend
-    the predictions it reads.
+    most probable mode at the step ``gap`` frames after the box; with ``prior_modes`` > 0 the most
+    probable of the modes that ride on the motion prior, so a free mode that wins the ranking cannot
+    throw the track off its physics), else constant velocity (``velocity [B, M, 2]`` global, zero where
+    unknown). Detached: the geometric term must not bend the predictions it reads.
     """
     elapsed = (now[:, None] - trk.t).clamp_min(0.0)
     if pred_trk is None:
         return trk.xy + velocity.to(torch.float64).detach() * elapsed.unsqueeze(-1)
     gap = torch.clamp(torch.round(elapsed / dt), min=1).long()
     step = torch.clamp(gap - 1, max=pred_trk.shape[-2] - 1)
-    best = prob_logit.argmax(-1)  # [B, M]
+    best = best_mode(prob_logit, prior_modes)  # [B, M]
     b, m = best.shape
     mu = pred_trk[..., :2].detach()
     pick = mu[torch.arange(b)[:, None], torch.arange(m)[None, :], best, step]  # [B, M, 2]
     return trk.xy + rotate(pick.to(torch.float64), trk.yaw)
+
+
+def best_mode(scores: Tensor, prior_modes: int = 0) -> Tensor:
+    """``[...]`` index of the most probable mode of ``scores [..., K]`` (logits or probabilities), among
+    the first ``prior_modes`` (the modes on the motion prior) when that is > 0."""
+    return (scores[..., :prior_modes] if prior_modes else scores).argmax(-1)
 
 
 def pair_features(trk: Objects, det: Objects, at_now: Tensor, cfg: ModelConfig) -> Tensor:
@@ -84,4 +91,4 @@ def history_velocity(trk: Objects, hist_xy: Tensor, hist_t: Tensor, hist_mask: T
     return torch.where(ok, dxy / dt.clamp_min(1e-3), torch.zeros_like(dxy))
 
 
-__all__ = ["GeoAffinity", "predicted_position", "pair_features", "history_velocity"]
+__all__ = ["GeoAffinity", "best_mode", "predicted_position", "pair_features", "history_velocity"]

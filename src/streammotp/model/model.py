@@ -143,7 +143,8 @@ class StreamMOTPCore(TensorDictModuleBase):
                                                 prior=prior_trk)
         geo = None
         if self.geo is not None:
-            geo = self.geo(trk, det, predicted_position(trk, now, pred_trk, logit_trk, trk_vel, cfg.dt))
+            geo = self.geo(trk, det, predicted_position(trk, now, pred_trk, logit_trk, trk_vel, cfg.dt,
+                                                        cfg.n_prior_modes))
         aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask, geo)
 
         aux = aux_valid = None

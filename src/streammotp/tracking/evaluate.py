@@ -106,7 +106,8 @@ def model_step(model) -> ModelStep:
 
     c = model.cfg
     return ModelStep(associate=model.core, commit=model.writer, history_len=c.history_len,
-                     num_modes=c.num_modes, future_len=c.future_len, agent_to_global=agent_to_global)
+                     num_modes=c.num_modes, future_len=c.future_len, agent_to_global=agent_to_global,
+                     prior_modes=c.n_prior_modes)
 
 
 def make_model_tracker(model, store, cfg: EvalConfig) -> ModelSceneTracker:

@@ -101,6 +101,7 @@ class ModelStep:
     num_modes: int
     future_len: int
     agent_to_global: Callable | None = None
+    prior_modes: int = 0  # the first modes ride on the model's motion prior: a track's path is the best of them
 
 
 def empty_bank(capacity: int, history_len: int, coast_len: int) -> TensorDict:
@@ -330,10 +331,13 @@ class OnlineTracker:
     def _paths(self, td: TensorDict, bank: TensorDict, t_now: float) -> np.ndarray:
         """Where each track goes after its box, global xy ``[M, Tf+1, 2]`` (step s = s+1 frames after
         ``bank/t``): the best mode of the tracklet branch (``out/pred_trk``, agent frame of the
-        tracklet's box); constant velocity when the model has no tracklet branch."""
+        tracklet's box; the best of the motion prior's modes when it has some); constant velocity when
+        the model has no tracklet branch."""
         M = self.capacity
         if ("out", "pred_trk") in td.keys(True):
-            best = td["out", "prob_trk"].argmax(-1)
+            from streammotp.model.geo_affinity import best_mode
+
+            best = best_mode(td["out", "prob_trk"], self.model.prior_modes)
             mu = td["out", "pred_trk"][torch.arange(M), best, :, :2]
             return _np(self._to_global(mu[:, None], bank["xyz"][:, :2], bank["yaw"])[:, 0])
         steps = self.cfg.dt * (1 + np.arange(self.coast_len))[None]
