@@ -11,8 +11,9 @@ from __future__ import annotations
 import ast
 import functools
 import importlib.util
-import json
 from pathlib import Path
+
+from streammotp.nusc.jsonfile import load_json
 
 PREDEFINED_SPLITS = ("train", "val", "test", "mini_train", "mini_val", "train_detect", "train_track")
 _VERSION_SUFFIX = {
@@ -77,10 +78,7 @@ def read_custom_splits(dataroot: str | Path, version: str) -> dict[str, list[str
     path = custom_splits_path(dataroot, version)
     if not path.is_file():
         return {}
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise SplitError(f"{path}: not valid JSON ({e})") from None
+    data = load_json(path, SplitError, "no such file")
     if not isinstance(data, dict):
         raise SplitError(f"{path}: expected an object {{split name: [scene names]}}")
     for name, scenes in data.items():

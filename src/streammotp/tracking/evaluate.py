@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from streammotp.evaluation.prediction_sidecar import sidecar_path
+from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
@@ -124,7 +125,7 @@ def prediction_agents(dataroot: str | Path) -> set[tuple[str, str]]:
     path = Path(dataroot) / "maps" / "prediction" / "prediction_scenes.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: eval.setting=one_step needs the prediction challenge's agent list")
-    data = json.loads(path.read_text())
+    data = load_json(path, ValueError, "no such file")
     out = set()
     for scene, entries in data.items():
         for e in entries:

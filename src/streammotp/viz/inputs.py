@@ -55,6 +55,11 @@ def _load_json(path: Path, what: str) -> dict[str, Any]:
     return data
 
 
+def result_tokens(path: str | Path) -> set[str]:
+    """The sample tokens a tracking submission has results for."""
+    return set(_load_json(Path(path), "tracking")["results"])
+
+
 def _boxes(path: Path, token: str, entries: list[dict], with_ids: bool) -> FrameBoxes:
     if not entries:
         return FrameBoxes.empty()

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from streammotp.data.tables import Dataroot, SceneGT, read_dataroot
 from streammotp.viz import bev
-from streammotp.viz.inputs import VizInputError, load_boxes, load_predictions
+from streammotp.viz.inputs import VizInputError, load_boxes, load_predictions, result_tokens
 
 
 def pick_scene(root: Dataroot, name: str | None, results: str | Path) -> SceneGT:
@@ -17,10 +17,7 @@ def pick_scene(root: Dataroot, name: str | None, results: str | Path) -> SceneGT
             raise VizInputError(f"scene {name!r} is not in {root.path}/{root.version} "
                                 f"(it has {len(idx)} scenes, e.g. {sorted(idx)[:5]})")
         return root.scenes[idx[name]]
-    import json
-
-    with open(results, encoding="utf-8") as f:
-        tokens = set(json.load(f).get("results", {}))
+    tokens = result_tokens(results)
     for scene in root.scenes:
         if any(t in tokens for t in scene.sample_tokens):
             return scene
@@ -77,12 +74,10 @@ def log_figures(client, run_id: str, dataroot: str | Path, version: str, results
                 artifact_path: str = "figures", work_dir: str | Path | None = None) -> list[str]:
     """For evaluation: render a few frames of the first ``scenes`` scenes covered by ``results`` and log
     them as artifacts of ``run_id`` under ``figures/``. Returns the artifact paths logged."""
-    import json
     import tempfile
 
     root = read_dataroot(dataroot, version)
-    with open(results, encoding="utf-8") as f:
-        tokens = set(json.load(f).get("results", {}))
+    tokens = result_tokens(results)
     covered = [s for s in root.scenes if any(t in tokens for t in s.sample_tokens)][:scenes]
     logged = []
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp:
