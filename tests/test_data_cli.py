@@ -55,6 +55,6 @@ def test_info_errors(tmp_path):
     r = motp_data("info", "version=v1.0-mini")
     assert r.returncode == 2 and "missing dataroot=" in r.stderr
     r = motp_data("info", f"dataroot={tmp_path}", "version=v1.0-mini")
-    assert r.returncode == 1 and f"{tmp_path}/v1.0-mini: no such table folder" in r.stderr
+    assert r.returncode == 2 and f"{tmp_path}/v1.0-mini: no such table folder" in r.stderr
     r = motp_data("frobnicate")
     assert r.returncode == 2 and "unknown action 'frobnicate'" in r.stderr

@@ -20,7 +20,7 @@ def _check_table(folder, fraction: int) -> None:
     table = read_json(folder / "sample_annotation.json")
     samples = read_json(folder / "sample.json")
     wanted = {s["token"] for s in samples[::fraction]}
-    fast = _cut((folder / "sample_annotation.json").read_bytes(), wanted)
+    fast = _cut((folder / "sample_annotation.json").read_bytes(), wanted, {s["token"] for s in samples})
     assert fast is not None, "the fast path should apply to a devkit-format table"
     assert fast == [a for a in table if a["sample_token"] in wanted]
 
@@ -40,11 +40,13 @@ def test_synthetic_table(synth_dataroot):
     [{"token": "a", "name": "x}y", "sample_token": "s1"}],
 ])
 def test_odd_shapes_give_the_same_entries(tmp_path, rows):
-    """Nested objects and braces inside strings: the cut refuses them (whole table parsed) or is exact."""
+    """Nested objects and braces inside strings: the cut refuses them (None: the caller parses the whole
+    table) or is exact."""
     path = tmp_path / "sample_annotation.json"
     path.write_text(json.dumps(rows, indent=1))
     wanted = {"s1"}
-    assert read_split_annotations(path, wanted) == [r for r in rows if r["sample_token"] in wanted]
+    got = read_split_annotations(path, wanted, {"s1", "s2"})
+    assert got is None or got == [r for r in rows if r["sample_token"] in wanted]
 
 
 @pytest.mark.parametrize("text", [
@@ -58,11 +60,22 @@ def test_odd_shapes_give_the_same_entries(tmp_path, rows):
 ])
 def test_token_texts_give_the_same_entries(tmp_path, text):
     """Escapes, tokens of other lengths, the key as a value, a key twice in an entry, an entry without it,
-    whitespace: the same entries as the whole table parsed and filtered (fast or plain path)."""
+    whitespace: the same entries as the whole table parsed and filtered, or None (the caller's plain path)."""
     path = tmp_path / "sample_annotation.json"
     path.write_text(text)
     for wanted in ({"s1"}, {"s2", "s1"}, set()):
-        assert read_split_annotations(path, wanted) == [r for r in read_json(path) if r.get("sample_token") in wanted]
+        got = read_split_annotations(path, wanted, {"s1", "s2"})
+        assert got is None or got == [r for r in read_json(path) if r.get("sample_token") in wanted]
+    if text.startswith("[\n"):
+        assert read_split_annotations(path, {"s1"}, {"s1", "s2"}) == read_json(path), "whitespace needs no plain path"
+
+
+def test_an_entry_of_an_unknown_sample_leaves_the_cut_to_the_plain_path(tmp_path):
+    """The cut cannot name the record of a sample_token that points nowhere: it steps aside."""
+    path = tmp_path / "sample_annotation.json"
+    path.write_text('[{"token": "a", "sample_token": "s1"}, {"token": "b", "sample_token": "s9"}]')
+    assert read_split_annotations(path, {"s1"}, {"s1", "s2", "s9"}) == [{"token": "a", "sample_token": "s1"}]
+    assert read_split_annotations(path, {"s1"}, {"s1", "s2"}) is None
 
 
 def _broken_copy(src, dst, table: str, edit) -> None:
@@ -84,7 +97,7 @@ def test_inconsistent_tables_name_the_bad_token(synth_dataroot, tmp_path):
     ann = next(a for a in anns if samples[a["sample_token"]]["scene_token"] == val["token"])
     cases = [
         ("sample_annotation", lambda rows: next(r for r in rows if r["token"] == ann["token"]).update(
-            instance_token="nosuchinstance"), f"sample_annotation {ann['token']}: unknown instance_token 'nosuchinstance'"),
+            instance_token="nosuchinstance"), f"record {ann['token']!r} field 'instance_token' points to unknown instance 'nosuchinstance'"),
         ("instance", lambda rows: rows[0].update(category_token="nosuchcategory"),
          "unknown category_token 'nosuchcategory'"),
         ("sample", lambda rows: next(r for r in rows if r["token"] == val["first_sample_token"]).update(next=""),

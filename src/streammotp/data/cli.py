@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
             return info(rest)
         except DataError as e:
             print(f"motp-data info: {e}", file=sys.stderr)
-            return 1
+            return 2
     print(f"motp-data: unknown action {action!r}\n{USAGE}", file=sys.stderr)
     return 2
 

@@ -13,13 +13,12 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from streammotp.nusc.classes import TRACKING_CLASSES, category_to_tracking_name
 from streammotp.nusc.geometry import quaternion_to_yaw
-from streammotp.nusc.jsonfile import load_json
+from streammotp.nusc.tables import FIELDS, Annotations, check_annotations, index_records, read_table, vectors
 
 from .errors import DataError
 
@@ -31,20 +30,6 @@ DEVKIT_TABLES: tuple[str, ...] = (
 
 EGO_CHANNEL = "LIDAR_TOP"
 """Evaluation distances are measured from the ego pose of the LIDAR_TOP keyframe (devkit convention)."""
-
-_FIELDS: dict[str, tuple[str, ...]] = {
-    "scene": ("token", "name", "log_token", "first_sample_token", "last_sample_token", "nbr_samples"),
-    "sample": ("token", "timestamp", "prev", "next", "scene_token"),
-    "sample_data": ("token", "sample_token", "ego_pose_token", "calibrated_sensor_token", "is_key_frame"),
-    "ego_pose": ("token", "translation", "rotation"),
-    "calibrated_sensor": ("token", "sensor_token"),
-    "sensor": ("token", "channel"),
-    "category": ("token", "name"),
-    "instance": ("token", "category_token"),
-    "sample_annotation": ("token", "sample_token", "instance_token", "translation", "size", "rotation",
-                          "prev", "next", "num_lidar_pts", "num_radar_pts"),
-}
-
 
 @dataclass
 class SceneGT:
@@ -102,61 +87,12 @@ def check_tables_exist(dataroot: Path, version: str) -> None:
             raise DataError(f"{path}: table {name!r} is missing (nuscenes-devkit needs all 13 tables)")
 
 
-def _load_table(dataroot: Path, version: str, name: str) -> list[dict[str, Any]]:
-    path = table_path(dataroot, version, name)
-    records = load_json(path, DataError, f"table {name!r} is missing")
-    if not isinstance(records, list):
-        raise DataError(f"{path}: expected a JSON list of records, got {type(records).__name__}")
-    return records
-
-
-def _index(dataroot: Path, version: str, name: str, records: list[dict[str, Any]]) -> dict[str, dict]:
-    """token -> record, after checking every record has the fields this reader uses."""
-    need = set(_FIELDS[name])
-    out: dict[str, dict] = {}
-    for i, rec in enumerate(records):
-        if not isinstance(rec, dict):
-            raise DataError(f"{table_path(dataroot, version, name)}: record {i} is not an object")
-        missing = need - rec.keys()
-        if missing:
-            raise DataError(
-                f"{table_path(dataroot, version, name)}: record {i} (token {rec.get('token')!r}) "
-                f"is missing field {sorted(missing)[0]!r}"
-            )
-        tok = rec["token"]
-        if tok in out:
-            raise DataError(f"{table_path(dataroot, version, name)}: duplicate token {tok!r}")
-        out[tok] = rec
-    return out
-
-
-def _vec(path: Path, token: str, field_name: str, value: Any, n: int) -> list[float]:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise DataError(f"{path}: record {token!r} field {field_name!r} must be a list of {n} numbers, got {value!r}")
-    return value
-
-
-def _vectors(path: Path, records: list[dict], key: str, n: int) -> np.ndarray:
-    """float64 [len(records), n]; on a malformed value, the record is named."""
-    try:
-        out = np.asarray([r[key] for r in records], dtype=np.float64)
-        if out.shape == (len(records), n):
-            return out
-    except (TypeError, ValueError):
-        pass
-    for r in records:
-        v = _vec(path, r["token"], key, r[key], n)
-        if not all(isinstance(x, (int, float)) for x in v):
-            raise DataError(f"{path}: record {r['token']!r} field {key!r} must be a list of {n} numbers, got {v!r}")
-    return np.zeros((0, n))
-
-
 def read_dataroot(dataroot: str | Path, version: str) -> Dataroot:
     """Read and validate ``<dataroot>/<version>/*.json``; scenes in ``scene.json`` order."""
     root = Path(dataroot)
     check_tables_exist(root, version)
     tp = lambda name: table_path(root, version, name)  # noqa: E731
-    idx = {name: _index(root, version, name, _load_table(root, version, name)) for name in _FIELDS}
+    idx = {name: index_records(tp(name), name, read_table(tp(name), name, DataError), DataError) for name in FIELDS}
 
     channel_of_cs = {}
     for tok, cs in idx["calibrated_sensor"].items():
@@ -191,17 +127,14 @@ def read_dataroot(dataroot: str | Path, version: str) -> Dataroot:
             raise DataError(f"{tp('sample')}: scene {scene['name']!r}: timestamp of sample {bad!r} "
                             f"does not increase along the 'next' chain")
         ego = np.zeros((len(tokens), 3))
-        quats = np.zeros((len(tokens), 4))
         for fi, t in enumerate(tokens):
-            ep_tok = ego_of_sample.get(t)
-            if ep_tok is None:
+            if t not in ego_of_sample:
                 raise DataError(f"{tp('sample_data')}: sample {t!r} (scene {scene['name']!r}) has no "
                                 f"{EGO_CHANNEL} keyframe sample_data, so no ego pose")
-            ep = idx["ego_pose"][ep_tok]
-            ego[fi, :2] = _vec(tp("ego_pose"), ep_tok, "translation", ep["translation"], 3)[:2]
-            quats[fi] = _vec(tp("ego_pose"), ep_tok, "rotation", ep["rotation"], 4)
             where[t] = (len(scenes), fi)
-        ego[:, 2] = quaternion_to_yaw(quats)
+        poses = [idx["ego_pose"][ego_of_sample[t]] for t in tokens]
+        ego[:, :2] = vectors(tp("ego_pose"), poses, "translation", 3, DataError)[:, :2]
+        ego[:, 2] = quaternion_to_yaw(vectors(tp("ego_pose"), poses, "rotation", 4, DataError))
         scenes.append(SceneGT(
             name=scene["name"], token=scene["token"], sample_tokens=tokens, timestamps_us=ts, ego=ego,
             instance_tokens=[], instance_cls=np.zeros(0, np.int64), ann_frame=np.zeros(0, np.int64),
@@ -218,31 +151,28 @@ def read_dataroot(dataroot: str | Path, version: str) -> Dataroot:
         name = category_to_tracking_name(cat["name"])
         cls_of_instance[tok] = None if name is None else TRACKING_CLASSES.index(name)
 
-    per_scene: list[list[dict]] = [[] for _ in scenes]
+    anns = idx["sample_annotation"]
+    cols = check_annotations(tp("sample_annotation"), anns, idx["sample"], cls_of_instance, DataError)
+    per_scene: list[list[int]] = [[] for _ in scenes]
     counts: Counter[int] = Counter()
     other = 0
-    anns = idx["sample_annotation"]
-    for tok, ann in anns.items():
+    for row, (tok, ann) in enumerate(anns.items()):
         loc = where.get(ann["sample_token"])
         if loc is None:
             raise DataError(f"{tp('sample_annotation')}: record {tok!r} field 'sample_token' points to "
                             f"{ann['sample_token']!r}, which is no keyframe of any scene in {tp('scene')}")
-        if ann["instance_token"] not in cls_of_instance:
-            raise DataError(f"{tp('sample_annotation')}: record {tok!r} field 'instance_token' points to "
-                            f"unknown instance {ann['instance_token']!r}")
-        for link in ("prev", "next"):
-            if ann[link] and ann[link] not in anns:
-                raise DataError(f"{tp('sample_annotation')}: record {tok!r} field {link!r} points to "
-                                f"unknown sample_annotation {ann[link]!r}")
         cls = cls_of_instance[ann["instance_token"]]
         if cls is None:
             other += 1
             continue
         counts[cls] += 1
-        per_scene[loc[0]].append(ann)
+        per_scene[loc[0]].append(row)
 
+    records = list(anns.values())
     for si, scene in enumerate(scenes):
-        _fill_annotations(tp("sample_annotation"), scene, per_scene[si], where, cls_of_instance)
+        rows = np.asarray(per_scene[si], dtype=np.int64)
+        _fill_annotations(tp("sample_annotation"), scene, [records[i] for i in rows.tolist()], rows, cols, where,
+                          cls_of_instance)
 
     return Dataroot(
         path=root, version=version, scenes=scenes,
@@ -286,7 +216,9 @@ def _follow_scene(tp, scene: dict, samples: dict[str, dict]) -> list[str]:
     return tokens
 
 
-def _fill_annotations(path: Path, scene: SceneGT, anns: list[dict], where, cls_of_instance) -> None:
+def _fill_annotations(path: Path, scene: SceneGT, anns: list[dict], rows: np.ndarray, cols: Annotations, where,
+                      cls_of_instance) -> None:
+    """The scene's annotations ``anns`` (checked: their fields are ``cols[rows]``) ordered by (frame, instance)."""
     frames = np.array([where[a["sample_token"]][1] for a in anns], dtype=np.int64)
     first: dict[str, int] = {}
     for a, f in zip(anns, frames):
@@ -303,21 +235,12 @@ def _fill_annotations(path: Path, scene: SceneGT, anns: list[dict], where, cls_o
             raise DataError(f"{path}: instance {inst_tokens[dup // scene.num_frames]!r} is annotated twice in "
                             f"sample {scene.sample_tokens[dup % scene.num_frames]!r}")
     order = np.lexsort((inst, frames))
-    anns = [anns[i] for i in order]
+    rows = rows[order]
     scene.ann_frame, scene.ann_inst = frames[order], inst[order]
     scene.instance_tokens = inst_tokens
     scene.instance_cls = np.array([cls_of_instance[t] for t in inst_tokens], dtype=np.int64)
-    n = len(anns)
-    scene.ann_xyz = _vectors(path, anns, "translation", 3)
-    scene.ann_wlh = _vectors(path, anns, "size", 3).astype(np.float32)
-    scene.ann_yaw = quaternion_to_yaw(_vectors(path, anns, "rotation", 4))
-    try:
-        scene.ann_pts = (np.asarray([a["num_lidar_pts"] for a in anns], dtype=np.int64).reshape(n)
-                         + np.asarray([a["num_radar_pts"] for a in anns], dtype=np.int64).reshape(n))
-    except (TypeError, ValueError):
-        bad = next(a for a in anns if not all(isinstance(a[k], int) for k in ("num_lidar_pts", "num_radar_pts")))
-        raise DataError(f"{path}: record {bad['token']!r}: num_lidar_pts / num_radar_pts must be integers") from None
-    scene.ann_tokens = [a["token"] for a in anns]
-    if n and not (np.isfinite(scene.ann_xyz).all() and np.isfinite(scene.ann_yaw).all()):
-        bad = int(np.argmax(~(np.isfinite(scene.ann_xyz).all(1) & np.isfinite(scene.ann_yaw))))
-        raise DataError(f"{path}: record {scene.ann_tokens[bad]!r} has a non-finite translation or rotation")
+    scene.ann_xyz = cols.xyz[rows].reshape(-1, 3)
+    scene.ann_wlh = cols.wlh[rows].reshape(-1, 3).astype(np.float32)
+    scene.ann_yaw = quaternion_to_yaw(cols.rotation[rows].reshape(-1, 4))
+    scene.ann_pts = cols.points[rows]
+    scene.ann_tokens = [anns[i]["token"] for i in order.tolist()]

@@ -9,12 +9,13 @@ numbers and strings only, in nuScenes and here) and a split's entries come in lo
 instances are listed together), so each run of wanted entries is cut out of the text from the brace
 before its first ``"sample_token"`` to the brace after its last, and only those runs are parsed.
 
-Anything the cut cannot vouch for takes the plain path, the whole file parsed, then filtered: a key
-not followed by ``: "``, a sample token of another length than the split's in a file with a backslash
-(an escape could spell one of the split's; without one such tokens are simply not wanted), a cut that
-is not valid JSON (a nested object, a brace inside a string) or whose entries are not exactly the
-runs' (orjson refuses it, or the check after parsing does), no orjson. Both paths give the same list;
-other samples' entries are not validated.
+Anything the cut cannot vouch for is left to the caller's plain path (the whole table parsed and
+checked, then filtered): a key not followed by ``: "``, a sample token of another length than the
+split's or that is no known sample (the plain path's check names its record), a text that does not
+begin and end as a list of objects (a truncated or otherwise broken file), a cut that is not valid
+JSON (a nested object, a brace inside a string) or whose entries are not exactly the runs' (orjson
+refuses it, or the check after parsing does), no orjson. Both paths give the same list; other samples'
+entries are not parsed.
 """
 
 from __future__ import annotations
@@ -23,23 +24,25 @@ import contextlib
 import mmap
 import re
 from pathlib import Path
+from collections.abc import Collection
 from typing import Any
 
 import numpy as np
 
 from streammotp.evaluation.jsonio import orjson as _orjson
-from streammotp.evaluation.jsonio import read_json
 
 _KEY = b'"sample_token"'
 _KEY_AT = re.compile(re.escape(_KEY))
-_LIST_START = re.compile(rb"\s*\[")
+_LIST_START = re.compile(rb"\s*\[\s*\{")  # a list of objects, begun and ended (not a truncated or nested file)
+_LIST_END = re.compile(rb"\}\s*\]\s*\Z")
 _WHITESPACE = np.zeros(256, dtype=bool)
 _WHITESPACE[list(b" \t\r\n")] = True
 _PREFIX = 8  # bytes of a token packed into one uint64 for the first lookup
 
 
-def read_split_annotations(path: str | Path, sample_tokens: set[str]) -> list[dict[str, Any]]:
-    """Entries of the annotation table at ``path`` whose ``sample_token`` is in ``sample_tokens``, in file order."""
+def read_split_annotations(path: str | Path, sample_tokens: set[str], known: Collection[str]) -> list[dict[str, Any]] | None:
+    """Entries of the annotation table at ``path`` whose ``sample_token`` is in ``sample_tokens``, in file order,
+    when every entry's ``sample_token`` is in ``known``; None where the cut cannot vouch for that."""
     path = Path(path)
     with open(path, "rb") as f:
         try:
@@ -47,26 +50,23 @@ def read_split_annotations(path: str | Path, sample_tokens: set[str]) -> list[di
         except (ValueError, OSError):  # an empty file, or one that cannot be mapped
             data = f.read()
     try:
-        fast = _cut(data, sample_tokens)
+        return _cut(data, sample_tokens, known)
     finally:
         if isinstance(data, mmap.mmap):
             with contextlib.suppress(BufferError):  # still viewed by an error's frame: closed when that is freed
                 data.close()
-    if fast is not None:
-        return fast
-    table = read_json(path)
-    return [a for a in table if isinstance(a, dict) and a.get("sample_token") in sample_tokens]
 
 
-def _cut(data: bytes | mmap.mmap, sample_tokens: set[str]) -> list[dict[str, Any]] | None:
+def _cut(data: bytes | mmap.mmap, sample_tokens: set[str], known: Collection[str]) -> list[dict[str, Any]] | None:
     """The wanted entries of the table text ``data`` from its cut runs, or None where the plain path must run."""
-    if _orjson is None or not _LIST_START.match(data):
+    if _orjson is None or not _LIST_START.match(data) or not _LIST_END.search(data[-64:]):
         return None
-    if not sample_tokens:
-        return []
     wanted = sorted({t.encode() for t in sample_tokens})
-    width = len(wanted[0])
-    if not width or any(len(t) != width or b'"' in t or b"\\" in t for t in wanted):
+    every = sorted({t.encode() for t in known})
+    width = len(every[0]) if every else 0
+    if not width or any(len(t) != width or b'"' in t or b"\\" in t for t in every):
+        return None
+    if not wanted:
         return None
     key = np.array([m.end() for m in _KEY_AT.finditer(data)], dtype=np.int64)
     text = np.frombuffer(data, dtype=np.uint8)
@@ -74,10 +74,8 @@ def _cut(data: bytes | mmap.mmap, sample_tokens: set[str]) -> list[dict[str, Any
     if start is None:
         return None  # a key that is no key: the whole table decides
     same = (text[np.minimum(start + width, len(text) - 1)] == ord('"')) & (start + width < len(text))
-    if not same.all():
-        if data.find(b"\\") >= 0:
-            return None  # an escape could make a longer token one of the split's: the whole table decides
-        start, key = start[same], key[same]  # unescaped tokens of another length: not the split's
+    if not same.all() or len(_wanted_rows(text, start, width, np.array(every))) != len(start):
+        return None  # a token of another length, or one that is no known sample: the plain path names it
     hit = _wanted_rows(text, start, width, np.array(wanted))
     del text  # the map closes only when no array views it
     if not len(hit):

@@ -17,13 +17,13 @@ import numpy as np
 
 from streammotp.evaluation.annotation_table import read_split_annotations
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
-from streammotp.evaluation.jsonio import read_json
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
 from streammotp.nusc.classes import (
     BICYCLE_RACK_CATEGORY,
     TRACKING_CLASSES,
     category_to_tracking_name,
 )
+from streammotp.nusc.tables import Annotations, check_annotations, index_records, read_table, vectors
 
 
 _NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
@@ -203,28 +203,32 @@ class GroundTruth:
             predefined_splits()  # fail early if the devkit's lists cannot be read
 
         codes = _instance_codes(tables)
-        sensor_channel = {s["token"]: s["channel"] for s in tables["sensor"]}
-        cs_channel = {c["token"]: sensor_channel.get(c["sensor_token"]) for c in tables["calibrated_sensor"]}
-        ego = {e["token"]: e["translation"] for e in tables["ego_pose"]}
-        lidar_ego: dict[str, list[float]] = {}
-        for sd in tables["sample_data"]:
+        sensor_channel = {t: s["channel"] for t, s in tables["sensor"].items()}
+        cs_channel = {t: sensor_channel.get(c["sensor_token"]) for t, c in tables["calibrated_sensor"].items()}
+        lidar_pose: dict[str, dict] = {}
+        for sd in tables["sample_data"].values():
             if sd["is_key_frame"] and cs_channel.get(sd["calibrated_sensor_token"]) == "LIDAR_TOP":
-                lidar_ego[sd["sample_token"]] = ego[sd["ego_pose_token"]]
+                pose = tables["ego_pose"].get(sd["ego_pose_token"])
+                if pose is None:
+                    raise DatarootError(f"{root / version / 'sample_data.json'}: record {sd['token']!r} field "
+                                        f"'ego_pose_token' points to unknown ego_pose {sd['ego_pose_token']!r}")
+                lidar_pose[sd["sample_token"]] = pose
+        xyz = vectors(root / version / "ego_pose.json", list(lidar_pose.values()), "translation", 3, DatarootError)
+        lidar_ego = dict(zip(lidar_pose, xyz.tolist()))
 
-        sample_rec = {s["token"]: s for s in tables["sample"]}
+        sample_rec = tables["sample"]
         wanted = set(names)
-        split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
-        sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
-        in_split = set(sample_tokens)
-        anns = read_split_annotations(root / version / "sample_annotation.json", in_split)  # a track stays in its scene
-        chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"]
+        split_scene_tokens = {t for t, s in tables["scene"].items() if s["name"] in wanted}
+        sample_tokens = [t for t, s in sample_rec.items() if s["scene_token"] in split_scene_tokens]
+        anns, cols = _split_annotations(root / version / "sample_annotation.json", set(sample_tokens), sample_rec,
+                                        codes)
+        chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"].values()
                   if sc["token"] in split_scene_tokens]
         order = [tok for _, chain in chains for tok in chain]
-        xyz = np.array([a["translation"] for a in anns], dtype=np.float64).reshape(-1, 3)
         links = AnnotationLinks(token=[a["token"] for a in anns], next=[a["next"] for a in anns],
                                 sample=[a["sample_token"] for a in anns], instance=[a["instance_token"] for a in anns],
-                                xy=np.ascontiguousarray(xyz[:, :2]))
-        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, xyz, links, codes))
+                                xy=np.ascontiguousarray(cols.xyz[:, :2]))
+        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, cols, links, codes))
         scenes = [SceneGT(token=sc["token"], name=sc["name"], samples=[next(samples) for _ in chain])
                   for sc, chain in chains]
         return cls(
@@ -255,16 +259,35 @@ def table_paths(folder: Path) -> list[Path]:
     return [folder / f"{name}.json" for name in _TABLES]
 
 
-def _read_tables(folder: Path) -> dict[str, list[dict]]:
+def _read_tables(folder: Path) -> dict[str, dict[str, dict]]:
+    """token -> record of every table but sample_annotation (read per split by :func:`_split_annotations`)."""
     if not folder.is_dir():
         raise DatarootError(f"no table folder {folder} (dataroot/version)")
     out = {}
     for name, path in zip(_TABLES, table_paths(folder)):
         if not path.is_file():
             raise DatarootError(f"missing table {path}")
-        if name != "sample_annotation":  # read per split by GroundTruth.load (annotation_table)
-            out[name] = read_json(path)
+        if name != "sample_annotation":
+            out[name] = index_records(path, name, read_table(path, name, DatarootError), DatarootError)
     return out
+
+
+def _split_annotations(path: Path, in_split: set[str], samples: dict[str, dict], instances: dict[str, int],
+                       ) -> tuple[list[dict], Annotations]:
+    """The annotations of the split's samples (table order), checked as the data reader checks them, with
+    their numeric fields. Only the split's entries are parsed when the cut vouches that every entry's
+    sample is known; else the whole table is read and checked."""
+    cut = read_split_annotations(path, in_split, samples)
+    if cut is not None:  # a track stays in its scene: the split's links stay among its entries
+        index = index_records(path, "sample_annotation", cut, DatarootError)
+        return cut, check_annotations(path, index, samples, instances, DatarootError)
+    index = index_records(path, "sample_annotation", read_table(path, "sample_annotation", DatarootError),
+                          DatarootError)
+    every = check_annotations(path, index, samples, instances, DatarootError)
+    rows = [i for i, a in enumerate(index.values()) if a["sample_token"] in in_split]
+    records = list(index.values())
+    return [records[i] for i in rows], Annotations(every.xyz[rows], every.wlh[rows], every.rotation[rows],
+                                                   every.points[rows])
 
 
 def _sample_chain(scene: dict, sample_rec: dict[str, dict], lidar_ego: dict[str, list]) -> list[str]:
@@ -284,15 +307,15 @@ def _sample_chain(scene: dict, sample_rec: dict[str, dict], lidar_ego: dict[str,
             raise DatarootError(f"scene {scene['name']}: sample chain ends before last_sample_token")
 
 
-def _instance_codes(tables: dict[str, list[dict]]) -> dict[str, int]:
+def _instance_codes(tables: dict[str, dict[str, dict]]) -> dict[str, int]:
     """Instance token -> its tracking class index, ``_RACK`` (a bicycle rack) or ``_NOT_TRACKED``."""
     code_of = {}
-    for c in tables["category"]:
+    for c in tables["category"].values():
         name = category_to_tracking_name(c["name"])
         code_of[c["token"]] = (TRACKING_CLASSES.index(name) if name is not None
                                else _RACK if c["name"] == BICYCLE_RACK_CATEGORY else _NOT_TRACKED)
     codes = {}
-    for inst in tables["instance"]:
+    for inst in tables["instance"].values():
         try:
             codes[inst["token"]] = code_of[inst["category_token"]]
         except KeyError:
@@ -301,15 +324,11 @@ def _instance_codes(tables: dict[str, list[dict]]) -> dict[str, int]:
 
 
 def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[str, list], anns: list[dict],
-                ann_xyz: np.ndarray, links: AnnotationLinks, codes: dict[str, int]) -> list[SampleGT]:
+                cols: Annotations, links: AnnotationLinks, codes: dict[str, int]) -> list[SampleGT]:
     """The :class:`SampleGT` of each sample in ``order``: every annotation's class and filter at once, then
     cut per sample (annotation table order within a sample, as ``sample['anns']``)."""
     where = {t: i for i, t in enumerate(order)}
-    try:
-        code = np.array([codes[t] for t in links.instance], dtype=np.int64).reshape(-1)
-    except KeyError:
-        bad = next(i for i, t in enumerate(links.instance) if t not in codes)
-        raise DatarootError(f"sample_annotation {links.token[bad]}: unknown instance_token {links.instance[bad]!r}") from None
+    code = np.array([codes[t] for t in links.instance], dtype=np.int64).reshape(-1)
     pos = np.array([where.get(t, -1) for t in links.sample], dtype=np.int64).reshape(-1)
     ego = np.array([lidar_ego[t] for t in order], dtype=np.float64).reshape(-1, 3)
     racks = {}
@@ -321,9 +340,7 @@ def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[s
     rows = np.flatnonzero((code >= 0) & (pos >= 0))
     rows = rows[np.argsort(pos[rows], kind="stable")]
     box_pos, cls = pos[rows], code[rows]
-    xyz = ann_xyz[rows]
-    npts = np.array([anns[i]["num_lidar_pts"] + anns[i]["num_radar_pts"] for i in rows.tolist()],
-                    dtype=np.int64).reshape(-1)
+    xyz, npts = cols.xyz[rows], cols.points[rows]
     keep = keep_mask(xyz, cls, npts, ego[box_pos], None)
     for i in racks:  # boxes are sorted by sample: each rack sample's are one slice
         sel = slice(*np.searchsorted(box_pos, [i, i + 1]).tolist())
