@@ -58,7 +58,7 @@ def _same_gt(a: GroundTruth, b: GroundTruth) -> None:
 def test_gt_cache_hit_miss_and_invalidation(root, plain_gt, tmp_path, monkeypatch):
     monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", str(tmp_path / "cache"))
     first = gtcache.load_cached(root, VERSION, "two")  # miss: built from the tables, then written
-    assert len(list((tmp_path / "cache").glob("gt-*.pkl"))) == 1
+    assert len(list((tmp_path / "cache").glob("gt-*.arrays"))) == 1
     _same_gt(first, plain_gt)
     real_load = GroundTruth.load
 

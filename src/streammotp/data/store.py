@@ -6,6 +6,11 @@ frame, instance tokens per scene, split membership, drop counters, hashes). ``<k
 inputs: dataroot identity (resolved path, version, size + mtime of the 13 tables and splits.json),
 the detection file's sha256, the frame-shaping config and the split scene lists. A build writes into
 a temporary folder renamed into place under a file lock, so concurrent processes never see a half cache.
+
+The cache holds memmaps and JSON only and is loaded with ``allow_pickle=False``: a cache entry that is not
+owned by this user, that anyone can write (:mod:`streammotp.cachetrust`), that holds a file this module
+does not write (a planted ``other.pickle``) or that fails to load as written is never used: it is rebuilt,
+with one line on stderr.
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from streammotp import cachetrust
+from streammotp.nusc.jsonfile import parse_json
+
 from .config import DataConfig
 from .detections import file_sha256, read_detections
 from .errors import DataError
@@ -32,6 +40,11 @@ from .splits import custom_splits_path, scenes_of_split
 from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
 
 CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label), vel_known
+_WHAT = "frame cache"
+
+
+class _BadCache(ValueError):
+    """A frame cache entry that must not or cannot be loaded."""
 
 
 @dataclass(frozen=True)
@@ -140,20 +153,51 @@ def load_frames(
 
     root = Path(cache_dir) / "frames"
     root.mkdir(parents=True, exist_ok=True)
+    reason = cachetrust.distrust(root)
+    if reason is not None:  # another user could swap entries in it: neither read nor write it
+        cachetrust.note_rebuild(_WHAT, root, f"the folder {reason}")
+        frames, index = _build(cfg, det_path, split_lists, ident, key)
+        return FrameStore(frames, index)
     final = root / key
     with filelock.FileLock(str(root / f"{key}.lock")):
-        if final.exists() and (rebuild or not (final / "index.json").is_file()):
+        if final.exists() and not rebuild:
+            try:
+                return _open(final, key)
+            except _BadCache as err:
+                cachetrust.note_rebuild(_WHAT, final, str(err))
+        if final.exists():
             shutil.rmtree(final)
-        if not (final / "index.json").is_file():
-            frames, index = _build(cfg, det_path, split_lists, ident, key)
-            tmp = root / f"{key}.tmp-{os.getpid()}"
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp.mkdir()
-            frames.memmap(prefix=str(tmp / "td"))
-            (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
-            os.replace(tmp, final)
-    index = json.loads((final / "index.json").read_text(encoding="utf-8"))
-    return FrameStore(TensorDict.load_memmap(str(final / "td")), index, final)
+        frames, index = _build(cfg, det_path, split_lists, ident, key)
+        tmp = root / f"{key}.tmp-{os.getpid()}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        frames.memmap(prefix=str(tmp / "td"))
+        (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
+        os.replace(tmp, final)
+        return _open(final, key)
+
+
+def _open(final: Path, key: str) -> FrameStore:
+    """The cache entry ``final`` as written by :func:`load_frames` for ``key``, or :class:`_BadCache`."""
+    reason = cachetrust.distrust_tree(final)
+    if reason is not None:
+        raise _BadCache(reason)
+    for parent, _, files in os.walk(final):
+        for name in files:
+            if not (name.endswith(".memmap") or name == "meta.json" or (name == "index.json" and parent == str(final))):
+                raise _BadCache(f"{os.path.join(parent, name)} is no file this cache writes")
+    try:
+        index = parse_json((final / "index.json").read_bytes())
+        if not isinstance(index, dict) or index.get("key") != key or index.get("format") != CACHE_FORMAT:
+            raise _BadCache("its index.json is not the index of this cache entry")
+        frames = TensorDict.load_memmap(str(final / "td"), allow_pickle=False)
+        if tuple(frames.batch_size) != (int(index["num_frames"]),):
+            raise _BadCache(f"its frames have batch size {tuple(frames.batch_size)}, its index {index['num_frames']}")
+        return FrameStore(frames, index, final)
+    except _BadCache:
+        raise
+    except Exception as err:  # noqa: BLE001 - any failure to load it as written means a bad entry
+        raise _BadCache(f"cannot be loaded ({type(err).__name__}: {err})") from None
 
 
 def _split_scenes(split: str, cfg: DataConfig) -> list[str]:

@@ -8,7 +8,6 @@ filtered as nuscenes-devkit 1.2.0's ``filter_eval_boxes`` does (class range, poi
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -23,11 +22,11 @@ from streammotp.nusc.classes import (
     TRACKING_CLASSES,
     category_to_tracking_name,
 )
+from streammotp.nusc.jsonfile import parse_json
 from streammotp.nusc.tables import Annotations, check_annotations, index_records, read_table, vectors
 
 
 _NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
-_LINK_DICTS = ("ann_next", "ann_xy", "ann_sample", "ann_instance")  # cached properties: not pickled
 
 
 class DatarootError(ValueError):
@@ -67,28 +66,22 @@ class GroundTruth:
     all_sample_tokens: frozenset[str]  # every sample of the dataroot (to tell 'unknown' from 'not in split')
     predefined: bool
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
-    _links: "AnnotationLinks | bytes" = field(repr=False, compare=False)  # the split's annotations (bytes: pickled)
+    _links: "AnnotationLinks | tuple[bytes, np.ndarray]" = field(repr=False, compare=False)  # (JSON, xy): from the cache
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
     _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
     FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`box_futures` is built for it
 
-    def __getstate__(self) -> dict:
-        """Pickled (the on-disk GT cache) with the annotation links as one nested pickle, unpickled on first
-        use: scoring reads :meth:`box_futures` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
-        entries would be most of a cache read."""
-        state = dict(self.__dict__)
-        if isinstance(state["_links"], AnnotationLinks):
-            state["_links"] = pickle.dumps(state["_links"], protocol=pickle.HIGHEST_PROTOCOL)
-        for name in _LINK_DICTS:
-            state.pop(name, None)
-        return state
-
     @property
     def links(self) -> "AnnotationLinks":
-        """Every annotation of the split's samples, as columns (unpickled on first use)."""
-        if isinstance(self._links, bytes):
-            self._links = pickle.loads(self._links)
+        """Every annotation of the split's samples, as columns. From the on-disk cache (:mod:`.gtcache`) they
+        come as their tokens' JSON text, parsed on first use: scoring reads :meth:`box_futures` and
+        :meth:`split_boxes`, and the ~5 x 10^4-10^6 link entries would be most of a cache read."""
+        if isinstance(self._links, tuple):
+            text, xy = self._links
+            cols = parse_json(text)
+            self._links = AnnotationLinks(token=cols["token"], next=cols["next"], sample=cols["sample"],
+                                          instance=cols["instance"], xy=xy)
         return self._links
 
     @cached_property
