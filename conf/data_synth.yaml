@@ -4,5 +4,6 @@ defaults:
   - _self_
 
 out: ???          # the dataroot to write
+force: false      # overwrite a folder that already holds nuScenes tables or detection files
 progress: true    # tqdm bar over scenes
 workers: 1        # processes simulating scenes in parallel (the output does not depend on it)
