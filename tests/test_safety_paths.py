@@ -1,5 +1,6 @@
 """No data overwritten, nothing written outside its folder: ``motp-data synth`` refuses a folder that
-already holds a dataroot (unless ``force=true``) and names that would leave ``out``."""
+already holds a dataroot (unless ``force=true``) and names that would leave ``out``; scene names that
+become file names cannot leave their folder."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from data_fixtures import TINY_VERSION, copy_dataroot, tiny_dataroot  # noqa: F401
+from data_fixtures import TINY_VERSION, copy_dataroot, tiny_dataroot, tok  # noqa: F401
 from streammotp.world.cli import main as synth
 
 SMALL = ["progress=false", "synth.num_train_scenes=1", "synth.num_val_scenes=1", "synth.frames_per_scene=6",
@@ -50,3 +51,26 @@ def test_synth_never_writes_outside_out(tmp_path, capsys, override):
     assert synth([f"out={out}", *SMALL, override]) == 2
     assert "is not a plain file name" in capsys.readouterr().err
     assert not any(tmp_path.rglob("*.json")) and not (tmp_path / "a").exists()
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "a/b", "..", "/abs/x", "ok name.v2"])
+def test_scene_names_that_become_files_stay_in_their_folder(tiny_dataroot, tmp_path, name):  # noqa: F811
+    """motp-viz / motp-eval figures are named after the scene: a name with '/' or '..' writes in the folder."""
+    from streammotp.viz.scene_figures import render_scene
+
+    root = copy_dataroot(tiny_dataroot, tmp_path / "deep" / "er" / "root")
+    path = root / TINY_VERSION / "scene.json"
+    scenes = json.loads(path.read_text())
+    next(s for s in scenes if s["token"] == tok("scene-0002"))["name"] = name
+    path.write_text(json.dumps(scenes))
+    samples = [s["token"] for s in json.loads((root / TINY_VERSION / "sample.json").read_text())
+               if s["scene_token"] == tok("scene-0002")]
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps({"meta": {}, "results": {t: [] for t in samples}}))
+    out = tmp_path / "deep" / "er" / "figs"
+    written = render_scene(root, TINY_VERSION, results, out, scene=name, frames="0", gif=True)
+    assert len(written) == 2
+    for p in written:
+        assert p.parent == out and p.is_file(), p
+    outside = [p for p in tmp_path.rglob("*") if p.suffix in (".png", ".gif") and p.parent != out and root not in p.parents]
+    assert not outside, outside

@@ -89,6 +89,7 @@ def test_spec_errors_name_file_and_field(tmp_path):
     for broken, msg in [({**base, "colour": 1}, "unknown field"), ({**base, "scales": {"small": {}}}, "'paper'"),
                         ({k: v for k, v in base.items() if k != "metrics"}, "missing field 'metrics'"),
                         ({**base, "grid": {"model.dim": []}}, "grid.model.dim is empty"),
+                        ({**base, "name": "../../x"}, "must be a plain file name"),
                         ({**base, "grid": None, "search": {"objective": "amota", "direction": "up", "params": {"a": "b"}}},
                          "search.direction")]:
         path = tmp_path / "x.yaml"

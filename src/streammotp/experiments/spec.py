@@ -10,6 +10,7 @@ both (the product of the two).
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from omegaconf import OmegaConf
 SWEEPS_DIR = Path(__file__).resolve().parents[3] / "sweeps"
 """The repository's sweep files (the package is installed editable, src layout)."""
 
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # the name is a folder and file name of the sweep's outputs
 _TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot", "search"}
 _SEARCH_KEYS = {"objective", "direction", "n_trials", "n_jobs", "sampler_seed", "params"}
 _SCALE_KEYS = {"seeds", "overrides", "description"}
@@ -161,6 +163,8 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
     for req in ("name", "rows", "metrics", "scales"):
         if req not in data:
             raise ValueError(f"{where}: missing field {req!r}")
+    if not _PLAIN_NAME.fullmatch(str(data["name"])):
+        raise ValueError(f"{where}: name {data['name']!r} must be a plain file name (letters, digits, '_', '-', '.')")
     grid_raw = data.get("grid") or {}
     if not isinstance(grid_raw, dict):
         raise ValueError(f"{where}: 'grid' must map config keys to lists of values")

@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import hashlib
+import re
 from pathlib import Path
 
 from streammotp.data.tables import Dataroot, SceneGT, read_dataroot
 from streammotp.viz import bev
 from streammotp.viz.inputs import VizInputError, load_boxes, load_predictions, result_tokens
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+def file_stem(name: str) -> str:
+    """A file name for a scene name from the tables: only letters, digits, '_', '-' and '.', no leading '.',
+    so that a name like ``../../x`` or ``a/b`` cannot leave the output folder; a changed name gets a short
+    hash of the original, so that two scenes never share a file."""
+    clean = _UNSAFE.sub("_", name).lstrip(".")
+    if clean == name:
+        return name
+    return f"{clean or 'scene'}-{hashlib.sha1(name.encode()).hexdigest()[:8]}"
 
 
 def pick_scene(root: Dataroot, name: str | None, results: str | Path) -> SceneGT:
@@ -47,7 +62,8 @@ def render_scene(dataroot: str | Path, version: str, results: str | Path, out_di
                  predictions: str | Path | None = None, detections: str | Path | None = None,
                  scene: str | None = None, frames: str | None = None, gif: bool = False,
                  style: bev.BevStyle = bev.BevStyle(), root: Dataroot | None = None) -> list[Path]:
-    """Write ``<scene>_f<frame>.png`` per chosen frame (and ``<scene>.gif`` over them); returns the paths."""
+    """Write ``<scene>_f<frame>.png`` per chosen frame (and ``<scene>.gif`` over them; ``<scene>`` is
+    :func:`file_stem` of the name); returns the paths."""
     root = root or read_dataroot(dataroot, version)
     sc = pick_scene(root, scene, results)
     tracks = load_boxes(results, sc.sample_tokens, tracking=True)
@@ -57,13 +73,14 @@ def render_scene(dataroot: str | Path, version: str, results: str | Path, out_di
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    stem = file_stem(sc.name)
     for f in chosen:
         fig = bev.render_frame(sc, f, tracks=tracks, predictions=preds, detections=dets, style=style)
-        path = out / f"{sc.name}_f{f:03d}.png"
+        path = out / f"{stem}_f{f:03d}.png"
         bev.save_png(fig, path)
         written.append(path)
     if gif:
-        path = out / f"{sc.name}.gif"
+        path = out / f"{stem}.gif"
         bev.save_gif(sc, chosen, path, tracks=tracks, predictions=preds, detections=dets, style=style)
         written.append(path)
     return written
