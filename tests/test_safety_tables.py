@@ -1,6 +1,7 @@
 """Corrupt ground truth is refused the same way by the scorer (``motp-score``) and the reader
 (``motp-data info``): exit 2 with one error naming the file, the record (token) and the field; and a
-JSON file nested too deeply for the parser is refused, not a RecursionError."""
+JSON file nested too deeply for the parser is refused, not a RecursionError; a --tp-recall or
+eval.tp_recall outside (0, 1] is refused."""
 
 from __future__ import annotations
 
@@ -88,3 +89,22 @@ def test_deeply_nested_submission_is_refused(tiny_dataroot, tmp_path, capsys, mo
                      "--results", str(results)])
     err = capsys.readouterr().err
     assert rc == 2 and str(results) in err and "not valid JSON" in err, err
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "2", "nan", "inf"])
+def test_tp_recall_outside_0_1_is_refused(tiny_dataroot, tmp_path, capsys, monkeypatch, value):  # noqa: F811
+    from streammotp.evaluation import score
+    from streammotp.tracking.evaluate import EvalConfig
+
+    monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", "off")
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps({"meta": {}, "results": {}}))
+    args = ["--dataroot", str(tiny_dataroot), "--version", TINY_VERSION, "--split", TINY_VAL, "--results", str(results)]
+    with pytest.raises(SystemExit) as exit_:
+        motp_score(args + ["--tp-recall", value])
+    assert exit_.value.code == 2
+    assert "argument --tp-recall: value must be a recall in (0, 1]" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"tp_recall must be a recall in \(0, 1\]"):
+        score(tiny_dataroot, TINY_VERSION, TINY_VAL, results, tp_recall=float(value))
+    with pytest.raises(ValueError, match=r"eval.tp_recall must be a recall in \(0, 1\]"):
+        EvalConfig.from_mapping({"tp_recall": float(value)})

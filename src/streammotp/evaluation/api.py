@@ -9,7 +9,7 @@ from typing import Any
 from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.gtcache import load_cached
-from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
+from streammotp.evaluation.prediction import check_tp_recall, evaluate_prediction, load_predictions, parse_predictions
 from streammotp.evaluation.prediction_sidecar import digest_ahead
 from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
@@ -51,6 +51,7 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
     prediction file's modes from its valid binary companion (:mod:`.prediction_sidecar`), same values.
     Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
     """
+    check_tp_recall(tp_recall)
     with paused_gc():
         return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar)
 

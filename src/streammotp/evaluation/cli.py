@@ -26,6 +26,19 @@ def _parse_classes(text: str) -> tuple[str, ...]:
     return names
 
 
+def _parse_tp_recall(text: str) -> float:
+    from streammotp.evaluation.prediction import check_tp_recall
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    try:
+        return check_tp_recall(value, "value")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="motp-score", description=__doc__.splitlines()[0])
     p.add_argument("--dataroot", required=True, help="nuScenes-format dataroot (real or synthetic)")
@@ -33,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", required=True, help="predefined split (val, mini_val, ...) or a name in <version>/splits.json")
     p.add_argument("--results", required=True, help="tracking submission JSON (nuScenes tracking format)")
     p.add_argument("--predictions", help="prediction file JSON (DESIGN.md 'Formats')")
-    p.add_argument("--tp-recall", type=float, default=None,
+    p.add_argument("--tp-recall", type=_parse_tp_recall, default=None,
                    help="prediction metrics only on detections above the score threshold reaching this recall (paper: 0.6)")
     p.add_argument("--classes", type=_parse_classes, default=TRACKING_CLASSES,
                    help="classes of the prediction metrics: 'all' (default), 'vehicle' (paper Setting 2) or a comma list")

@@ -466,10 +466,20 @@ def _tc_of(pairs: tuple[np.ndarray, np.ndarray] | None, steps: int) -> tuple[flo
     return float(np.mean(per_pair)), len(cur)
 
 
+def check_tp_recall(value: float | None, name: str = "tp_recall") -> float | None:
+    """``value`` if it is a recall the protocol can reach, in (0, 1] (or None: no threshold); else ValueError."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) <= 1.0:
+        raise ValueError(f"{name} must be a recall in (0, 1] (the paper's protocol: 0.6), got {value!r}")
+    return float(value)
+
+
 def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...] = TRACKING_CLASSES,
                         tp_recall: float | None = None, horizons_s: tuple[int, ...] = HORIZONS_S,
                         ks: tuple[int, ...] = TOP_K) -> tuple[dict[str, float], dict[int, list[tuple[PredEntry, str]]]]:
     """Metric dict (DESIGN.md keys) and, per horizon, the scored (entry, GT annotation) pairs."""
+    tp_recall = check_tp_recall(tp_recall)
     with paused_gc():
         return _evaluate_prediction(pf, gt, classes, tp_recall, horizons_s, ks)
 

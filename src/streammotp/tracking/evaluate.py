@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from streammotp.evaluation.prediction import check_tp_recall
 from streammotp.evaluation.prediction_sidecar import sidecar_path
 from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
@@ -72,6 +73,7 @@ class EvalConfig:
             raise ValueError(f"eval.max_boxes={self.max_boxes}: the nuScenes format allows 1..500")
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
+        check_tp_recall(self.tp_recall, "eval.tp_recall")
         self.online()  # its own checks, at composition time
 
     @classmethod
