@@ -107,3 +107,54 @@ def test_run_folder_of_a_gone_claimant_without_checkpoint_is_claimed_again(tmp_p
     (run / "last.pt").write_bytes(b"x")
     with pytest.raises(RunDirTaken):
         claim_run_dir(run)
+
+
+def test_resume_claim_is_taken_over_only_from_a_gone_holder(tmp_path):
+    """A resume claims its folder like a fresh run; the claim passes on when its holder is gone (a dead pid
+    on this host, or a heartbeat older than STALE_S from another host), never while it runs."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from streammotp.engine.rundir import MARKER, STALE_S, RunDirTaken, claim_run_dir, release_run_dir
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "last.pt").write_bytes(b"x")
+    marker = run / MARKER
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    marker.write_text(f"pid {gone.stdout.strip()} on {socket.gethostname()} at 2026-01-01 00:00:00\n")
+    with pytest.raises(RunDirTaken, match="already holds another training run"):
+        claim_run_dir(run)  # a fresh run never takes a folder with checkpoints
+    claim_run_dir(run, resume=True)  # a SIGKILLed run's folder: resumed
+    assert marker.read_text().startswith(f"pid {os.getpid()} ")
+    with pytest.raises(RunDirTaken, match=r"is being written by another training run \(pid \d+ .*only one process"):
+        claim_run_dir(run, resume=True)  # the holder is alive (this process)
+    release_run_dir(run)
+    assert not marker.exists()
+    claim_run_dir(run, resume=True)
+    release_run_dir(run)
+
+    marker.write_text("pid 1 on some-other-host at 2026-01-01 00:00:00\n")  # a job on another node, heartbeat fresh
+    with pytest.raises(RunDirTaken, match="some-other-host"):
+        claim_run_dir(run, resume=True)
+    old = time.time() - STALE_S - 5
+    os.utime(marker, (old, old))  # its heartbeat stopped: a requeued job takes over
+    claim_run_dir(run, resume=True)
+    release_run_dir(run)
+
+
+def test_a_held_claim_keeps_its_heartbeat(tmp_path):
+    import time
+
+    from streammotp.engine.rundir import MARKER, claim_run_dir, release_run_dir
+
+    run = claim_run_dir(tmp_path / "run", heartbeat_s=0.05)
+    old = time.time() - 1000
+    os.utime(run / MARKER, (old, old))
+    deadline = time.monotonic() + 10
+    while (run / MARKER).stat().st_mtime < time.time() - 100 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert (run / MARKER).stat().st_mtime > time.time() - 100, "the holder did not refresh its claim"
+    release_run_dir(run)

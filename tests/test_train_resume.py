@@ -1,9 +1,13 @@
 """motp-train end to end as real processes: MLflow logging, exact resume after SIGKILL, SIGTERM
-checkpoint + resumable status, resume of the same MLflow run with continuous steps."""
+checkpoint + resumable status, resume of the same MLflow run with continuous steps; a resume from a
+lone file or an older file of a run starts a new run (folder and MLflow run); two resumes of one run
+started together: one runs."""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -202,3 +206,82 @@ def test_fresh_run_into_a_taken_run_folder_is_refused(reference, root, tiny_data
     out = res.stdout + res.stderr
     assert "already holds another training run" in out and str(reference) in out
     assert (reference / ck.LAST).read_bytes() == before
+
+
+def _resumed_from(client, run_id: str) -> dict:
+    from streammotp.engine import mlflow_store as ms
+
+    return json.loads(client.get_run(run_id).data.tags[ms.TAG_RESUMED_FROM])
+
+
+def _steps(client, run_id: str) -> list[int]:
+    return [m.step for m in client.get_metric_history(run_id, "loss")]
+
+
+def test_resume_from_a_lone_checkpoint_file_starts_a_new_run_under_the_root(reference, root, tmp_path, in_process):
+    """``resume=/some/dir/model.pt``: that file, into a new run folder under paths.root and a new MLflow run."""
+    lone = tmp_path / "elsewhere" / "model.pt"
+    lone.parent.mkdir()
+    shutil.copy(reference / ck.PREVIOUS, lone)  # the reference run after epoch 2
+    before = (reference / ck.LAST).read_bytes()
+    out = in_process([f"resume={lone}", f"paths.root={root}", "train.progress=false"])
+    run_dir = Path(out["run_dir"])
+    assert out["end_reason"] == "finished" and out["epoch"] == 3
+    assert run_dir.is_relative_to(root / "runs") and run_dir != reference and sorted(os.listdir(lone.parent)) == ["model.pt"]
+    _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)  # continued exactly from that file's epoch 2
+    client = _client(root)
+    ref_id = ck.load(reference / ck.LAST)["mlflow_run_id"]
+    assert out["run_id"] != ref_id
+    assert _resumed_from(client, out["run_id"]) == {"checkpoint": str(lone.resolve()), "epoch": 2, "step": 4,
+                                                    "run_id": ref_id}
+    assert _steps(client, out["run_id"]) == [3] and _steps(client, ref_id) == [1, 2, 3]
+    assert (reference / ck.LAST).read_bytes() == before
+
+
+def test_resume_from_best_pt_older_than_last_pt_starts_a_new_run(reference, root, in_process):
+    """``resume=<run>/best.pt`` resumes from best.pt; since the folder holds a newer last.pt, continuing there
+    would overwrite later epochs and log their MLflow steps twice: a new run folder and MLflow run instead."""
+    run = root / "runs" / "best-older"
+    run.mkdir(parents=True)
+    shutil.copy(reference / ck.LAST, run / ck.LAST)  # epoch 3: the folder's newest
+    shutil.copy(reference / ck.PREVIOUS, run / ck.BEST)  # epoch 2
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    out = in_process([f"resume={run / ck.BEST}", f"paths.root={root}", "train.progress=false"])
+    new = Path(out["run_dir"])
+    assert new != run and new.is_relative_to(root / "runs") and out["epoch"] == 3
+    _assert_same_params(reference / ck.LAST, new / ck.LAST)  # trained epoch 3 from best.pt's epoch 2
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
+    client = _client(root)
+    assert _resumed_from(client, out["run_id"])["checkpoint"] == str(run / ck.BEST)
+    assert _steps(client, out["run_id"]) == [3]
+
+
+def test_two_resumes_of_one_run_started_together_only_one_runs(reference, root):
+    from streammotp.engine.rundir import MARKER
+
+    run = root / "runs" / "twins"
+    run.mkdir(parents=True)
+    for name in (ck.LAST, ck.PREVIOUS):
+        shutil.copy(reference / name, run / name)
+    args = [f"resume={run}", f"paths.root={root}", "train.epochs=4", "logger.enabled=false", "train.progress=false"]
+    procs = [_start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="4") for _ in range(2)]  # the one running holds after epoch 4
+    try:
+        deadline = time.monotonic() + 180
+        while all(p.poll() is None for p in procs) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        done = [p for p in procs if p.poll() is not None]
+        assert len(done) == 1, "both resumes are running (or neither ended)"
+        loser, winner = done[0], next(p for p in procs if p is not done[0])
+        text = loser.stdout.read()
+        assert loser.returncode != 0 and "is being written by another training run" in text and str(run) in text, \
+            text[-3000:]
+        _wait_for_epoch(run, 4, winner)
+        winner.send_signal(signal.SIGTERM)
+        winner.communicate(timeout=120)
+        assert winner.returncode in (0, 128 + signal.SIGTERM)  # its last epoch was done when it was stopped
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    state = ck.load(run / ck.LAST)
+    assert state["epoch"] == 4 and state["step"] == 8 and not (run / MARKER).exists()

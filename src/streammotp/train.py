@@ -5,7 +5,11 @@
     motp-train resume=<mlflow run id | run folder | checkpoint file> [edits]
 
 A resume continues the same MLflow run and run folder from the newest good checkpoint, with the
-checkpoint's config plus the overrides given on this command line (changes recorded as a tag).
+checkpoint's config plus the overrides given on this command line (changes recorded as a tag). A resume
+from a file that is not its folder's newest checkpoint (``resume=<run>/best.pt``), or from outside
+``paths.root`` (a lone ``model.pt``, a downloaded artifact), starts a new run folder under ``paths.root``
+and a new MLflow run tagged ``streammotp.resumed_from``, so no later epoch is overwritten and no MLflow
+step is logged twice. Either way the run claims its folder first (``engine/rundir.py``).
 """
 
 from __future__ import annotations
@@ -56,11 +60,14 @@ def _run_dir(cfg) -> Path:
         return Path(str(cfg.paths.runs)) / now.strftime("%Y-%m-%d") / now.strftime("%H-%M-%S-%f")
 
 
-def merge_resume_config(saved: dict, cfg, overrides: list[str]):
-    """The checkpoint's config with this command line's overrides applied (group choices included)."""
+def merge_resume_config(saved: dict, cfg, overrides: list[str], *, keep_paths: bool = False):
+    """The checkpoint's config with this command line's overrides applied (group choices included);
+    ``keep_paths``: with this command's ``paths`` (a checkpoint from elsewhere writes under this root)."""
     from omegaconf import OmegaConf
 
     merged = OmegaConf.create(saved)
+    if keep_paths:
+        OmegaConf.update(merged, "paths", OmegaConf.to_container(cfg.paths, resolve=True), merge=False, force_add=True)
     for item in overrides:
         key = item.split("=", 1)[0].lstrip("+~")
         if key in _NOT_PARAMS or key.startswith("hydra"):
@@ -95,10 +102,9 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
 
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
-    from streammotp.engine.distributed import broadcast_object, init_distributed, shutdown
-    from streammotp.engine.rundir import RunDirTaken, claim_run_dir
-    from streammotp.engine.signals import StopRequest
-    from streammotp.engine.trainer import Trainer, TrainConfig
+    from streammotp.engine.distributed import broadcast_object, init_distributed
+    from streammotp.engine.rundir import RunDirTaken, claim_run_dir, release_run_dir
+    from streammotp.engine.trainer import TrainConfig
 
     TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))  # fail on bad keys first
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
@@ -110,37 +116,57 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         client = ms.connect(store, timeout_s=float(logger_cfg.connect_timeout_s))  # fails fast and clearly
 
     saved_state = None
-    run_dir = None
-    if cfg.resume:
+    resumed_from = None  # the checkpoint a new run folder (and MLflow run) continues from
+    fresh_dir = _run_dir(cfg)
+    plan = None  # rank 0: (checkpoint file or None, continue in its folder, claimed run folder), or the error
+    if ctx.is_main:
+        try:
+            if cfg.resume:
+                saved_state, used, in_place = ckpt.plan_resume(cfg.resume, cfg.paths.root, client=client)
+                plan = (str(used), in_place, str(claim_run_dir(used.parent if in_place else fresh_dir, resume=in_place)))
+            else:
+                plan = (None, False, str(claim_run_dir(fresh_dir)))
+        except (RunDirTaken, ckpt.CheckpointError) as err:
+            plan = err
+    plan = broadcast_object(ctx, plan)
+    if isinstance(plan, Exception):
+        raise plan
+    used, in_place, run_dir = plan
+    run_dir = Path(run_dir)  # made by its claim
+    try:
+        if used is not None:
+            used = Path(used)
+            saved_state = saved_state or ckpt.load(used)
+            log.info("resuming from %s (epoch %d, step %d)%s", used, saved_state["epoch"], saved_state["step"],
+                     "" if in_place else f" into the new run folder {run_dir}")
+            if int(saved_state.get("world_size", 1)) != ctx.world_size:
+                raise ckpt.CheckpointError(
+                    f"{used} was written by a run of {saved_state.get('world_size', 1)} processes; resume it with the "
+                    f"same number (launch/ddp.sh {saved_state.get('world_size', 1)} or torchrun "
+                    f"--nproc_per_node={saved_state.get('world_size', 1)}), not {ctx.world_size}: each rank's sampler "
+                    f"position is restored")
+            cfg = merge_resume_config(saved_state["config"], cfg,
+                                      _command_line_overrides() if overrides is None else list(overrides),
+                                      keep_paths=not in_place)
+            if not in_place:
+                resumed_from = used
+        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from)
+    finally:
         if ctx.is_main:
-            path = ckpt.resolve_checkpoint(cfg.resume, client=client)
-            run_dir = str(path.parent)
-        run_dir = broadcast_object(ctx, run_dir)
-        if Path(run_dir).joinpath(ckpt.LAST).exists() or Path(run_dir).joinpath(ckpt.PREVIOUS).exists():
-            saved_state, used = ckpt.load_latest(run_dir)
-        else:
-            used = Path(run_dir)
-            saved_state = ckpt.load(used)
-        log.info("resuming from %s (epoch %d, step %d)", used, saved_state["epoch"], saved_state["step"])
-        if int(saved_state.get("world_size", 1)) != ctx.world_size:
-            raise ckpt.CheckpointError(
-                f"{used} was written by a run of {saved_state.get('world_size', 1)} processes; resume it with the "
-                f"same number (torchrun --nproc_per_node={saved_state.get('world_size', 1)} or launch/ddp.sh), "
-                f"not {ctx.world_size}: each rank's sampler position is restored")
-        cfg = merge_resume_config(saved_state["config"], cfg,
-                                 _command_line_overrides() if overrides is None else list(overrides))
-    else:
-        claimed = None
-        if ctx.is_main:
-            try:
-                claimed = str(claim_run_dir(_run_dir(cfg)))
-            except RunDirTaken as err:
-                claimed = err
-        claimed = broadcast_object(ctx, claimed)
-        if isinstance(claimed, RunDirTaken):
-            raise claimed
-        run_dir = claimed
-    run_dir = Path(run_dir)  # a resumed run's folder exists; a fresh one was made by its claim
+            release_run_dir(run_dir)
+
+
+def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None, resumed_from: Path | None) -> dict[str, Any]:
+    """:func:`run_training` once the run folder is claimed: build, open the MLflow run, fit."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.engine.distributed import shutdown
+    from streammotp.engine.signals import StopRequest
+    from streammotp.engine.trainer import Trainer, TrainConfig
+
+    logger_cfg = cfg.logger
 
     config_dict = OmegaConf.to_container(cfg, resolve=True)
     config_dict = {k: v for k, v in config_dict.items() if k != "hydra"}
@@ -158,7 +184,11 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
-        if saved_state and saved_state.get("mlflow_run_id"):
+        if resumed_from is not None:
+            tags[ms.TAG_RESUMED_FROM] = json.dumps({"checkpoint": str(resumed_from), "epoch": saved_state["epoch"],
+                                                    "step": saved_state["step"],
+                                                    "run_id": saved_state.get("mlflow_run_id")})
+        if saved_state and saved_state.get("mlflow_run_id") and resumed_from is None:
             run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
                                heartbeat_s=float(logger_cfg.heartbeat_s))
             logged = run.logged_params()
@@ -179,7 +209,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
             run.log_params(params)
         run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
         log.info("MLflow run %s in %s", run.run_id, store.tracking_uri)
-    elif saved_state:
+    elif saved_state and resumed_from is None:
         run = ms.NullRunLogger(saved_state.get("mlflow_run_id"))
 
     trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx, run_dir=run_dir,

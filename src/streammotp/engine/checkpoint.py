@@ -9,7 +9,7 @@ indexed by rank), ``world_size``, ``config`` (resolved config, plain dict), ``ml
 A run folder keeps ``last.pt`` (every epoch), ``last.prev.pt`` (the one before) and ``best.pt``.
 ``load_latest`` detects a torn or truncated ``last.pt`` (clear error, logged) and falls back to
 ``last.prev.pt``. ``resolve_checkpoint`` turns ``resume=`` / ``ckpt=`` (a file, a run folder or an
-MLflow run id) into a file path.
+MLflow run id) into a file path; ``plan_resume`` says whether a resume continues in that file's folder.
 """
 
 from __future__ import annotations
@@ -140,6 +140,29 @@ def load_latest(folder: str | Path) -> tuple[dict[str, Any], Path]:
             log.error("%s; trying the previous checkpoint", err)
             errors.append(str(err))
     raise CheckpointError(f"no usable checkpoint in {folder}" + (": " + "; ".join(errors) if errors else ""))
+
+
+def plan_resume(ref: str | Path, root: str | Path, *, client=None) -> tuple[dict[str, Any], Path, bool]:
+    """The checkpoint ``resume=ref`` names, loaded: (state, the file read, whether to continue in its folder).
+
+    A run folder or run id resumes from its newest good checkpoint (:func:`load_latest`); a file, from that
+    file. The run continues in the file's folder only when that folder is under ``root`` and the file is
+    its newest checkpoint (no fewer steps than :func:`load_latest` finds there): otherwise continuing there
+    would overwrite later epochs and log MLflow steps twice, so the caller starts a new run folder (and a
+    new MLflow run) from it.
+    """
+    path = resolve_checkpoint(ref, client=client)
+    folder = path.parent
+    latest = None
+    if (folder / LAST).exists() or (folder / PREVIOUS).exists():
+        try:
+            latest = load_latest(folder)
+        except CheckpointError:
+            latest = None
+    state, used = latest if path.name == LAST and latest is not None else (load(path), path)
+    newest = latest is not None and int(state["step"]) >= int(latest[0]["step"])
+    under_root = folder.resolve().is_relative_to(Path(root).expanduser().resolve())
+    return state, used, newest and under_root
 
 
 def rng_state() -> dict[str, Any]:
