@@ -1,4 +1,4 @@
-"""Training throughput (frames/s) of the default config: 1 process vs torchrun with 2 processes.
+"""Training throughput (frames/s) of the default config: 1 process vs DDP with 2 processes (launch/ddp.sh).
 
     python -m bench bench_train [--steps=N] [--nproc=2] [--device=cpu|cuda] [--home=DIR]
 
@@ -73,7 +73,7 @@ def main(argv: list[str]) -> int:
         _run(home, 1, 2, device, 1, "warmup"),
         _run(home, 1, steps, device, nproc if device == "cpu" else 0, f"1 process x {nproc} threads"),
         _run(home, 1, steps, device, 1, "1 process x 1 thread"),
-        _run(home, nproc, steps, device, 1, f"torchrun {nproc} processes x 1 thread"),
+        _run(home, nproc, steps, device, 1, f"DDP {nproc} processes x 1 thread"),
     ][1:]
     print(f"\ntraining throughput, default config ({device}, {cores} cores, {platform.processor() or platform.machine()})")
     print(f"{'setting':<36} {'frames/s':>10} {'epoch s':>9} {'wall s':>8}")

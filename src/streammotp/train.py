@@ -1,7 +1,8 @@
 """``motp-train``: train StreamMOTP (Hydra app on conf/config.yaml).
 
     motp-train [key=value ...]                      one process
-    torchrun --nproc_per_node=N -m streammotp.train   DDP (gloo on CPU, NCCL on CUDA); launch/ddp.sh
+    launch/ddp.sh N [key=value ...]                 DDP on this machine (gloo on CPU, NCCL on CUDA), no open port
+    torchrun --nnodes=M --nproc_per_node=N ... -m streammotp.train   DDP across machines (launch/SLURM.md)
     motp-train resume=<mlflow run id | run folder | checkpoint file> [edits]
 
 A resume continues the same MLflow run and run folder from the newest good checkpoint, with the

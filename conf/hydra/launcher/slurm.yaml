@@ -1,6 +1,6 @@
 # SLURM through hydra-submitit-launcher 1.2.0 (`submitit_slurm`), extended: one job per sweep cell; DDP inside the job
-# (the cell runs `torchrun --standalone --nproc_per_node=<gpus_per_node>` for training when
-# sweep.nproc > 1). Preemption/timeout: submitit sends SIGUSR2/SIGTERM `signal_delay_s` before the end,
+# (the cell runs `python -m streammotp.engine.spawn <sweep.nproc>` for training when
+# sweep.nproc > 1: ranks on the job's node, no port beyond loopback). Preemption/timeout: submitit sends SIGUSR2/SIGTERM `signal_delay_s` before the end,
 # the trainer checkpoints and ends its MLflow run resumable, and the requeued job (max_num_timeout
 # requeues) or a re-run of the sweep resumes the cell from its checkpoint (cells are keyed by the
 # hash of their resolved config). Compute nodes cannot reach a 127.0.0.1 server: set

@@ -1,6 +1,8 @@
-"""One process or DDP under ``torchrun``: who am I, which device, and collective helpers.
+"""One process or DDP (``engine.spawn`` on one machine, ``torchrun`` across machines): who am I, which
+device, and collective helpers.
 
-``torchrun`` sets ``RANK``/``WORLD_SIZE``/``LOCAL_RANK``; without them this is a single process.
+The launcher sets ``RANK``/``WORLD_SIZE``/``LOCAL_RANK``; without them this is a single process. The ranks
+meet through the file ``engine.spawn`` names (no port), else torchrun's ``env://`` rendezvous.
 Backend: NCCL when the process owns a CUDA device, gloo on CPU. On CPU each rank gets
 ``threads_per_rank`` threads (0 = torch's default in one process, 1 per rank under DDP) so N ranks
 do not oversubscribe the cores.
@@ -14,6 +16,8 @@ from datetime import timedelta
 
 import torch
 import torch.distributed as dist
+
+from streammotp.engine.spawn import INIT_ENV
 
 
 @dataclass
@@ -33,7 +37,7 @@ class DistContext:
 
 
 def init_distributed(device: str = "auto", threads_per_rank: int = 0, timeout_s: float = 600) -> DistContext:
-    """Read torchrun's environment, pick the device, init the process group (when world_size > 1)."""
+    """Read the launcher's environment, pick the device, init the process group (when world_size > 1)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     local = int(os.environ.get("LOCAL_RANK", "0"))
@@ -49,8 +53,8 @@ def init_distributed(device: str = "auto", threads_per_rank: int = 0, timeout_s:
         if threads > 0:
             torch.set_num_threads(threads)
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if use_cuda else "gloo", rank=rank, world_size=world,
-                                timeout=timedelta(seconds=timeout_s))
+        dist.init_process_group("nccl" if use_cuda else "gloo", init_method=os.environ.get(INIT_ENV) or None,
+                                rank=rank, world_size=world, timeout=timedelta(seconds=timeout_s))
     return DistContext(rank, world, local, dev)
 
 

@@ -245,7 +245,7 @@ class Trainer:
         if saved_world != self.ctx.world_size:
             raise ckpt.CheckpointError(
                 f"checkpoint was written by a run of world size {saved_world}; resume it with the same number of "
-                f"processes (torchrun --nproc_per_node={saved_world}), not {self.ctx.world_size}")
+                f"processes (launch/ddp.sh {saved_world}), not {self.ctx.world_size}")
         self.objective.load_model_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         load_scheduler_state(self.scheduler, state["scheduler"])

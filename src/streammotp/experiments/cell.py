@@ -14,7 +14,7 @@
 The sweep context comes from environment variables set by the sweep command (they cross every
 launcher: joblib workers, submitit jobs, SLURM): ``STREAMMOTP_SWEEP`` (name),
 ``STREAMMOTP_SWEEP_RUN`` (parent run id), ``STREAMMOTP_SWEEP_NPROC`` (DDP processes per cell,
-via torchrun) and ``STREAMMOTP_SWEEP_OBJECTIVE`` (the metric returned to an Optuna sweeper).
+via ``streammotp.engine.spawn``) and ``STREAMMOTP_SWEEP_OBJECTIVE`` (the metric returned to an Optuna sweeper).
 """
 
 from __future__ import annotations
@@ -106,13 +106,13 @@ def _train_in_process(cfg) -> dict[str, Any]:
     return run_training(cfg)
 
 
-def _train_torchrun(overrides: list[str], extra: list[str], nproc: int, run_dir: Path) -> None:
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}",
-           "-m", "streammotp.train", *overrides, *extra, f"hydra.run.dir={run_dir}"]
+def _train_ddp(overrides: list[str], extra: list[str], nproc: int, run_dir: Path) -> None:
+    """DDP on this machine through ``streammotp.engine.spawn`` (no port beyond loopback)."""
+    cmd = [sys.executable, "-m", "streammotp.engine.spawn", str(nproc), *overrides, *extra, f"hydra.run.dir={run_dir}"]
     log.info("training with DDP: %s", " ".join(cmd))
     proc = subprocess.run(cmd)
     if proc.returncode != 0:
-        raise RuntimeError(f"torchrun training exited with {proc.returncode}")
+        raise RuntimeError(f"DDP training exited with {proc.returncode}")
 
 
 def _evaluate(cfg) -> tuple[dict[str, float], str | None]:
@@ -237,7 +237,7 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
     if ctx.nproc > 1:
         extra = [f"logger.run_name=cell-{h}"] + ([f"logger.sweep={ctx.name}"] if ctx.name else [])
         extra += [f"resume={resume}"] if resume else []
-        _train_torchrun(overrides, extra, ctx.nproc, out_dir / "train")
+        _train_ddp(overrides, extra, ctx.nproc, out_dir / "train")
     else:
         with open_dict(cfg):
             cfg.resume = resume

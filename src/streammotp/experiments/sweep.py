@@ -5,7 +5,7 @@ Runs one sweep file (``sweeps/<name>.yaml``) as a Hydra multirun of sweep cells
 grid; one child run per cell), and prints/saves its paper-style table and plot.
 
 Arguments: ``sweep.scale=small|paper`` (default small), ``sweep.seeds=[0,1,2]`` (default: the
-scale's), ``sweep.nproc=N`` (DDP processes per cell, via torchrun), ``sweep.new=true`` (a fresh
+scale's), ``sweep.nproc=N`` (DDP processes per cell, via ``streammotp.engine.spawn``), ``sweep.new=true`` (a fresh
 sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
 command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``,
 ``train.epochs=3``.
