@@ -7,8 +7,11 @@ index when it has none) and the field. numpy and the stdlib only: ``motp-score``
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Container, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import chain, repeat
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -43,14 +46,15 @@ def index_records(path: Path, name: str, records: Sequence[Any], error: type[Exc
     """token -> record, after checking that every record is an object with the fields ``FIELDS[name]`` and a
     string token that no other record has."""
     need = set(FIELDS[name])
-    for i, rec in enumerate(records):
-        if type(rec) is not dict or not rec.keys() >= need:
+    if not (set(map(type, records)) <= {dict} and all(map(operator.ge, map(dict.keys, records), repeat(need)))):
+        for i, rec in enumerate(records):
             if not isinstance(rec, dict):
                 raise error(f"{path}: record {i} is not an object")
-            raise error(f"{path}: record {i} (token {rec.get('token')!r}) is missing field "
-                        f"{sorted(need - rec.keys())[0]!r}")
-    tokens = [r["token"] for r in records]
-    if not all(type(t) is str for t in tokens):
+            if not need.issubset(rec):
+                raise error(f"{path}: record {i} (token {rec.get('token')!r}) is missing field "
+                            f"{sorted(need - rec.keys())[0]!r}")
+    tokens = list(map(itemgetter("token"), records))
+    if not set(map(type, tokens)) <= {str}:
         i = next(i for i, t in enumerate(tokens) if type(t) is not str)
         raise error(f"{path}: record {i} field 'token' must be a string, got {tokens[i]!r}")
     out = dict(zip(tokens, records))
@@ -64,26 +68,36 @@ def index_records(path: Path, name: str, records: Sequence[Any], error: type[Exc
 
 def vectors(path: Path, records: Sequence[dict], key: str, n: int, error: type[Exception]) -> np.ndarray:
     """float64 [len(records), n] of field ``key``: lists of ``n`` finite numbers, else ``error`` naming the record."""
-    try:
-        out = np.asarray([r[key] for r in records])
-        if out.shape == (len(records), n) and out.dtype.kind in "iuf" and np.isfinite(out).all():
-            return out.astype(np.float64, copy=False)
-    except (TypeError, ValueError):
-        pass
+    col = list(map(itemgetter(key), records))
+    if set(map(type, col)) <= {list} and set(map(len, col)) <= {n}:  # the checks at C speed; then the first bad
+        flat = list(chain.from_iterable(col))
+        if set(map(type, flat)) <= {float, int}:
+            out = _floats(flat)
+            if out is not None and np.isfinite(out).all():
+                return out.reshape(len(col), n)
     for r in records:
         v = r[key]
         if (not isinstance(v, list) or len(v) != n
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
             raise error(f"{path}: record {r['token']!r} field {key!r} must be a list of {n} numbers, got {v!r}")
-        if not np.isfinite(v).all():
+        out = _floats(v)
+        if out is None or not np.isfinite(out).all():
             raise error(f"{path}: record {r['token']!r} field {key!r} is not finite: {v!r}")
-    return np.zeros((0, n))
+    return np.array(col, dtype=np.float64).reshape(len(col), n)
+
+
+def _floats(values: list) -> np.ndarray | None:
+    """float64 of ``values`` (numbers); None for an integer too large for a float."""
+    try:
+        return np.array(values, dtype=np.float64)
+    except OverflowError:
+        return None
 
 
 def integers(path: Path, records: Sequence[dict], key: str, error: type[Exception]) -> np.ndarray:
     """int64 [len(records)] of field ``key``: non-negative integers (not strings, floats or booleans)."""
-    values = [r[key] for r in records]
-    if not all(type(v) is int and v >= 0 for v in values):
+    values = list(map(itemgetter(key), records))
+    if not (set(map(type, values)) <= {int} and min(values, default=0) >= 0):
         bad = next(r for r, v in zip(records, values) if not (type(v) is int and v >= 0))
         raise error(f"{path}: record {bad['token']!r} field {key!r} must be a non-negative integer, got {bad[key]!r}")
     return np.asarray(values, dtype=np.int64).reshape(len(values))
@@ -92,6 +106,17 @@ def integers(path: Path, records: Sequence[dict], key: str, error: type[Exceptio
 def check_pointers(path: Path, records: Sequence[dict], key: str, targets: Container[str], what: str,
                    error: type[Exception], *, empty_ok: bool = False) -> None:
     """Every record's field ``key`` is a string token found in ``targets`` (``''`` allowed with ``empty_ok``)."""
+    try:
+        values = set(map(itemgetter(key), records))
+    except TypeError:  # an unhashable value: named below
+        values = None
+    if values is not None and set(map(type, values)) <= {str}:
+        unknown = values.difference(targets) if isinstance(targets, (set, frozenset, dict)) else \
+            {v for v in values if v not in targets}
+        if empty_ok:
+            unknown.discard("")
+        if not unknown:
+            return
     for r in records:
         v = r[key]
         if type(v) is not str:
