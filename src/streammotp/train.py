@@ -124,7 +124,8 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         try:
             if cfg.resume:
                 saved_state, used, in_place = ckpt.plan_resume(cfg.resume, cfg.paths.root, client=client)
-                plan = (str(used), in_place, str(claim_run_dir(used.parent if in_place else fresh_dir, resume=in_place)))
+                claimed = claim_run_dir(used.parent if in_place else fresh_dir, resume=in_place)
+                plan = (str(used), in_place, str(claimed))
             else:
                 plan = (None, False, str(claim_run_dir(fresh_dir)))
         except (RunDirTaken, ckpt.CheckpointError) as err:
@@ -157,7 +158,8 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
             release_run_dir(run_dir)
 
 
-def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None, resumed_from: Path | None) -> dict[str, Any]:
+def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
+           resumed_from: Path | None) -> dict[str, Any]:
     """:func:`run_training` once the run folder is claimed: build, open the MLflow run, fit."""
     from omegaconf import OmegaConf
 

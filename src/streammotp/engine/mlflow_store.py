@@ -49,7 +49,7 @@ TAG_RESUMABLE = "streammotp.resumable"  # "true" when the run stopped early with
 TAG_CHECKPOINT = "streammotp.checkpoint"  # absolute path of the run's last checkpoint
 TAG_END_REASON = "streammotp.end_reason"  # finished | time_limit | signal:SIGTERM | error:<type>
 TAG_TRAIN_RUN = "streammotp.train_run_id"  # on eval runs: the training run evaluated
-TAG_RESUMED_FROM = "streammotp.resumed_from"  # a new run continuing a checkpoint from elsewhere: {checkpoint, epoch, step, run_id}
+TAG_RESUMED_FROM = "streammotp.resumed_from"  # a new run from a checkpoint: {checkpoint, epoch, step, run_id}
 
 HEARTBEAT_S = 30.0
 DEAD_AFTER_S = 180.0  # a RUNNING run whose heartbeat is older than this is dead (missed >= 3 beats)

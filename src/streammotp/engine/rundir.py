@@ -55,8 +55,9 @@ def claim_run_dir(run_dir: str | Path, *, resume: bool = False, heartbeat_s: flo
                               f"elsewhere (hydra.run.dir=...) or continue that one (resume=...)")
         checkpoints = [name for name in (LAST, PREVIOUS, BEST) if (run_dir / name).exists()]
         if checkpoints and not resume:
-            raise RunDirTaken(f"run folder {run_dir} already holds another training run (its {', '.join(checkpoints)}); "
-                              f"start this one elsewhere (hydra.run.dir=...) or continue that one (resume=...)")
+            raise RunDirTaken(f"run folder {run_dir} already holds another training run (its "
+                              f"{', '.join(checkpoints)}); start this one elsewhere (hydra.run.dir=...) or continue "
+                              f"that one (resume=...)")
         text = f"pid {os.getpid()} on {socket.gethostname()} at {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
         tmp = run_dir / f"{MARKER}.{os.getpid()}.tmp"
         tmp.write_text(text)

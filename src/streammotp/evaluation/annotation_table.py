@@ -23,8 +23,8 @@ from __future__ import annotations
 import contextlib
 import mmap
 import re
-from pathlib import Path
 from collections.abc import Collection
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,7 +40,8 @@ _WHITESPACE[list(b" \t\r\n")] = True
 _PREFIX = 8  # bytes of a token packed into one uint64 for the first lookup
 
 
-def read_split_annotations(path: str | Path, sample_tokens: set[str], known: Collection[str]) -> list[dict[str, Any]] | None:
+def read_split_annotations(path: str | Path, sample_tokens: set[str],
+                           known: Collection[str]) -> list[dict[str, Any]] | None:
     """Entries of the annotation table at ``path`` whose ``sample_token`` is in ``sample_tokens``, in file order,
     when every entry's ``sample_token`` is in ``known``; None where the cut cannot vouch for that."""
     path = Path(path)

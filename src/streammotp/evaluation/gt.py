@@ -66,7 +66,7 @@ class GroundTruth:
     all_sample_tokens: frozenset[str]  # every sample of the dataroot (to tell 'unknown' from 'not in split')
     predefined: bool
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
-    _links: "AnnotationLinks | tuple[bytes, np.ndarray]" = field(repr=False, compare=False)  # (JSON, xy): from the cache
+    _links: "AnnotationLinks | tuple[bytes, np.ndarray]" = field(repr=False, compare=False)  # tuple: from the cache
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
     _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
@@ -277,8 +277,8 @@ def _split_annotations(path: Path, in_split: set[str], samples: dict[str, dict],
     index = index_records(path, "sample_annotation", read_table(path, "sample_annotation", DatarootError),
                           DatarootError)
     every = check_annotations(path, index, samples, instances, DatarootError)
-    rows = [i for i, a in enumerate(index.values()) if a["sample_token"] in in_split]
     records = list(index.values())
+    rows = [i for i, a in enumerate(records) if a["sample_token"] in in_split]
     return [records[i] for i in rows], Annotations(every.xyz[rows], every.wlh[rows], every.rotation[rows],
                                                    every.points[rows])
 

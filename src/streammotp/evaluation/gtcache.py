@@ -10,8 +10,9 @@ the same folder, fsync, then ``os.replace``), so concurrent scorers never read a
 Location: ``$STREAMMOTP_SCORE_CACHE`` if set (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/streammotp/score`` (default ``~/.cache/streammotp/score``). A file is ``.npy`` records
 back to back (read with ``allow_pickle=False``), the first a JSON head (the key, the tokens and the names
-of the records after it): reading it runs no code. A cache file or folder not owned by this user, writable by everyone, or that fails its checks
-is never read: the GT is rebuilt from the tables, with one line on stderr (:mod:`streammotp.cachetrust`).
+of the records after it): reading it runs no code. A cache file or folder not owned by this user,
+writable by everyone, or that fails its checks is never read: the GT is rebuilt from the tables, with
+one line on stderr (:mod:`streammotp.cachetrust`).
 """
 
 from __future__ import annotations
@@ -194,7 +195,8 @@ def _from_arrays(meta: dict, arrays: dict[str, np.ndarray]) -> GroundTruth:
     ego = _member(arrays, "ego", np.float64, 2, (3,))
     boxes, racks = _member(arrays, "boxes", np.int64, 1), _member(arrays, "racks", np.int64, 1)
     cls, xyz = _member(arrays, "cls", np.int64, 1), _member(arrays, "xyz", np.float64, 2, (3,))
-    origin, axes = _member(arrays, "rack_origin", np.float64, 2, (3,)), _member(arrays, "rack_axes", np.float64, 3, (3, 3))
+    origin = _member(arrays, "rack_origin", np.float64, 2, (3,))
+    axes = _member(arrays, "rack_axes", np.float64, 3, (3, 3))
     n_boxes = len(cls)
     fut_xy = _member(arrays, "future_xy", np.float64, 3, (2 * GroundTruth.FUTURE_SECONDS, 2))
     fut_t = _member(arrays, "future_t", np.float64, 2, (2 * GroundTruth.FUTURE_SECONDS,))
