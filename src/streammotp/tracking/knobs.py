@@ -15,6 +15,8 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from streammotp.nusc.jsonfile import parse_json
+
 PREFIX = "tracker_knobs-"
 
 
@@ -49,7 +51,7 @@ def load_knobs(path: str | Path) -> dict[str, Any]:
     """The knobs of a knob file; a clear error naming the file when it is not one."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = parse_json(path.read_bytes())
     except (OSError, ValueError) as err:
         raise ValueError(f"{path}: not a readable tracker knob file ({err})") from None
     knobs = data.get("knobs") if isinstance(data, dict) else None
