@@ -39,7 +39,7 @@ def _identity(path: Path) -> tuple[int, int]:
     return st.st_ino, st.st_mtime_ns
 
 
-# ---- the GT score cache (motp-score as a real process) ----
+# ---- the GT score cache ----
 
 @pytest.fixture(scope="module")
 def scored(synth_dataroot, tmp_path_factory):
@@ -71,16 +71,14 @@ def _plant_object_record(path: Path, marker: Path) -> None:
         np.lib.format.write_array(f, np.array([Plant(marker)], dtype=object), allow_pickle=True)
 
 
-@pytest.mark.parametrize("plant", ["pickle", "npy_object_record"])
-def test_gt_cache_planted_pickle_runs_nothing_then_warm(synth_dataroot, scored, tmp_path, plant):
+def test_gt_cache_planted_pickle_runs_nothing_then_warm(synth_dataroot, scored, tmp_path):
+    """motp-score as real processes: a pickle where the cache file is read (and where the earlier format's
+    was) runs nothing; the rebuilt file serves the next run, with the same metrics."""
     cache, marker = tmp_path / "cache", tmp_path / "marker"
     cache.mkdir(mode=0o700)
     path = _cache_file(cache, synth_dataroot)
-    if plant == "pickle":
-        for p in (path, path.with_suffix(".pkl")):  # the file read now and the one an earlier format read
-            p.write_bytes(pickle.dumps(Plant(marker)))
-    else:
-        _plant_object_record(path, marker)
+    for p in (path, path.with_suffix(".pkl")):
+        p.write_bytes(pickle.dumps(Plant(marker)))
     first = _score(synth_dataroot, scored, cache)
     assert first.returncode == 0, first.stderr
     assert not marker.exists(), "the planted pickle ran"
@@ -89,28 +87,55 @@ def test_gt_cache_planted_pickle_runs_nothing_then_warm(synth_dataroot, scored, 
     second = _score(synth_dataroot, scored, cache)
     assert second.returncode == 0 and second.stderr == "", second.stderr
     assert _identity(path) == stamp, "the run after the rebuild did not use the cache"
-    assert json.loads(second.stdout) == json.loads(first.stdout)
-    if plant == "pickle":
-        off = _score(synth_dataroot, scored, "off")
-        assert json.loads(off.stdout) == json.loads(second.stdout), "the cached GT scores differently"
+    assert json.loads(second.stdout) == json.loads(first.stdout), "the cached GT scores differently"
 
 
-@pytest.mark.parametrize("how", ["world_writable", "other_owner"])
-def test_gt_cache_not_owned_or_world_writable_is_rebuilt(synth_dataroot, scored, tmp_path, how):
-    cache = tmp_path / "cache"
-    assert _score(synth_dataroot, scored, cache).returncode == 0
+def _same_gt(a, b) -> None:
+    assert a.sample_tokens == b.sample_tokens and a.all_sample_tokens == b.all_sample_tokens
+    assert a.sample_timestamp == b.sample_timestamp and a.ann_next == b.ann_next and a.ann_xy == b.ann_xy
+    for x, y in zip([s for sc in a.scenes for s in sc.samples], [s for sc in b.scenes for s in sc.samples]):
+        assert (x.token, x.timestamp, x.ann, x.instance) == (y.token, y.timestamp, y.ann, y.instance)
+        for f in ("ego_xyz", "cls", "xyz"):
+            np.testing.assert_array_equal(getattr(x, f), getattr(y, f))
+        np.testing.assert_array_equal(x.racks.axes, y.racks.axes)
+    for u, v in zip(a.box_futures(), b.box_futures()):
+        np.testing.assert_array_equal(u, v)
+
+
+@pytest.mark.parametrize("how", ["npy_object_record", "world_writable", "other_owner", "symlink"])
+def test_gt_cache_untrusted_file_is_rebuilt_then_warm(synth_dataroot, tmp_path, monkeypatch, capfd, how):
+    from streammotp.evaluation.gt import GroundTruth
+
+    cache, marker = tmp_path / "cache", tmp_path / "marker"
+    monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", str(cache))
+    gtcache.load_cached(synth_dataroot, SYNTH_VERSION, SYNTH_VAL)
     path = _cache_file(cache, synth_dataroot)
-    if how == "world_writable":
+    if how == "npy_object_record":
+        with open(path, "wb") as f:  # its first .npy record an object array: a pickle inside the .npy
+            np.lib.format.write_array(f, np.array([Plant(marker)], dtype=object), allow_pickle=True)
+    elif how == "world_writable":
         path.chmod(0o666)
-    else:
+    elif how == "other_owner":
         if os.getuid() != 0:
             pytest.skip("giving a file to another user needs root")
         os.chown(path, os.getuid() + 4242, -1)
-    again = _score(synth_dataroot, scored, cache)
-    assert again.returncode == 0 and str(path) in again.stderr and "not loaded" in again.stderr, again.stderr
-    st = path.stat()
-    assert st.st_uid == os.getuid() and not st.st_mode & 0o002, "the rebuilt file is this user's, private"
-    assert _score(synth_dataroot, scored, cache).stderr == ""
+    else:
+        elsewhere = tmp_path / "elsewhere.arrays"
+        path.rename(elsewhere)
+        path.symlink_to(elsewhere)
+    capfd.readouterr()
+    rebuilt = gtcache.load_cached(synth_dataroot, SYNTH_VERSION, SYNTH_VAL)
+    err = capfd.readouterr().err
+    assert not marker.exists(), "the planted pickle ran"
+    assert err.count("\n") == 1 and str(path) in err and "not loaded" in err, err
+    st = os.lstat(path)
+    assert st.st_uid == os.getuid() and not st.st_mode & 0o002 and not path.is_symlink(), "rebuilt: this user's"
+    stamp = _identity(path)
+    warm = gtcache.load_cached(synth_dataroot, SYNTH_VERSION, SYNTH_VAL)
+    assert capfd.readouterr().err == "" and _identity(path) == stamp, "the load after the rebuild missed the cache"
+    plain = GroundTruth.load(synth_dataroot, SYNTH_VERSION, SYNTH_VAL)
+    _same_gt(rebuilt, plain)
+    _same_gt(warm, plain)
 
 
 # ---- the frame cache (load_frames, what motp-train calls) ----

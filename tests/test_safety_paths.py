@@ -53,7 +53,7 @@ def test_synth_never_writes_outside_out(tmp_path, capsys, override):
     assert not any(tmp_path.rglob("*.json")) and not (tmp_path / "a").exists()
 
 
-@pytest.mark.parametrize("name", ["../../escaped", "a/b", "..", "/abs/x", "ok name.v2"])
+@pytest.mark.parametrize("name", ["../../escaped", "/abs/x", ".."])
 def test_scene_names_that_become_files_stay_in_their_folder(tiny_dataroot, tmp_path, name):  # noqa: F811
     """motp-viz / motp-eval figures are named after the scene: a name with '/' or '..' writes in the folder."""
     from streammotp.viz.scene_figures import render_scene

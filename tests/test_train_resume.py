@@ -1,7 +1,7 @@
 """motp-train end to end as real processes: MLflow logging, exact resume after SIGKILL, SIGTERM
 checkpoint + resumable status, resume of the same MLflow run with continuous steps; a resume from a
-lone file or an older file of a run starts a new run (folder and MLflow run); two resumes of one run
-started together: one runs."""
+lone file or an older file of a run starts a new run (folder and MLflow run); of two resumes of one run
+only one runs."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import torch
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("train_resume")]  # one worker builds the reference run
 
 TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
               "model.num_modes=3"]
@@ -256,32 +256,28 @@ def test_resume_from_best_pt_older_than_last_pt_starts_a_new_run(reference, root
     assert _steps(client, out["run_id"]) == [3]
 
 
-def test_two_resumes_of_one_run_started_together_only_one_runs(reference, root):
-    from streammotp.engine.rundir import MARKER
+def test_a_second_resume_of_a_run_being_resumed_is_refused(reference, root, in_process):
+    """Two resumes of one run folder: the one that claimed it runs; the other stops with an error naming the
+    holder before it writes anything, and the claim is gone once the first has ended."""
+    from streammotp.engine.rundir import MARKER, RunDirTaken
 
     run = root / "runs" / "twins"
     run.mkdir(parents=True)
     for name in (ck.LAST, ck.PREVIOUS):
         shutil.copy(reference / name, run / name)
     args = [f"resume={run}", f"paths.root={root}", "train.epochs=4", "logger.enabled=false", "train.progress=false"]
-    procs = [_start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="4") for _ in range(2)]  # the one running holds after epoch 4
+    first = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="4")  # holds its claim after epoch 4's checkpoint
     try:
-        deadline = time.monotonic() + 180
-        while all(p.poll() is None for p in procs) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        done = [p for p in procs if p.poll() is not None]
-        assert len(done) == 1, "both resumes are running (or neither ended)"
-        loser, winner = done[0], next(p for p in procs if p is not done[0])
-        text = loser.stdout.read()
-        assert loser.returncode != 0 and "is being written by another training run" in text and str(run) in text, \
-            text[-3000:]
-        _wait_for_epoch(run, 4, winner)
-        winner.send_signal(signal.SIGTERM)
-        winner.communicate(timeout=120)
-        assert winner.returncode in (0, 128 + signal.SIGTERM)  # its last epoch was done when it was stopped
+        _wait_for_epoch(run, 4, first)
+        before = (run / ck.LAST).read_bytes()
+        with pytest.raises(RunDirTaken, match=rf"{run} is being written by another training run \(pid {first.pid} "):
+            in_process(args)
+        assert (run / ck.LAST).read_bytes() == before
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=120)
+        assert first.returncode in (0, 128 + signal.SIGTERM)  # its last epoch was done when it was stopped
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
+        if first.poll() is None:
+            first.kill()
     state = ck.load(run / ck.LAST)
     assert state["epoch"] == 4 and state["step"] == 8 and not (run / MARKER).exists()
