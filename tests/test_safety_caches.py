@@ -34,6 +34,16 @@ class Plant:
         return open, (self.marker, "w")
 
 
+def _untrust(path: Path, how: str) -> None:
+    """Make ``path`` writable by everyone (``world_writable``) or another user's (``other_owner``, needs root)."""
+    if how == "world_writable":
+        path.chmod(0o666)
+        return
+    if os.getuid() != 0:
+        pytest.skip("giving a file to another user needs root")
+    os.chown(path, os.getuid() + 4242, -1)
+
+
 def _identity(path: Path) -> tuple[int, int]:
     st = path.stat()
     return st.st_ino, st.st_mtime_ns
@@ -113,12 +123,8 @@ def test_gt_cache_untrusted_file_is_rebuilt_then_warm(synth_dataroot, tmp_path, 
     if how == "npy_object_record":
         with open(path, "wb") as f:  # its first .npy record an object array: a pickle inside the .npy
             np.lib.format.write_array(f, np.array([Plant(marker)], dtype=object), allow_pickle=True)
-    elif how == "world_writable":
-        path.chmod(0o666)
-    elif how == "other_owner":
-        if os.getuid() != 0:
-            pytest.skip("giving a file to another user needs root")
-        os.chown(path, os.getuid() + 4242, -1)
+    elif how in ("world_writable", "other_owner"):
+        _untrust(path, how)
     else:
         elsewhere = tmp_path / "elsewhere.arrays"
         path.rename(elsewhere)
@@ -183,12 +189,8 @@ def test_frame_cache_not_owned_or_world_writable_is_rebuilt(tiny_dataroot, tiny_
     cache = tmp_path / "cache"
     entry = _frames(tiny_dataroot, tiny_gt_det, cache).path
     victim = next(entry.glob("td/**/*.memmap"))
-    if how == "world_writable":
-        victim.chmod(0o666)
-    elif how == "other_owner":
-        if os.getuid() != 0:
-            pytest.skip("giving a file to another user needs root")
-        os.chown(victim, os.getuid() + 4242, -1)
+    if how in ("world_writable", "other_owner"):
+        _untrust(victim, how)
     else:
         (entry / "td" / "notes.txt").write_text("not written by the cache")
     capfd.readouterr()
