@@ -165,9 +165,12 @@ def load_frames(
                 return _open(final, key)
             except _BadCache as err:
                 cachetrust.note_rebuild(_WHAT, final, str(err))
-        if final.exists():
-            shutil.rmtree(final)
         frames, index = _build(cfg, det_path, split_lists, ident, key)
+        try:
+            if final.exists():
+                shutil.rmtree(final)
+        except OSError:  # e.g. another user's entry: not ours to replace, so this run goes without the cache
+            return FrameStore(frames, index)
         tmp = root / f"{key}.tmp-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
