@@ -1,9 +1,13 @@
 """motp-train end to end as real processes: MLflow logging, exact resume after SIGKILL, SIGTERM
-checkpoint + resumable status, resume of the same MLflow run with continuous steps."""
+checkpoint + resumable status, resume of the same MLflow run with continuous steps; a resume from a
+lone file or an older file of a run starts a new run (folder and MLflow run); of two resumes of one run
+only one runs."""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +20,7 @@ import torch
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("train_resume")]  # one worker builds the reference run
 
 TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
               "model.num_modes=3"]
@@ -202,3 +206,78 @@ def test_fresh_run_into_a_taken_run_folder_is_refused(reference, root, tiny_data
     out = res.stdout + res.stderr
     assert "already holds another training run" in out and str(reference) in out
     assert (reference / ck.LAST).read_bytes() == before
+
+
+def _resumed_from(client, run_id: str) -> dict:
+    from streammotp.engine import mlflow_store as ms
+
+    return json.loads(client.get_run(run_id).data.tags[ms.TAG_RESUMED_FROM])
+
+
+def _steps(client, run_id: str) -> list[int]:
+    return [m.step for m in client.get_metric_history(run_id, "loss")]
+
+
+def test_resume_from_a_lone_checkpoint_file_starts_a_new_run_under_the_root(reference, root, tmp_path, in_process):
+    """``resume=/some/dir/model.pt``: that file, into a new run folder under paths.root and a new MLflow run."""
+    lone = tmp_path / "elsewhere" / "model.pt"
+    lone.parent.mkdir()
+    shutil.copy(reference / ck.PREVIOUS, lone)  # the reference run after epoch 2
+    before = (reference / ck.LAST).read_bytes()
+    out = in_process([f"resume={lone}", f"paths.root={root}", "train.progress=false"])
+    run_dir = Path(out["run_dir"])
+    assert out["end_reason"] == "finished" and out["epoch"] == 3
+    assert run_dir.is_relative_to(root / "runs") and run_dir != reference and sorted(os.listdir(lone.parent)) == ["model.pt"]
+    _assert_same_params(reference / ck.LAST, run_dir / ck.LAST)  # continued exactly from that file's epoch 2
+    client = _client(root)
+    ref_id = ck.load(reference / ck.LAST)["mlflow_run_id"]
+    assert out["run_id"] != ref_id
+    assert _resumed_from(client, out["run_id"]) == {"checkpoint": str(lone.resolve()), "epoch": 2, "step": 4,
+                                                    "run_id": ref_id}
+    assert _steps(client, out["run_id"]) == [3] and _steps(client, ref_id) == [1, 2, 3]
+    assert (reference / ck.LAST).read_bytes() == before
+
+
+def test_resume_from_best_pt_older_than_last_pt_starts_a_new_run(reference, root, in_process):
+    """``resume=<run>/best.pt`` resumes from best.pt; since the folder holds a newer last.pt, continuing there
+    would overwrite later epochs and log their MLflow steps twice: a new run folder and MLflow run instead."""
+    run = root / "runs" / "best-older"
+    run.mkdir(parents=True)
+    shutil.copy(reference / ck.LAST, run / ck.LAST)  # epoch 3: the folder's newest
+    shutil.copy(reference / ck.PREVIOUS, run / ck.BEST)  # epoch 2
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    out = in_process([f"resume={run / ck.BEST}", f"paths.root={root}", "train.progress=false"])
+    new = Path(out["run_dir"])
+    assert new != run and new.is_relative_to(root / "runs") and out["epoch"] == 3
+    _assert_same_params(reference / ck.LAST, new / ck.LAST)  # trained epoch 3 from best.pt's epoch 2
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
+    client = _client(root)
+    assert _resumed_from(client, out["run_id"])["checkpoint"] == str(run / ck.BEST)
+    assert _steps(client, out["run_id"]) == [3]
+
+
+def test_a_second_resume_of_a_run_being_resumed_is_refused(reference, root, in_process):
+    """Two resumes of one run folder: the one that claimed it runs; the other stops with an error naming the
+    holder before it writes anything, and the claim is gone once the first has ended."""
+    from streammotp.engine.rundir import MARKER, RunDirTaken
+
+    run = root / "runs" / "twins"
+    run.mkdir(parents=True)
+    for name in (ck.LAST, ck.PREVIOUS):
+        shutil.copy(reference / name, run / name)
+    args = [f"resume={run}", f"paths.root={root}", "train.epochs=4", "logger.enabled=false", "train.progress=false"]
+    first = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="4")  # holds its claim after epoch 4's checkpoint
+    try:
+        _wait_for_epoch(run, 4, first)
+        before = (run / ck.LAST).read_bytes()
+        with pytest.raises(RunDirTaken, match=rf"{run} is being written by another training run \(pid {first.pid} "):
+            in_process(args)
+        assert (run / ck.LAST).read_bytes() == before
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=120)
+        assert first.returncode in (0, 128 + signal.SIGTERM)  # its last epoch was done when it was stopped
+    finally:
+        if first.poll() is None:
+            first.kill()
+    state = ck.load(run / ck.LAST)
+    assert state["epoch"] == 4 and state["step"] == 8 and not (run / MARKER).exists()

@@ -8,7 +8,6 @@ filtered as nuscenes-devkit 1.2.0's ``filter_eval_boxes`` does (class range, poi
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -17,17 +16,17 @@ import numpy as np
 
 from streammotp.evaluation.annotation_table import read_split_annotations
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
-from streammotp.evaluation.jsonio import read_json
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
 from streammotp.nusc.classes import (
     BICYCLE_RACK_CATEGORY,
     TRACKING_CLASSES,
     category_to_tracking_name,
 )
+from streammotp.nusc.jsonfile import parse_json
+from streammotp.nusc.tables import Annotations, check_annotations, index_records, read_table, vectors
 
 
 _NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
-_LINK_DICTS = ("ann_next", "ann_xy", "ann_sample", "ann_instance")  # cached properties: not pickled
 
 
 class DatarootError(ValueError):
@@ -67,28 +66,22 @@ class GroundTruth:
     all_sample_tokens: frozenset[str]  # every sample of the dataroot (to tell 'unknown' from 'not in split')
     predefined: bool
     sample_timestamp: dict[str, int] = field(repr=False)  # every sample of the dataroot -> µs
-    _links: "AnnotationLinks | bytes" = field(repr=False, compare=False)  # the split's annotations (bytes: pickled)
+    _links: "AnnotationLinks | tuple[bytes, np.ndarray]" = field(repr=False, compare=False)  # tuple: from the cache
     _boxes: tuple | None = field(default=None, repr=False, compare=False)
     _box_futures: tuple | None = field(default=None, repr=False, compare=False)
 
     FUTURE_SECONDS = 6  # the longest prediction horizon: :meth:`box_futures` is built for it
 
-    def __getstate__(self) -> dict:
-        """Pickled (the on-disk GT cache) with the annotation links as one nested pickle, unpickled on first
-        use: scoring reads :meth:`box_futures` and :meth:`split_boxes`, and the ~5 x 10^4-10^6 link
-        entries would be most of a cache read."""
-        state = dict(self.__dict__)
-        if isinstance(state["_links"], AnnotationLinks):
-            state["_links"] = pickle.dumps(state["_links"], protocol=pickle.HIGHEST_PROTOCOL)
-        for name in _LINK_DICTS:
-            state.pop(name, None)
-        return state
-
     @property
     def links(self) -> "AnnotationLinks":
-        """Every annotation of the split's samples, as columns (unpickled on first use)."""
-        if isinstance(self._links, bytes):
-            self._links = pickle.loads(self._links)
+        """Every annotation of the split's samples, as columns. From the on-disk cache (:mod:`.gtcache`) they
+        come as their tokens' JSON text, parsed on first use: scoring reads :meth:`box_futures` and
+        :meth:`split_boxes`, and the ~5 x 10^4-10^6 link entries would be most of a cache read."""
+        if isinstance(self._links, tuple):
+            text, xy = self._links
+            cols = parse_json(text)
+            self._links = AnnotationLinks(token=cols["token"], next=cols["next"], sample=cols["sample"],
+                                          instance=cols["instance"], xy=xy)
         return self._links
 
     @cached_property
@@ -203,28 +196,32 @@ class GroundTruth:
             predefined_splits()  # fail early if the devkit's lists cannot be read
 
         codes = _instance_codes(tables)
-        sensor_channel = {s["token"]: s["channel"] for s in tables["sensor"]}
-        cs_channel = {c["token"]: sensor_channel.get(c["sensor_token"]) for c in tables["calibrated_sensor"]}
-        ego = {e["token"]: e["translation"] for e in tables["ego_pose"]}
-        lidar_ego: dict[str, list[float]] = {}
-        for sd in tables["sample_data"]:
+        sensor_channel = {t: s["channel"] for t, s in tables["sensor"].items()}
+        cs_channel = {t: sensor_channel.get(c["sensor_token"]) for t, c in tables["calibrated_sensor"].items()}
+        lidar_pose: dict[str, dict] = {}
+        for sd in tables["sample_data"].values():
             if sd["is_key_frame"] and cs_channel.get(sd["calibrated_sensor_token"]) == "LIDAR_TOP":
-                lidar_ego[sd["sample_token"]] = ego[sd["ego_pose_token"]]
+                pose = tables["ego_pose"].get(sd["ego_pose_token"])
+                if pose is None:
+                    raise DatarootError(f"{root / version / 'sample_data.json'}: record {sd['token']!r} field "
+                                        f"'ego_pose_token' points to unknown ego_pose {sd['ego_pose_token']!r}")
+                lidar_pose[sd["sample_token"]] = pose
+        xyz = vectors(root / version / "ego_pose.json", list(lidar_pose.values()), "translation", 3, DatarootError)
+        lidar_ego = dict(zip(lidar_pose, xyz.tolist()))
 
-        sample_rec = {s["token"]: s for s in tables["sample"]}
+        sample_rec = tables["sample"]
         wanted = set(names)
-        split_scene_tokens = {s["token"] for s in tables["scene"] if s["name"] in wanted}
-        sample_tokens = [s["token"] for s in tables["sample"] if s["scene_token"] in split_scene_tokens]
-        in_split = set(sample_tokens)
-        anns = read_split_annotations(root / version / "sample_annotation.json", in_split)  # a track stays in its scene
-        chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"]
+        split_scene_tokens = {t for t, s in tables["scene"].items() if s["name"] in wanted}
+        sample_tokens = [t for t, s in sample_rec.items() if s["scene_token"] in split_scene_tokens]
+        anns, cols = _split_annotations(root / version / "sample_annotation.json", set(sample_tokens), sample_rec,
+                                        codes)
+        chains = [(sc, _sample_chain(sc, sample_rec, lidar_ego)) for sc in tables["scene"].values()
                   if sc["token"] in split_scene_tokens]
         order = [tok for _, chain in chains for tok in chain]
-        xyz = np.array([a["translation"] for a in anns], dtype=np.float64).reshape(-1, 3)
         links = AnnotationLinks(token=[a["token"] for a in anns], next=[a["next"] for a in anns],
                                 sample=[a["sample_token"] for a in anns], instance=[a["instance_token"] for a in anns],
-                                xy=np.ascontiguousarray(xyz[:, :2]))
-        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, xyz, links, codes))
+                                xy=np.ascontiguousarray(cols.xyz[:, :2]))
+        samples = iter(_samples_gt(order, sample_rec, lidar_ego, anns, cols, links, codes))
         scenes = [SceneGT(token=sc["token"], name=sc["name"], samples=[next(samples) for _ in chain])
                   for sc, chain in chains]
         return cls(
@@ -255,16 +252,35 @@ def table_paths(folder: Path) -> list[Path]:
     return [folder / f"{name}.json" for name in _TABLES]
 
 
-def _read_tables(folder: Path) -> dict[str, list[dict]]:
+def _read_tables(folder: Path) -> dict[str, dict[str, dict]]:
+    """token -> record of every table but sample_annotation (read per split by :func:`_split_annotations`)."""
     if not folder.is_dir():
         raise DatarootError(f"no table folder {folder} (dataroot/version)")
     out = {}
     for name, path in zip(_TABLES, table_paths(folder)):
         if not path.is_file():
             raise DatarootError(f"missing table {path}")
-        if name != "sample_annotation":  # read per split by GroundTruth.load (annotation_table)
-            out[name] = read_json(path)
+        if name != "sample_annotation":
+            out[name] = index_records(path, name, read_table(path, name, DatarootError), DatarootError)
     return out
+
+
+def _split_annotations(path: Path, in_split: set[str], samples: dict[str, dict], instances: dict[str, int],
+                       ) -> tuple[list[dict], Annotations]:
+    """The annotations of the split's samples (table order), checked as the data reader checks them, with
+    their numeric fields. Only the split's entries are parsed when the cut vouches that every entry's
+    sample is known; else the whole table is read and checked."""
+    cut = read_split_annotations(path, in_split, samples)
+    if cut is not None:  # a track stays in its scene: the split's links stay among its entries
+        index = index_records(path, "sample_annotation", cut, DatarootError)
+        return cut, check_annotations(path, index, samples, instances, DatarootError)
+    index = index_records(path, "sample_annotation", read_table(path, "sample_annotation", DatarootError),
+                          DatarootError)
+    every = check_annotations(path, index, samples, instances, DatarootError)
+    records = list(index.values())
+    rows = [i for i, a in enumerate(records) if a["sample_token"] in in_split]
+    return [records[i] for i in rows], Annotations(every.xyz[rows], every.wlh[rows], every.rotation[rows],
+                                                   every.points[rows])
 
 
 def _sample_chain(scene: dict, sample_rec: dict[str, dict], lidar_ego: dict[str, list]) -> list[str]:
@@ -284,15 +300,15 @@ def _sample_chain(scene: dict, sample_rec: dict[str, dict], lidar_ego: dict[str,
             raise DatarootError(f"scene {scene['name']}: sample chain ends before last_sample_token")
 
 
-def _instance_codes(tables: dict[str, list[dict]]) -> dict[str, int]:
+def _instance_codes(tables: dict[str, dict[str, dict]]) -> dict[str, int]:
     """Instance token -> its tracking class index, ``_RACK`` (a bicycle rack) or ``_NOT_TRACKED``."""
     code_of = {}
-    for c in tables["category"]:
+    for c in tables["category"].values():
         name = category_to_tracking_name(c["name"])
         code_of[c["token"]] = (TRACKING_CLASSES.index(name) if name is not None
                                else _RACK if c["name"] == BICYCLE_RACK_CATEGORY else _NOT_TRACKED)
     codes = {}
-    for inst in tables["instance"]:
+    for inst in tables["instance"].values():
         try:
             codes[inst["token"]] = code_of[inst["category_token"]]
         except KeyError:
@@ -301,15 +317,11 @@ def _instance_codes(tables: dict[str, list[dict]]) -> dict[str, int]:
 
 
 def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[str, list], anns: list[dict],
-                ann_xyz: np.ndarray, links: AnnotationLinks, codes: dict[str, int]) -> list[SampleGT]:
+                cols: Annotations, links: AnnotationLinks, codes: dict[str, int]) -> list[SampleGT]:
     """The :class:`SampleGT` of each sample in ``order``: every annotation's class and filter at once, then
     cut per sample (annotation table order within a sample, as ``sample['anns']``)."""
     where = {t: i for i, t in enumerate(order)}
-    try:
-        code = np.array([codes[t] for t in links.instance], dtype=np.int64).reshape(-1)
-    except KeyError:
-        bad = next(i for i, t in enumerate(links.instance) if t not in codes)
-        raise DatarootError(f"sample_annotation {links.token[bad]}: unknown instance_token {links.instance[bad]!r}") from None
+    code = np.array([codes[t] for t in links.instance], dtype=np.int64).reshape(-1)
     pos = np.array([where.get(t, -1) for t in links.sample], dtype=np.int64).reshape(-1)
     ego = np.array([lidar_ego[t] for t in order], dtype=np.float64).reshape(-1, 3)
     racks = {}
@@ -321,9 +333,7 @@ def _samples_gt(order: list[str], sample_rec: dict[str, dict], lidar_ego: dict[s
     rows = np.flatnonzero((code >= 0) & (pos >= 0))
     rows = rows[np.argsort(pos[rows], kind="stable")]
     box_pos, cls = pos[rows], code[rows]
-    xyz = ann_xyz[rows]
-    npts = np.array([anns[i]["num_lidar_pts"] + anns[i]["num_radar_pts"] for i in rows.tolist()],
-                    dtype=np.int64).reshape(-1)
+    xyz, npts = cols.xyz[rows], cols.points[rows]
     keep = keep_mask(xyz, cls, npts, ego[box_pos], None)
     for i in racks:  # boxes are sorted by sample: each rack sample's are one slice
         sel = slice(*np.searchsorted(box_pos, [i, i + 1]).tolist())

@@ -17,7 +17,9 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from streammotp.evaluation.prediction import check_tp_recall
 from streammotp.evaluation.prediction_sidecar import sidecar_path
+from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
@@ -71,6 +73,7 @@ class EvalConfig:
             raise ValueError(f"eval.max_boxes={self.max_boxes}: the nuScenes format allows 1..500")
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
+        check_tp_recall(self.tp_recall, "eval.tp_recall")
         self.online()  # its own checks, at composition time
 
     @classmethod
@@ -128,7 +131,7 @@ def prediction_agents(dataroot: str | Path) -> set[tuple[str, str]]:
     path = Path(dataroot) / "maps" / "prediction" / "prediction_scenes.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: eval.setting=one_step needs the prediction challenge's agent list")
-    data = json.loads(path.read_text())
+    data = load_json(path, ValueError, "no such file")
     out = set()
     for scene, entries in data.items():
         for e in entries:
