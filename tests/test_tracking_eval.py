@@ -44,7 +44,11 @@ def devkit_tracking(dataroot: Path, split: str, results: Path, out: Path) -> dic
 
 def test_kalman_baseline_with_gt_detections_reaches_amota_095(synth_dataroot, tmp_path):
     store = synth_store(synth_dataroot, "gt", cache=tmp_path / "cache", splits=("synth_val",))
-    metrics = evaluate_baseline(store, "synth_val", _kalman_cfg(export_devkit=False), out_dir=tmp_path / "out")
+    # GT detections have no false positives to confirm away: min_hits=1 (with 2 every track loses its
+    # first frame, which on this short val scene alone costs ~0.15 AMOTA)
+    cfg = _kalman_cfg(export_devkit=False)
+    cfg.kalman["min_hits"] = 1
+    metrics = evaluate_baseline(store, "synth_val", cfg, out_dir=tmp_path / "out")
     official = devkit_tracking(synth_dataroot, "synth_val", tmp_path / "out" / "tracking_results.json", tmp_path / "dk")
     assert official["amota"] >= 0.95
     assert metrics["amota"] == pytest.approx(official["amota"], abs=1e-3)

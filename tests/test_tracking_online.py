@@ -37,7 +37,8 @@ def _geometric_tracker(store, max_age: int) -> ModelSceneTracker:
 
 def _moving_instance(frames, span: int = 11) -> tuple[int, int]:
     """(GT instance, first frame) of an object detected in ``span`` consecutive frames that moves
-    > 1.5 m per frame there (so a 3-frame gap is far beyond the 2 m association gate)."""
+    > 1.5 m per frame there (so a 3-frame gap is far beyond the 2 m association gate), along a nearly
+    straight line at a nearly constant speed (so the test step's constant-velocity coasting can follow)."""
     inst = frames["det", "gt_inst"].numpy()
     xyz = frames["det", "xyz"].numpy()
     for first in range(0, frames.shape[0] - span):
@@ -45,9 +46,11 @@ def _moving_instance(frames, span: int = 11) -> tuple[int, int]:
         for t in range(first, first + span):
             common &= set(inst[t][inst[t] >= 0])
         for i in sorted(common):
-            p0 = xyz[first][inst[first] == i][0, :2]
-            p1 = xyz[first + span - 1][inst[first + span - 1] == i][0, :2]
-            if np.linalg.norm(p1 - p0) > 1.5 * (span - 1):
+            path = np.stack([xyz[t][inst[t] == i][0, :2] for t in range(first, first + span)])
+            p0, p1 = path[0], path[-1]
+            straight = p0 + np.linspace(0.0, 1.0, span)[:, None] * (p1 - p0)
+            # fast, and close to constant velocity: the test is about bookkeeping, not motion models
+            if np.linalg.norm(p1 - p0) > 1.5 * (span - 1) and np.abs(path - straight).max() < 0.5:
                 return int(i), first
     raise AssertionError("the synthetic scene has no fast object detected through 11 frames")
 

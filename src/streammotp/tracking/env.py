@@ -21,7 +21,7 @@ OBS_SKIP = {"is_init", ("det", "id")}
 
 def _spec_like(x: torch.Tensor):
     if x.dtype == torch.bool:
-        return Binary(n=x.shape[-1] if x.ndim else 1, shape=x.shape, dtype=torch.bool)
+        return Binary(n=x.shape[-1] if x.ndim else 0, shape=x.shape, dtype=torch.bool)
     return Unbounded(shape=x.shape, dtype=x.dtype)
 
 
