@@ -21,6 +21,11 @@ def test_setting1_files_pass_the_devkit_challenge_loader_and_ids_hold(synth_data
     store = synth_store(synth_dataroot, "gt", cache=tmp_path / "cache", splits=("synth_val",))
     torch.manual_seed(0)
     model = build_model(TINY).eval()
+    # match_prob=0: the untrained model's every greedy pair is taken, wrong ones included; a birth on an
+    # instance whose index a wrongly matched track holds must not reuse it (the scorer refuses repeated ids)
+    loose = EvalConfig(setting="one_step", birth_score=0.1, match_prob=0.0, output_coasted=True, max_age=3,
+                       export_devkit=False, figures={"frames_per_scene": 0})
+    assert evaluate_tracker(make_model_tracker(model, store, loose), store, "synth_val", loose, tmp_path / "loose")[0]["amota"] >= 0
     cfg = EvalConfig(setting="one_step", birth_score=0.1, figures={"frames_per_scene": 0})
     metrics, files = evaluate_tracker(make_model_tracker(model, store, cfg), store, "synth_val", cfg, tmp_path / "out")
     assert metrics["pred_agents"] > 0 and metrics["pred_pairs_3s"] > 0

@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     store = load_frames_from_cfg(cfg, splits=[val])
     rows2 = {"streammotp": evaluate_model(model, store, val, setting2, run_dir / "val_setting2_streammotp"),
              "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
-    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step"])
+    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
     setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
     store1 = load_frames_from_cfg(cfg1, splits=[val])
     rows1 = {"streammotp": evaluate_model(model, store1, val, setting1, run_dir / "val_setting1_streammotp"),

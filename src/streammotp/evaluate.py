@@ -139,6 +139,8 @@ def run_eval(cfg) -> dict[str, Any]:
         raise ValueError(f"eval.setting=one_step (paper Setting 1) uses GT detections: add detector=gt "
                          f"(got detector={detector})")
 
+    if eval_cfg.setting == "one_step":  # Setting 1: GT past, i.e. the GT's own tracklets of t-1
+        OmegaConf.update(cfg, "data.tracklets.mode", "previous", force_add=True)
     frames = load_frames_from_cfg(cfg, splits=[split])
     out_dir = Path(eval_cfg.out_dir) if eval_cfg.out_dir else _hydra_run_dir()
     out_dir.mkdir(parents=True, exist_ok=True)

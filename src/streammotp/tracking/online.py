@@ -315,9 +315,10 @@ class OnlineTracker:
             nid = int(b["next_id"])
             ids = np.arange(nid, nid + born.size)
             b["next_id"] = np.asarray(nid + born.size)
-            if self.gt_birth_ids:
+            if self.gt_birth_ids:  # the GT instance's index, unless a track holds it already (a wrong match)
                 gt = _np(td["det", "gt_inst"])[born]
-                ids = np.where(gt >= 0, gt, ids)
+                taken = np.isin(gt, b["id"][b["mask"]])
+                ids = np.where((gt >= 0) & ~taken, gt, ids)
             b["id"][slots] = ids
             b["mask"][slots] = True
             b["cls"][slots] = det["cls"][born]
