@@ -1,11 +1,14 @@
-# The Kalman baseline tuned on the synthetic tuning split (python -m streammotp.tracking.tune --preset legacy
-# --split synth_tune --detections <dataroot>/detections/centerpoint.json, grid: match_scale {1, 1.5} x max_age
-# {8, 12, 16} x min_hits {1, 2} x birth_score {0.3, 0.4} x report_coasted x track_score_hits {0, 3}; docs/tracking.md).
+# The Kalman baseline tuned on synth_tune (the 8 tuning scenes of the default synthetic dataroot, centerpoint
+# detections): python -m streammotp.tracking.tune --preset legacy --dataroot data/synth --split synth_tune
+# --detections data/synth/detections/centerpoint.json --grid '{"match_scale": [1.0, 1.5], "max_age": [4, 8, 12],
+# "min_hits": [1, 2], "birth_score": [0.3, 0.5], "report_coasted": [false, true], "track_score_hits": [0.0, 3.0]}'
+# (96 points; best AMOTA 0.874 on synth_tune).
 defaults:
   - legacy
   - _self_
+match_distance: {car: 3.0, truck: 3.75, bus: 4.5, trailer: 4.5, motorcycle: 3.0, bicycle: 2.25, pedestrian: 1.5}
 max_age: 12
 min_hits: 1
 birth_score: 0.3
-report_coasted: true
+report_coasted: false
 track_score_hits: 3.0

@@ -23,17 +23,19 @@ import tempfile
 import time
 from pathlib import Path
 
-KALMAN_GRID = {
-    "match_scale": [0.75, 1.0, 1.5],
-    "max_age": [1, 2, 4],
+KALMAN_GRID = {  # 96 points (the Kalman is cheap)
+    "match_scale": [1.0, 1.5],
+    "max_age": [4, 8, 12],
     "min_hits": [1, 2],
-    "birth_score": [0.0, 0.2],
+    "birth_score": [0.3, 0.5],
+    "report_coasted": [False, True],
+    "track_score_hits": [0.0, 3.0],
 }
-MODEL_GRID = {
-    "match_prob": [0.05, 0.2],
-    "birth_score": [0.3, 0.45, 0.6],
-    "min_hits": [1, 2],
-    "max_age": [3, 6],
+MODEL_GRID = {  # 24 points
+    "output_coasted": [False, True],
+    "max_age": [4, 8, 12],
+    "track_score_hits": [0.0, 3.0],
+    "birth_score": [0.3, 0.5],
 }
 COLUMNS = ("amota", "mota", "ids", "minade_k6_3s")
 
