@@ -40,9 +40,9 @@ def test_cv_prior_with_zero_residuals_is_a_pure_constant_velocity_prediction():
     m = det.mask
     assert (mu[m] - want[m][:, None]).abs().max() < 1e-4
     assert want[m].abs().max() > 1.0  # the window's objects move
-    # with model.prior_modes=2 only the first two modes ride on the prior; the third stays absolute
+    # with model.free_modes=1 only the first two modes ride on the prior; the third stays absolute
     torch.manual_seed(0)
-    part = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3, motion_prior="cv", prior_modes=2)).eval()
+    part = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3, motion_prior="cv", free_modes=1)).eval()
     _zero_residuals(part)
     with torch.no_grad():
         mu2 = rollout(part, window)[:, 1].get(("out", "pred_det"))[..., :2]

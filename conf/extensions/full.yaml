@@ -1,7 +1,7 @@
 # @package _global_
 # Every extension beyond the paper on (each is also a switch of its own; extensions=paper turns all off):
 # - model.vel_flag / vel_dropout: "velocity unknown" input, so one model serves detectors with and without velocities
-# - model.motion_prior=cv: prediction modes (model.prior_modes of them) as residuals over the constant-velocity path
+# - model.motion_prior=cv: prediction modes (all but model.free_modes) as residuals over the constant-velocity path
 # - model.geo_affinity: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
 # - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
 # - train.own_assoc: later in training, rows whose tracklets and memory come from the model's own association
@@ -9,7 +9,7 @@
 #   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
 model:
   motion_prior: cv
-  prior_modes: 5           # 5 of the 6 modes are residuals over CV; one stays free (a stop, a turn CV cannot reach)
+  free_modes: 1            # all modes but one are residuals over CV; one stays free (a stop, a turn CV cannot reach)
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true

@@ -2,7 +2,7 @@
 # The paper's StreamMOTP as printed: every extension off (conf/extensions/full.yaml lists them).
 model:
   motion_prior: none
-  prior_modes: null
+  free_modes: 0
   vel_flag: false
   vel_dropout: 0.0
   geo_affinity: false

@@ -34,7 +34,7 @@ track_loss: nll       # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heterosc
                       # the paper's form; its optimum U = log(-A_opt) weighs each entry by 1/NLL, so the hard matches
                       # starve and the plan drifts onto the dustbins even with the floor (measured: docs in losses.py)
 motion_prior: none    # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
-prior_modes: null     # ... how many of the K modes (the first ones; null = all); the others stay absolute
+free_modes: 0         # ... how many of the K modes (the last ones) stay absolute, off the prior
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
 track_loss_weight: 30.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~100x L_track,
                         # and under grad clipping a smaller lambda starves the association)

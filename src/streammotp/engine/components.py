@@ -61,7 +61,7 @@ def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int,
 
 def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, seed: int, cache_dir: Path,
                 split: str) -> torch.Tensor | None:
-    """k-means anchors ``[K, 2]``: the first ``model.prior_modes`` of the residuals over the motion prior,
+    """k-means anchors ``[K, 2]``: the first (all but ``model.free_modes``) of the residuals over the motion prior,
     the rest of the absolute endpoints (cached per frame store); None when too few endpoints."""
     from streammotp.model import load_or_compute_anchors
 

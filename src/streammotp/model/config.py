@@ -30,7 +30,7 @@ class ModelConfig:
     vel_flag: bool = False
     vel_dropout: float = 0.0
     motion_prior: str = "none"
-    prior_modes: int | None = None
+    free_modes: int = 0
     geo_affinity: bool = False
     geo_hidden: int = 32
     sinkhorn_iters: int = 20
@@ -64,8 +64,8 @@ class ModelConfig:
                 and self.uncertainty_floor >= self.uncertainty_bound:
             raise ValueError(f"model.uncertainty_floor={self.uncertainty_floor} must be below "
                              f"model.uncertainty_bound={self.uncertainty_bound}")
-        if self.prior_modes is not None and not 0 <= self.prior_modes <= self.num_modes:
-            raise ValueError(f"model.prior_modes={self.prior_modes} must be in [0, model.num_modes={self.num_modes}]")
+        if self.free_modes < 0:
+            raise ValueError(f"model.free_modes must be >= 0, got {self.free_modes}")
         if not 0.0 <= self.vel_dropout < 1.0:
             raise ValueError(f"model.vel_dropout must be in [0, 1), got {self.vel_dropout}")
         if self.vel_dropout > 0 and not self.vel_flag:
@@ -81,10 +81,11 @@ class ModelConfig:
 
     @property
     def n_prior_modes(self) -> int:
-        """How many of the K modes are residuals over the motion prior (the first ones); 0 without a prior."""
+        """How many of the K modes are residuals over the motion prior (the first ones: all but
+        ``free_modes``, which stay absolute); 0 without a prior."""
         if self.motion_prior == "none":
             return 0
-        return self.num_modes if self.prior_modes is None else self.prior_modes
+        return self.num_modes - min(self.free_modes, self.num_modes)
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> "ModelConfig":

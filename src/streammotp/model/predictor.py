@@ -92,7 +92,7 @@ class GMMPredictor(nn.Module):
         """Context features ``ctx [B, A, D]``, each agent's context tokens = its neighbours ``ctx_idx
         [B, A, c]`` (itself included) with STPE hidden ``ctx_rel``; ``anchors [K, 2]`` -> gmm
         ``[B, A, K, T, 5]``, logits ``[B, A, K]``. With a motion ``prior [B, A, T, 2]`` (agent frame)
-        the first ``model.prior_modes`` modes are residuals over it (their anchors are endpoints relative
+        all modes but the last ``model.free_modes`` are residuals over it (their anchors are endpoints relative
         to the prior's, their means offsets from the prior: a head that outputs zeros and zero anchors give
         exactly the prior); the other modes stay absolute, so the K modes can still cover a stop or a
         turn that a residual around a fast CV path cannot reach."""

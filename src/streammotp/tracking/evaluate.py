@@ -34,39 +34,24 @@ DEFAULT_HORIZON_S = {"one_step": 3.0, "multi_step": 6.0}
 
 
 @dataclass
-class EvalConfig:
-    """Typed ``eval.*`` (conf/eval/default.yaml)."""
+class EvalConfig(OnlineConfig):
+    """Typed ``eval.*`` (conf/eval/default.yaml): the learned tracker's knobs (the fields of
+    :class:`OnlineConfig`) and what the evaluation runs and writes."""
 
     setting: str = "multi_step"
     split: str | None = None
     out_dir: str | None = None
-    dt: float = 0.5
     horizon_s: float | None = None
     score_min: float = 0.0
     max_boxes: int = 500
     tp_recall: float | None = None
     score: bool = True
     export_devkit: bool = True
-    match_prob: float = 0.2
-    birth_score: float = 0.3
-    max_age: int = 3
-    same_class: bool = True
-    output_coasted: bool = False
-    coast_score_decay: float = 0.5
-    assignment: str = "greedy"
-    gate_m: dict | None = None
-    gate_growth: float = 0.5
-    min_hits: int = 1
-    second_stage_score: float | None = None
-    second_stage_gate_scale: float = 1.0
-    birth_suppress_scale: float | None = None
-    coast_history: bool = True
-    coast_min_step_m: float = 0.0
-    track_score_hits: float = 0.0
     kalman: dict = field(default_factory=dict)
     figures: dict = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3})
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.setting not in SETTINGS:
             raise ValueError(f"eval.setting={self.setting!r}; expected one of {SETTINGS}")
         if not 0 < self.max_boxes <= 500:
@@ -74,7 +59,6 @@ class EvalConfig:
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
         check_tp_recall(self.tp_recall, "eval.tp_recall")
-        self.online()  # its own checks, at composition time
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":
