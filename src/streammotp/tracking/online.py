@@ -11,9 +11,8 @@ One frame (docs/KEYS.md) goes through:
    (``assignment``); then a geometric second stage for leftover proposals (``second_stage_score``);
    births: unmatched proposals with score ``>= birth_score`` where no track already stands
    (``birth_suppress_scale``), tentative (not reported) until ``min_hits`` matches, as the Kalman's;
-   lost tracks keep ``max_age``
-   frames, coasting along the tracklet branch's best mode (``out/pred_trk``), so they can be
-   re-associated after an occlusion. ``coast_history=false`` keeps a lost track's last observed box,
+   lost tracks keep ``max_age`` frames, coasting along the tracklet branch's best mode
+   (``out/pred_trk``), so they can be re-associated after an occlusion. ``coast_history=false`` keeps a lost track's last observed box,
    time and history (the model then sees the real time gap); ``true`` writes the coasted boxes into
    the history as if observed;
 4. ``det/id`` is set (the track id of each proposal, -1 none) and the model's memory write runs
@@ -101,7 +100,7 @@ class ModelStep:
     num_modes: int
     future_len: int
     agent_to_global: Callable | None = None
-    prior_modes: int = 0  # the first modes ride on the model's motion prior: a track's path is the best of them
+    prior_modes: int = 0  # the first modes are on the model's motion prior: a track's path is the best of them
 
 
 def empty_bank(capacity: int, history_len: int, coast_len: int) -> TensorDict:
@@ -181,7 +180,7 @@ class OnlineTracker:
         trk_mask = b["mask"].astype(bool)
         det = {k: _np(td["det", k]) for k in ("xyz", "wlh", "yaw", "vel", "cls", "score")}
         gap = np.maximum(np.rint((t_now - b["t"]) / cfg.dt), 1).astype(np.int64)  # frames since the last box
-        path = self._paths(td, bank, t_now)  # [M, Tf+1, 2]: step s = where the track is s frames after its box
+        path = self._paths(td, bank)  # [M, Tf+1, 2]: step s = where the track is s+1 frames after its box
         now_xy = path[np.arange(M), np.minimum(gap - 1, self.coast_len - 1)]
         ti, dj = self._associate(td, b, det, trk_mask, det_mask, now_xy, gap)
 
@@ -195,7 +194,7 @@ class OnlineTracker:
         self._observe(b, ti, dj, det, t_now)
 
         lost = trk_mask & ~matched
-        alive_lost = self._coast(b, lost, path, gap, t_now)
+        alive_lost = self._coast(b, lost, path, t_now)
 
         free_det = det_mask.copy()
         free_det[dj] = False
@@ -240,7 +239,7 @@ class OnlineTracker:
             ti, dj = np.concatenate([ti, rest_t[r2]]), np.concatenate([dj, rest_d[c2]])
         return ti, dj
 
-    def _coast(self, b: dict, lost: np.ndarray, path: np.ndarray, gap: np.ndarray, t_now: float) -> np.ndarray:
+    def _coast(self, b: dict, lost: np.ndarray, path: np.ndarray, t_now: float) -> np.ndarray:
         """Age the tracks missed this frame, drop the dead (past ``max_age``); returns the
         rows still alive. ``coast_history``: the coasted box becomes the track's box and history entry
         (the paper-era tracker); otherwise the track keeps its last observed box and time, and only
@@ -329,7 +328,7 @@ class OnlineTracker:
             self._observe(b, slots, born, det, t_now)
         return alive_lost
 
-    def _paths(self, td: TensorDict, bank: TensorDict, t_now: float) -> np.ndarray:
+    def _paths(self, td: TensorDict, bank: TensorDict) -> np.ndarray:
         """Where each track goes after its box, global xy ``[M, Tf+1, 2]`` (step s = s+1 frames after
         ``bank/t``): the best mode of the tracklet branch (``out/pred_trk``, agent frame of the
         tracklet's box; the best of the motion prior's modes when it has some); constant velocity when
