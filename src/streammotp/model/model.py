@@ -17,10 +17,10 @@ from .anchors import default_anchors
 from .config import ModelConfig
 from .encoder import Encoder
 from .geo_affinity import GeoAffinity, predicted_position
-from .motion_prior import cv_path, proposal_velocity, tracklet_velocity
 from .geometry import rotate
 from .interaction import Interaction
 from .memory import MemoryFusion, STATE_KEYS, read_memory, reset_state, write_memory
+from .motion_prior import cv_path, proposal_velocity, tracklet_velocity
 from .mot_head import MOTHead, hard_association
 from .objects import Objects, read_objects, scatter_slots, take_slots, valid_slots
 from .predictor import AuxiliaryTokens, GMMPredictor
@@ -133,8 +133,10 @@ class StreamMOTPCore(TensorDictModuleBase):
         c_det, c_trk = self.interaction(f_det, f_trk, sets)
         c_det = c_det * det.mask.unsqueeze(-1)
         c_trk = c_trk * trk.mask.unsqueeze(-1)
-        trk_vel = tracklet_velocity(trk, vel_known, hist[0].to(torch.float64), hist[2].to(torch.float64),
-                                    hist[3].bool())
+        trk_vel = None
+        if self.geo is not None or cfg.n_prior_modes:
+            trk_vel = tracklet_velocity(trk, vel_known, hist[0].to(torch.float64), hist[2].to(torch.float64),
+                                        hist[3].bool())
         pred_trk = logit_trk = None
         if cfg.dual_stream:
             tt = sets["tt"]
@@ -147,11 +149,12 @@ class StreamMOTPCore(TensorDictModuleBase):
                                                         cfg.n_prior_modes))
         aff, log_plan, unc = self.mot(c_trk, c_det, trk.mask, det.mask, geo)
 
-        aux = aux_valid = None
-        if self.training or cfg.infer_assoc == "soft":
-            assoc = torch.exp(log_plan[:, :-1, :-1])
-        else:
-            assoc = hard_association(log_plan)
+        aux = aux_valid = assoc = None
+        if cfg.dual_stream or cfg.n_prior_modes:
+            if self.training or cfg.infer_assoc == "soft":
+                assoc = torch.exp(log_plan[:, :-1, :-1])
+            else:
+                assoc = hard_association(log_plan)
         if cfg.dual_stream:
             overlap = overlapping_steps(pred_trk[..., :2], trk.t, now, cfg.dt, cfg.future_len)
             mapped, mass = map_tracklet_predictions(overlap, trk, det, assoc, ego[:, :2])
