@@ -20,13 +20,13 @@ data:
   tracklets:
     mode: tracker
 eval:
-  assignment: greedy       # hungarian (the dustbin rule) was tried: it drops a few true matches of this model
+  assignment: greedy       # the tracker knobs here were chosen on synth_tune (docs/tracking.md)
   gate_m: {car: 3.0, truck: 3.5, bus: 4.0, trailer: 4.0, motorcycle: 3.0, bicycle: 2.5, pedestrian: 2.0}
   min_hits: 1
-  max_age: 12              # this and the rest: python -m streammotp.tracking.tune --ckpt on synth_tune (docs/tracking.md)
-  second_stage_score: null # a second geometric stage and birth suppression were tried: no gain on synth_tune
+  max_age: 12
+  second_stage_score: null
   birth_suppress_scale: null
   coast_history: false
   coast_min_step_m: 0.3
-  output_coasted: false    # reporting lost tracks at their coasted box lost 0.05 AMOTA on synth_tune
+  output_coasted: false
   track_score_hits: 3.0
