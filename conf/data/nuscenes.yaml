@@ -4,6 +4,7 @@ version: v1.0-trainval
 train_split: train
 val_split: val
 tune_split: null           # a split of your own for model selection and tracker tuning (null: val_split)
+splits_file: null          # custom splits {name: [scene names]} from this file instead of <dataroot>/<version>/splits.json
 slice_len: 3
 window_stride: 1
 max_objects: null          # real detectors emit up to 500 boxes per sample: set it, or min_score

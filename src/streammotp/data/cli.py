@@ -1,6 +1,6 @@
 """``motp-data ACTION key=value ...``: the first word picks the action.
 
-- ``motp-data info dataroot=D version=V [detections=J] [format=json]`` (config ``conf/data_info.yaml``)
+- ``motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json]`` (config ``conf/data_info.yaml``)
 - ``motp-data synth out=DIR ...`` (the synthetic world: ``streammotp.world.cli``)
 - ``motp-data detect dataroot=D version=V profile=P seed=S out=J [points=auto|known|unknown] [force=true]``
   (config ``conf/data_detect.yaml``): a detector profile applied to the GT of any dataroot
@@ -15,7 +15,7 @@ from pathlib import Path
 from .errors import DataError
 
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
-USAGE = ("usage: motp-data info dataroot=D version=V [detections=J] [format=json|text]\n"
+USAGE = ("usage: motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json|text]\n"
          "       motp-data synth out=DIR [key=value ...]\n"
          "       motp-data detect dataroot=D version=V profile=NAME seed=S out=J [points=auto|known|unknown] "
          "[force=true]")
@@ -47,7 +47,7 @@ def info(argv: list[str]) -> int:
     if cfg.format not in ("json", "text"):
         print(f"motp-data info: format must be json or text, got {cfg.format!r}", file=sys.stderr)
         return 2
-    summary = summarize(cfg.dataroot, cfg.version, cfg.detections)
+    summary = summarize(cfg.dataroot, cfg.version, cfg.detections, cfg.splits_file)
     if cfg.format == "json":
         keys = ["scenes", "samples", "annotations"] + (["detections"] if cfg.detections else [])
         print(json.dumps({k: summary[k] for k in keys}))

@@ -17,6 +17,7 @@ class DataConfig:
     train_split: str = "train"
     val_split: str = "val"
     tune_split: str | None = None  # model selection and tracker tuning (None: val_split)
+    splits_file: str | None = None  # custom splits from this file instead of <dataroot>/<version>/splits.json
     slice_len: int = 3  # k: consecutive frames per training window
     window_stride: int = 1  # frames between window starts (1 = sliding window, as the paper)
     max_objects: int | None = None  # N; None = derived from the data (max kept count, rounded up to 8)

@@ -14,10 +14,11 @@ from .splits import applicable_splits
 from .tables import read_dataroot
 
 
-def summarize(dataroot: str | Path, version: str, detections: str | Path | None = None) -> dict[str, Any]:
+def summarize(dataroot: str | Path, version: str, detections: str | Path | None = None,
+              splits_file: str | Path | None = None) -> dict[str, Any]:
     """Counts over every scene of ``<dataroot>/<version>``: scenes, keyframes, annotations per
-    tracking class, splits (scenes and keyframes present), and with ``detections`` the kept and
-    GT-matched detections per class plus the reader's drop counters."""
+    tracking class, splits (scenes and keyframes present; custom ones from ``splits_file`` when given),
+    and with ``detections`` the kept and GT-matched detections per class plus the reader's drop counters."""
     root = read_dataroot(dataroot, version)
     frames_of = {s.name: s.num_frames for s in root.scenes}
     out: dict[str, Any] = {
@@ -27,7 +28,7 @@ def summarize(dataroot: str | Path, version: str, detections: str | Path | None 
         "other_annotations": root.other_annotations,
         "splits": {},
     }
-    for name, scenes in applicable_splits(dataroot, version).items():
+    for name, scenes in applicable_splits(dataroot, version, splits_file).items():
         present = [s for s in scenes if s in frames_of]
         if present:
             out["splits"][name] = {"scenes": len(present), "samples": sum(frames_of[s] for s in present),

@@ -158,7 +158,7 @@ def load_frames(
 
 def _split_scenes(split: str, cfg: DataConfig) -> list[str]:
     try:
-        return scenes_of_split(split, cfg.dataroot, cfg.version)
+        return scenes_of_split(split, cfg.dataroot, cfg.version, cfg.splits_file)
     except DataError as err:
         if split != cfg.tune_split:
             raise
@@ -214,6 +214,7 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
     index = {
         "format": CACHE_FORMAT, "key": key, "dataroot": ident["dataroot"], "version": cfg.version,
         "detections": str(det_path.resolve()), "detections_sha256": ident["detections_sha256"],
+        "splits_file": str(Path(cfg.splits_file).resolve()) if cfg.splits_file else None,
         "velocity_known": det_counts.velocity_known,
         "config": asdict(cfg), "max_objects": shape.max_objects, "num_frames": start,
         "scenes": entries, "samples": samples,

@@ -15,17 +15,20 @@ from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
 from streammotp.nusc.classes import TRACKING_CLASSES
 
-_GT_CACHE: dict[tuple[str, str, str], GroundTruth] = {}
+_GT_CACHE: dict[tuple[str, str, str, str], GroundTruth] = {}
 
 
-def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: bool = True) -> GroundTruth:
+def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: bool = True,
+                      splits_file: str | Path | None = None) -> GroundTruth:
     """GT of a split, read once per process (training validates every N epochs on the same split) and,
-    with ``cache``, kept on disk between processes while the tables are unchanged (:mod:`.gtcache`)."""
-    key = (str(Path(dataroot).resolve()), version, split)
+    with ``cache``, kept on disk between processes while the tables are unchanged (:mod:`.gtcache`).
+    ``splits_file``: custom splits from this file instead of the dataroot's splits.json."""
+    key = (str(Path(dataroot).resolve()), version, split, str(Path(splits_file).resolve()) if splits_file else "")
     if cache and key in _GT_CACHE:
         return _GT_CACHE[key]
     with paused_gc():
-        gt = load_cached(dataroot, version, split) if cache else GroundTruth.load(dataroot, version, split)
+        gt = (load_cached(dataroot, version, split, splits_file) if cache
+              else GroundTruth.load(dataroot, version, split, splits_file))
     if cache:
         _GT_CACHE[key] = gt
     return gt
@@ -40,26 +43,28 @@ def _as_data(obj: str | Path | dict) -> tuple[Any, str]:
 def score(dataroot: str | Path, version: str, split: str, results: str | Path | dict,
           predictions: str | Path | dict | None = None, *, tp_recall: float | None = None,
           classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None,
-          use_sidecar: bool = True) -> dict[str, float]:
+          use_sidecar: bool = True, splits_file: str | Path | None = None) -> dict[str, float]:
     """Tracking metrics of ``results`` (a nuScenes tracking submission: path or parsed dict) and, with
     ``predictions``, the prediction metrics; keys as DESIGN.md's metric table.
 
     ``classes`` restricts the *prediction* metrics (e.g. ``VEHICLE_CLASSES`` for the paper's
     Setting 2; tracking always covers the 7 classes, as the devkit does). ``tp_recall`` (e.g. 0.6)
     keeps, for prediction, only detections above the score threshold reaching that recall.
-    ``gt`` reuses an already loaded :class:`GroundTruth` of the same split. ``use_sidecar``: read a
+    ``gt`` reuses an already loaded :class:`GroundTruth` of the same split; ``splits_file`` reads a
+    custom split from that file instead of the dataroot's splits.json. ``use_sidecar``: read a
     prediction file's modes from its valid binary companion (:mod:`.prediction_sidecar`), same values.
     Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
     """
     with paused_gc():
-        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar)
+        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar, splits_file)
 
 
-def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar) -> dict[str, float]:
+def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar,
+           splits_file) -> dict[str, float]:
     from_file = predictions is not None and not isinstance(predictions, dict)
     digest = digest_ahead(predictions) if from_file and use_sidecar else None  # hashed while the GT loads
     if gt is None:
-        gt = load_ground_truth(dataroot, version, split)
+        gt = load_ground_truth(dataroot, version, split, splits_file=splits_file)
     data, source = _as_data(results)
     boxes = parse_tracking(data, gt, source)
     out, _ = evaluate_tracking(gt, boxes)

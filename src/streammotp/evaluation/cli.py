@@ -30,7 +30,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="motp-score", description=__doc__.splitlines()[0])
     p.add_argument("--dataroot", required=True, help="nuScenes-format dataroot (real or synthetic)")
     p.add_argument("--version", required=True, help="table folder, e.g. v1.0-trainval, v1.0-mini")
-    p.add_argument("--split", required=True, help="predefined split (val, mini_val, ...) or a name in <version>/splits.json")
+    p.add_argument("--split", required=True, help="predefined split (val, mini_val, ...) or a name in <version>/splits.json "
+                                                  "(or in --splits-file)")
+    p.add_argument("--splits-file", default=None,
+                   help="custom splits {name: [scene names]} from this file instead of <dataroot>/<version>/splits.json")
     p.add_argument("--results", required=True, help="tracking submission JSON (nuScenes tracking format)")
     p.add_argument("--predictions", help="prediction file JSON (DESIGN.md 'Formats')")
     p.add_argument("--tp-recall", type=float, default=None,
@@ -72,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         metrics = score(args.dataroot, args.version, args.split, args.results, args.predictions,
-                        tp_recall=args.tp_recall, classes=args.classes, use_sidecar=args.use_sidecar)
+                        tp_recall=args.tp_recall, classes=args.classes, use_sidecar=args.use_sidecar,
+                        splits_file=args.splits_file)
     except ValueError as e:
         print(f"motp-score: error: {e}", file=sys.stderr)
         return 2

@@ -193,11 +193,13 @@ class GroundTruth:
         return np.array(xy, dtype=np.float64).reshape(-1, 2)
 
     @classmethod
-    def load(cls, dataroot: str | Path, version: str, split: str) -> "GroundTruth":
-        """Read the tables of ``<dataroot>/<version>`` and the GT of ``split`` (predefined or splits.json)."""
+    def load(cls, dataroot: str | Path, version: str, split: str,
+             splits_file: str | Path | None = None) -> "GroundTruth":
+        """Read the tables of ``<dataroot>/<version>`` and the GT of ``split`` (predefined, or from
+        ``splits_file`` / the dataroot's splits.json)."""
         root = Path(dataroot)
         tables = _read_tables(root / version)
-        names = scenes_of_split(root, version, split)
+        names = scenes_of_split(root, version, split, splits_file)
         predefined = is_predefined(split)
         if predefined:
             predefined_splits()  # fail early if the devkit's lists cannot be read

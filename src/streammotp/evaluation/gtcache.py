@@ -36,10 +36,10 @@ def cache_dir() -> Path | None:
     return Path(base) / "streammotp" / "score"
 
 
-def _identity(dataroot: Path, version: str, split: str) -> tuple:
+def _identity(dataroot: Path, version: str, split: str, splits_file: Path | None = None) -> tuple:
     """(path, size, mtime_ns) of every file the GT of this split is built from; a missing file is ('', -1, -1)."""
     files = list(table_paths(dataroot / version))
-    files.append(dataroot / version / "splits.json")
+    files.append(nusc_splits.custom_splits_path(dataroot, version, splits_file))
     if splits.is_predefined(split):
         try:
             files.append(splits.devkit_source("nuscenes.utils.splits"))
@@ -57,19 +57,20 @@ def _identity(dataroot: Path, version: str, split: str) -> tuple:
     return (FORMAT, str(dataroot), version, split, tuple(out))
 
 
-def cache_path(folder: Path, dataroot: Path, version: str, split: str) -> Path:
-    digest = hashlib.sha1(f"{dataroot}\0{version}\0{split}".encode()).hexdigest()[:20]
+def cache_path(folder: Path, dataroot: Path, version: str, split: str, splits_file: Path | None = None) -> Path:
+    digest = hashlib.sha1(f"{dataroot}\0{version}\0{split}\0{splits_file or ''}".encode()).hexdigest()[:20]
     return folder / f"gt-{digest}.pkl"
 
 
-def load_cached(dataroot: str | Path, version: str, split: str) -> GroundTruth:
+def load_cached(dataroot: str | Path, version: str, split: str, splits_file: str | Path | None = None) -> GroundTruth:
     """The split's GT from the cache when its key matches the tables now on disk, else built and cached."""
     folder = cache_dir()
     if folder is None:
-        return GroundTruth.load(dataroot, version, split)
+        return GroundTruth.load(dataroot, version, split, splits_file)
     root = Path(dataroot).resolve()
-    key = _identity(root, version, split)
-    path = cache_path(folder, root, version, split)
+    sfile = Path(splits_file).resolve() if splits_file else None
+    key = _identity(root, version, split, sfile)
+    path = cache_path(folder, root, version, split, sfile)
     try:
         with open(path, "rb") as f:
             stored_key, gt = pickle.load(f)
@@ -78,10 +79,10 @@ def load_cached(dataroot: str | Path, version: str, split: str) -> GroundTruth:
             return gt
     except (OSError, EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError, ImportError):
         pass
-    gt = GroundTruth.load(dataroot, version, split)
+    gt = GroundTruth.load(dataroot, version, split, splits_file)
     gt.split_boxes()  # the vectorised prediction metrics read these: build them once, with the cache
     gt.box_futures()
-    if _identity(root, version, split) == key:  # tables unchanged while we read them
+    if _identity(root, version, split, sfile) == key:  # tables unchanged while we read them
         _write_atomic(path, (key, gt))
     return gt
 

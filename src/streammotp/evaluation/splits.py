@@ -14,6 +14,8 @@ from streammotp.nusc.splits import (  # noqa: F401 (re-exported)
 from streammotp.nusc import splits as _splits
 
 
-def scenes_of_split(dataroot: str | Path, version: str, split: str) -> tuple[str, ...]:
-    """Scene names of ``split``: predefined (with the version check) or from ``<dataroot>/<version>/splits.json``."""
-    return _splits.scenes_of_split(split, dataroot, version)
+def scenes_of_split(dataroot: str | Path, version: str, split: str,
+                    splits_file: str | Path | None = None) -> tuple[str, ...]:
+    """Scene names of ``split``: predefined (with the version check) or from ``splits_file``, else
+    ``<dataroot>/<version>/splits.json``."""
+    return _splits.scenes_of_split(split, dataroot, version, splits_file)

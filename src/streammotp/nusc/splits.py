@@ -1,6 +1,10 @@
 """Which scenes a split names, by nuscenes-devkit 1.2.0's rules: its predefined lists (with its
 split/version check) and custom splits from ``<dataroot>/<version>/splits.json`` (no version check).
 
+``splits_file``: custom splits from a file of one's own instead of the dataroot's ``splits.json``
+(same format, ``{split name: [scene names]}``), for a dataroot one cannot write into (a shared,
+read-only download). A predefined split name keeps its devkit meaning, so such a file may not define one.
+
 The devkit's lists are read from its source by parsing literals (``ast``), not by importing it:
 importing ``nuscenes`` pulls in scikit-learn, matplotlib and cv2 (seconds), and ``motp-score`` must
 start fast. One source of truth for the reader, the metrics and the synthetic writer.
@@ -68,44 +72,54 @@ def check_split_version(split: str, version: str) -> None:
         raise SplitError(f"split {split!r} needs a version ending in {suffix!r}, got version {version!r}")
 
 
-def custom_splits_path(dataroot: str | Path, version: str) -> Path:
-    return Path(dataroot) / version / "splits.json"
+def custom_splits_path(dataroot: str | Path, version: str, splits_file: str | Path | None = None) -> Path:
+    """Where custom splits are read from: ``splits_file`` when given, else ``<dataroot>/<version>/splits.json``."""
+    return Path(splits_file) if splits_file else Path(dataroot) / version / "splits.json"
 
 
-def read_custom_splits(dataroot: str | Path, version: str) -> dict[str, list[str]]:
-    """Custom splits of the dataroot ({} when there is no splits.json)."""
-    path = custom_splits_path(dataroot, version)
+def read_custom_splits(dataroot: str | Path, version: str, splits_file: str | Path | None = None) -> dict[str, list[str]]:
+    """Custom splits ({} when the dataroot has no splits.json; a ``splits_file`` must exist)."""
+    path = custom_splits_path(dataroot, version, splits_file)
     if not path.is_file():
+        if splits_file:
+            raise SplitError(f"{path}: splits file not found")
         return {}
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
         raise SplitError(f"{path}: not valid JSON ({e})") from None
+    except OSError as e:
+        raise SplitError(f"{path}: cannot be read ({e.strerror})") from None
     if not isinstance(data, dict):
         raise SplitError(f"{path}: expected an object {{split name: [scene names]}}")
     for name, scenes in data.items():
         if not isinstance(scenes, list) or not all(isinstance(s, str) for s in scenes):
             raise SplitError(f"{path}: split {name!r} must be a list of scene names")
+        if splits_file and is_predefined(name):
+            raise SplitError(f"{path}: split {name!r} is a predefined nuScenes split, which keeps the devkit's "
+                             f"scene list; give yours another name")
     return data
 
 
-def scenes_of_split(split: str, dataroot: str | Path, version: str) -> tuple[str, ...]:
+def scenes_of_split(split: str, dataroot: str | Path, version: str,
+                    splits_file: str | Path | None = None) -> tuple[str, ...]:
     """Scene names of a split, predefined (version-checked) or custom; SplitError naming an unknown one."""
     if is_predefined(split):
         check_split_version(split, version)
         return predefined_splits()[split]
-    custom = read_custom_splits(dataroot, version)
+    custom = read_custom_splits(dataroot, version, splits_file)
     if split not in custom:
         raise SplitError(
             f"unknown split {split!r}: not predefined ({sorted(PREDEFINED_SPLITS)}) and not in "
-            f"{custom_splits_path(dataroot, version)} ({sorted(custom) or 'absent or empty'})"
+            f"{custom_splits_path(dataroot, version, splits_file)} ({sorted(custom) or 'absent or empty'})"
         )
     return tuple(custom[split])
 
 
-def applicable_splits(dataroot: str | Path, version: str) -> dict[str, list[str]]:
+def applicable_splits(dataroot: str | Path, version: str,
+                      splits_file: str | Path | None = None) -> dict[str, list[str]]:
     """Every split usable with this version: the predefined ones passing the version check, then custom."""
     out = {name: list(scenes) for name, scenes in predefined_splits().items()
            if version.endswith(_VERSION_SUFFIX[name])}
-    out.update(read_custom_splits(dataroot, version))
+    out.update(read_custom_splits(dataroot, version, splits_file))
     return out
