@@ -13,6 +13,7 @@ max_boxes: 500           # per sample in the submission (the devkit refuses more
 tp_recall: null          # prediction metrics on TP detections at the score reaching this recall (paper ablation: 0.6)
 score: true              # compute metrics with streammotp.evaluation after writing the files
 export_devkit: true      # also write the devkit prediction-challenge file (predictions_devkit.json)
+predictions: true        # false: tracking only (no futures written or scored)
 figures:                 # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off
   scenes: 1
   frames_per_scene: 3

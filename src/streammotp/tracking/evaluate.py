@@ -45,6 +45,7 @@ class EvalConfig:
     tp_recall: float | None = None
     score: bool = True
     export_devkit: bool = True
+    predictions: bool = True  # false: tracking only (no futures written or scored; tuning by AMOTA)
     match_prob: float = 0.2
     birth_score: float = 0.3
     max_age: int = 3
@@ -165,15 +166,21 @@ def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tup
     collector = ResultsCollector(steps, num_modes, cfg.dt, cfg.max_boxes, method=method)
     keep = None
     extra: dict[str, float] = {}
-    if cfg.setting == "one_step":
+    if not cfg.predictions:
+        keep = _no_futures
+    elif cfg.setting == "one_step":
         keep = _AgentFilter(store, prediction_agents(store.index["dataroot"]))
     stats = run_split(store, split, tracker, collector, cfg.score_min, keep_prediction=keep)
-    if keep is not None:
+    if isinstance(keep, _AgentFilter):
         extra["pred_agents"] = float(keep.kept)
     extra["capped_boxes"] = float(collector.capped_boxes)
     if isinstance(tracker, ModelSceneTracker):
         extra["dropped_births"] = float(tracker.tracker.dropped_births)
     return collector, stats, extra
+
+
+def _no_futures(scene: int, frame, token: str, boxes: TrackedBoxes) -> np.ndarray:
+    return np.zeros(len(boxes), dtype=bool)
 
 
 def _num_modes(tracker) -> int:
@@ -182,16 +189,17 @@ def _num_modes(tracker) -> int:
     return tracker.tracker.model.num_modes
 
 
-_GT_CACHE: dict[tuple[str, str, str], Any] = {}
+_GT_CACHE: dict[tuple[str, str, str, str | None], Any] = {}
 
 
 def ground_truth(store, split: str):
-    """The split's GT for scoring, loaded once per process (validation runs every few epochs)."""
+    """The split's GT for scoring (the store's splits file resolves a custom split, as the reader did),
+    loaded once per process (validation runs every few epochs)."""
     from streammotp.evaluation import load_ground_truth
 
-    key = (store.index["dataroot"], store.index["version"], split)
+    key = (store.index["dataroot"], store.index["version"], split, store.index.get("splits_file"))
     if key not in _GT_CACHE:
-        _GT_CACHE[key] = load_ground_truth(*key)
+        _GT_CACHE[key] = load_ground_truth(*key[:3], splits_file=key[3])
     return _GT_CACHE[key]
 
 
@@ -208,7 +216,8 @@ def score_files(store, split: str, cfg: EvalConfig, tracking_path: Path, predict
 
     return dict(evaluation.score(store.index["dataroot"], store.index["version"], split, str(tracking_path),
                                  str(prediction_path) if prediction_path else None, tp_recall=cfg.tp_recall,
-                                 classes=prediction_classes(cfg), gt=ground_truth(store, split)))
+                                 classes=prediction_classes(cfg), gt=ground_truth(store, split),
+                                 splits_file=store.index.get("splits_file")))
 
 
 def export_devkit(store, split: str, cfg: EvalConfig, prediction_path: Path, out_path: Path) -> Path:
@@ -234,18 +243,18 @@ def evaluate_tracker(tracker, store, split: str, cfg: EvalConfig, out_dir: str |
         out_dir = tmp.name
     out = Path(out_dir)
     trk_path, pred_path = collector.write(out)
-    files = {"tracking": trk_path, "predictions": pred_path}
-    if sidecar_path(pred_path).exists():  # logged with the JSON, so downloaded artifacts score as fast
+    files = {"tracking": trk_path, "predictions": pred_path} if cfg.predictions else {"tracking": trk_path}
+    if cfg.predictions and sidecar_path(pred_path).exists():  # logged with the JSON, so downloaded artifacts score as fast
         files["predictions_sidecar"] = sidecar_path(pred_path)
     metrics: dict[str, float] = {"ms_per_frame": stats.ms_per_frame, **extra}
     try:
-        if cfg.export_devkit:
+        if cfg.export_devkit and cfg.predictions:
             files["predictions_devkit"] = export_devkit(store, split, cfg, pred_path, out / DEVKIT_PREDICTION_FILE)
         if cfg.score:
             if collector.num_boxes == 0:
                 raise RuntimeError(f"the tracker reported no box on split {split!r}: nothing to score "
                                    f"(eval.score_min={cfg.score_min}, eval.birth_score={cfg.birth_score}?)")
-            metrics.update(score_files(store, split, cfg, trk_path, pred_path))
+            metrics.update(score_files(store, split, cfg, trk_path, pred_path if cfg.predictions else None))
     finally:
         if tmp is not None:
             tmp.cleanup()

@@ -4,6 +4,10 @@
         --detections D/detections/centerpoint.json [--grid '{"max_age": [1, 2, 3]}'] [--out tune.json]
     python -m streammotp.tracking.tune --ckpt RUN_DIR/best.pt --split synth_tune [--detections J] [--detector NAME]
 
+``--splits-file F`` resolves a custom ``--split`` from F instead of ``<dataroot>/<version>/splits.json``
+(as ``data.splits_file`` and ``motp-score --splits-file`` do); ``--no-predictions`` tracks and scores
+without writing futures (the choice is by AMOTA; several times faster).
+
 Grid search over the product of the grid's lists (defaults below); each point runs the tracker
 through the same loop and metrics as ``motp-eval``. Without ``--ckpt`` it tunes the Kalman baseline
 (``eval.kalman.*``, from the ``--preset``: print the winning values, record them as a preset under
@@ -81,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dataroot", default=None, help="default with --ckpt: the checkpoint's")
     p.add_argument("--version", default=None)
     p.add_argument("--split", required=True, help="a TUNING split (never val)")
+    p.add_argument("--splits-file", default=None,
+                   help="custom splits {name: [scene names]} from this file (default with --ckpt: the checkpoint's)")
+    p.add_argument("--no-predictions", dest="predictions", action="store_false",
+                   help="tracking only: no futures written or scored (minade columns are NaN)")
     p.add_argument("--detections", default=None, help="default with --ckpt: the checkpoint's detector file")
     p.add_argument("--detector", default=None, help="name the knob file is saved under (default: the checkpoint's)")
     p.add_argument("--grid", default=None, help="JSON {param: [values]} replacing the default grid")
@@ -118,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         data["dataroot"] = args.dataroot
     if args.version:
         data["version"] = args.version
+    if args.splits_file:
+        data["splits_file"] = args.splits_file
     data.update(train_split=args.split, val_split=args.split, tune_split=None)
     grid = json.loads(args.grid) if args.grid else grid
     store = load_frames(data, detections, cache_dir=args.cache, splits=[args.split])
@@ -128,11 +138,11 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             if model is None:
-                m = evaluate_baseline(store, args.split, EvalConfig(kalman=point_config(base, point), export_devkit=False),
-                                      out_dir=tmp)
+                m = evaluate_baseline(store, args.split, EvalConfig(kalman=point_config(base, point), export_devkit=False,
+                                                                    predictions=args.predictions), out_dir=tmp)
             else:
                 cfg = EvalConfig.from_mapping({**model_point(base, point), "split": args.split, "export_devkit": False,
-                                               "figures": {"frames_per_scene": 0}})
+                                               "predictions": args.predictions, "figures": {"frames_per_scene": 0}})
                 m, _ = evaluate_tracker(make_model_tracker(model, store, cfg), store, args.split, cfg, tmp)
         rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
         print(json.dumps(rows[-1]), flush=True)

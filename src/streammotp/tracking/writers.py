@@ -124,7 +124,7 @@ class ResultsCollector:
 def write_json_atomic(path: Path, obj: dict) -> Path:
     tmp = path.with_suffix(path.suffix + ".tmp")
     with open(tmp, "w") as f:
-        json.dump(obj, f, allow_nan=False)
+        f.write(json.dumps(obj, allow_nan=False))  # one shot: the C encoder (json.dump streams in pure Python)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
