@@ -45,3 +45,5 @@ steps_per_epoch: null    # cap on optimizer steps per epoch (smoke tests); null 
 progress: true           # tqdm bars (epochs, steps) on rank 0
 log_every: 10            # step-level MLflow metrics every N optimizer steps (0 = off)
 anchor_endpoints: 20000  # at most this many training future endpoints for the k-means anchors
+init_from: null          # fine-tuning: a checkpoint (file | run folder | MLflow run id) whose model weights start a
+                         # NEW run (optimizer, step, sampler, MLflow run are this run's); the model config must match

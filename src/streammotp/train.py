@@ -3,9 +3,12 @@
     motp-train [key=value ...]                      one process
     torchrun --nproc_per_node=N -m streammotp.train   DDP (gloo on CPU, NCCL on CUDA); launch/ddp.sh
     motp-train resume=<mlflow run id | run folder | checkpoint file> [edits]
+    motp-train train.init_from=<mlflow run id | run folder | checkpoint file> [overrides]
 
 A resume continues the same MLflow run and run folder from the newest good checkpoint, with the
 checkpoint's config plus the overrides given on this command line (changes recorded as a tag).
+``train.init_from`` (fine-tuning) starts a new run from another checkpoint's model weights only
+(``engine/finetune.py``). Bad input (data, splits, checkpoints) ends with one line on stderr, exit 2.
 """
 
 from __future__ import annotations
@@ -85,6 +88,31 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
 
 
+def _init_weights(cfg, ctx, client):
+    """``train.init_from``'s model weights (``engine.finetune.InitWeights``), or None when unset."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.distributed import broadcast_object
+    from streammotp.engine.finetune import load_init_weights, resolve_init
+
+    ref = OmegaConf.select(cfg, "train.init_from", default=None)
+    if not ref:
+        return None
+    found = None
+    if ctx.is_main:
+        try:
+            found = str(resolve_init(str(ref), client))
+        except ckpt.CheckpointError as err:
+            found = err
+    found = broadcast_object(ctx, found)
+    if isinstance(found, ckpt.CheckpointError):
+        raise found
+    init = load_init_weights(found, OmegaConf.to_container(cfg.model, resolve=True))
+    log.info("fine-tuning from the model weights of %s (epoch %d, step %d)", init.path, init.epoch, init.step)
+    return init
+
+
 def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``).
 
@@ -109,7 +137,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         store = ms.resolve_store(cfg.paths.root, logger_cfg.tracking_uri)
         client = ms.connect(store, timeout_s=float(logger_cfg.connect_timeout_s))  # fails fast and clearly
 
-    saved_state = None
+    saved_state = init = None
     run_dir = None
     if cfg.resume:
         if ctx.is_main:
@@ -130,6 +158,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         cfg = merge_resume_config(saved_state["config"], cfg,
                                  _command_line_overrides() if overrides is None else list(overrides))
     else:
+        init = _init_weights(cfg, ctx, client)  # before the run folder is claimed: a refused checkpoint leaves none
         claimed = None
         if ctx.is_main:
             try:
@@ -149,7 +178,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
 
     from streammotp.engine.components import build_components
 
-    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir)
+    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir, init=init)
 
     run: ms.RunLogger | ms.NullRunLogger = ms.NullRunLogger()
     if ctx.is_main and client is not None:
@@ -158,6 +187,10 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
+        if init is not None:
+            from streammotp.engine.finetune import TAG_INIT_FROM
+
+            tags[TAG_INIT_FROM] = init.tag()
         if saved_state and saved_state.get("mlflow_run_id"):
             run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
                                heartbeat_s=float(logger_cfg.heartbeat_s))
@@ -252,9 +285,16 @@ def _log_curves(run, history: list[dict], run_dir: Path) -> None:
 def main() -> None:
     import hydra
 
+    from streammotp.data.errors import DataError
+    from streammotp.engine.checkpoint import CheckpointError
+
     @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
     def _app(cfg):
-        metrics = run_training(cfg)
+        try:
+            metrics = run_training(cfg)
+        except (DataError, CheckpointError) as err:
+            print(f"motp-train: error: {err}", file=sys.stderr)
+            raise SystemExit(2) from None
         if metrics["end_reason"].startswith("signal:"):
             # Stopped cleanly with a resumable checkpoint, but not done: schedulers must not count it finished.
             raise SystemExit(128 + int(getattr(signal, metrics["end_reason"].split(":", 1)[1], signal.SIGTERM)))

@@ -2,7 +2,7 @@
 
 Anchors: k-means of training future endpoints (agent frame at the Tf horizon, matched detections
 with a full future), cached under ``paths.cache/anchors`` keyed by the frame store's hash; a resume
-keeps the checkpoint's anchors (they are a model buffer).
+and a fine-tuning run (``train.init_from``) keep the checkpoint's anchors (they are a model buffer).
 """
 
 from __future__ import annotations
@@ -83,7 +83,8 @@ def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, 
 
 
 def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None,
-                     run_dir: Path | None = None) -> Components:
+                     run_dir: Path | None = None, init=None) -> Components:
+    """``init``: ``engine.finetune.InitWeights`` to start the model from (fine-tuning), else None."""
     from omegaconf import OmegaConf
 
     from streammotp.data import DataConfig, load_frames_from_cfg, make_window_buffer
@@ -105,7 +106,15 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
 
     model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
     model = build_model(model_cfg)
-    if saved_state is None:
+    if init is not None:
+        from streammotp.engine.checkpoint import CheckpointError
+
+        try:
+            model.load_state_dict(init.model)
+        except RuntimeError as err:
+            raise CheckpointError(f"train.init_from={init.path}: its weights do not fit this model "
+                                  f"({' '.join(str(err).split())[:400]})") from None
+    elif saved_state is None:
         anchors = None
         if ctx.is_main:
             anchors = fit_anchors(store, train_ids, model.cfg, train_cfg, seed, Path(str(cfg.paths.cache)) / "anchors",

@@ -68,6 +68,7 @@ class TrainConfig:
     progress: bool = True
     log_every: int = 10
     anchor_endpoints: int = 20000
+    init_from: str | None = None  # fine-tuning: start from this checkpoint's model weights (engine/finetune.py)
 
     def __post_init__(self) -> None:
         if self.memory_warmup not in ("none", "burn_in"):
