@@ -5,6 +5,8 @@ train_split: train
 val_split: val
 tune_split: null           # a split of your own for model selection and tracker tuning (null: val_split)
 splits_file: null          # custom splits {name: [scene names]} from this file instead of <dataroot>/<version>/splits.json
+sources: []               # train on several dataroots: [{dataroot, version, split, detections, splits_file, weight}, ...]
+                          # (fields default to this config's; data/sources.py); validation stays on this dataroot
 slice_len: 3
 window_stride: 1
 max_objects: null          # real detectors emit up to 500 boxes per sample: set it, or min_score

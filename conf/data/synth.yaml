@@ -5,6 +5,8 @@ train_split: synth_train   # custom splits from <dataroot>/<version>/splits.json
 val_split: synth_val          # what motp-eval and the demo's table report
 tune_split: synth_tune        # validation during training, model selection, tracker tuning (never synth_val)
 splits_file: null          # custom splits {name: [scene names]} from this file instead of <dataroot>/<version>/splits.json
+sources: []               # train on several dataroots: [{dataroot, version, split, detections, splits_file, weight}, ...]
+                          # (fields default to this config's; data/sources.py); validation stays on this dataroot
 slice_len: 3               # k: consecutive keyframes per training window
 window_stride: 1           # frames between window starts (1 = sliding window, as the paper)
 max_objects: null          # N detection slots per frame; null = derived (max kept count, rounded up to 8)

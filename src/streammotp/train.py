@@ -187,6 +187,10 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
+        if parts.store.index.get("sources"):
+            tags["streammotp.sources"] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
+                                                                        "weight", "scenes", "frames")}
+                                                     for s in parts.store.index["sources"]])
         if init is not None:
             from streammotp.engine.finetune import TAG_INIT_FROM
 

@@ -20,6 +20,11 @@ Usage (the training engine)::
 fewer windows unless ``drop_last``. With ``world_size > 1`` each rank takes every ``world_size``-th
 window of the epoch's permutation (padded by wrapping, like torch's DistributedSampler), so ranks
 are disjoint within an epoch (except the padding) and all ranks run the same number of batches.
+
+Several training sources (``data.sources``, :mod:`.sources`): :class:`WeightedWindowSampler` keeps
+the epoch at the total number of windows and gives each source its weight's share of it, drawn from
+that source's windows without replacement (a source smaller than its share goes round again, a larger
+one shows a different subset each epoch), in a seeded order that depends only on (seed, epoch).
 """
 
 from __future__ import annotations
@@ -67,14 +72,16 @@ class WindowSampler(Sampler):
     def num_windows(self) -> int:
         return len(self.starts)
 
+    def epoch_order(self, epoch: int) -> torch.Tensor:
+        """Every rank's window ids for ``epoch`` in visiting order (before the ranks split them)."""
+        if self.shuffle:
+            return torch.randperm(self.num_windows, generator=torch.Generator().manual_seed(self.seed * 1_000_003 + epoch))
+        return torch.arange(self.num_windows)
+
     def epoch_windows(self, epoch: int) -> torch.Tensor:
         """This rank's window ids for ``epoch``, in visiting order."""
-        w = self.num_windows
-        if self.shuffle:
-            g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
-            perm = torch.randperm(w, generator=g)
-        else:
-            perm = torch.arange(w)
+        perm = self.epoch_order(epoch)
+        w = len(perm)
         if self.world_size > 1:
             total = -(-w // self.world_size) * self.world_size
             perm = torch.cat([perm, perm[: total - w]]) if total > w else perm
@@ -143,6 +150,60 @@ class WindowSampler(Sampler):
                 f"cursor={self.cursor}, rank={self.rank}/{self.world_size})")
 
 
+def source_quotas(weights: Sequence[float], total: int) -> list[int]:
+    """Windows per source in an epoch of ``total``: proportional to the weights, largest remainder."""
+    w = torch.as_tensor([float(x) for x in weights], dtype=torch.float64)
+    exact = w / w.sum() * total
+    quota = torch.floor(exact).long()
+    short = total - int(quota.sum())
+    quota[torch.argsort(-(exact - quota), stable=True)[:short]] += 1
+    return quota.tolist()
+
+
+class WeightedWindowSampler(WindowSampler):
+    """Windows of several sources, each drawn at its weight: per epoch ``source_quotas(weights, W)`` of
+    the W windows in all, each source's share taken from its own seeded permutations, interleaved."""
+
+    def __init__(self, starts: Sequence[torch.Tensor], weights: Sequence[float], slice_len: int, seed: int = 0,
+                 rank: int = 0, world_size: int = 1, drop_last: bool = False):
+        if len(starts) != len(weights) or not starts:
+            raise DataError(f"{len(starts)} sources but {len(weights)} weights")
+        for i, (s, w) in enumerate(zip(starts, weights)):
+            if len(s) == 0:
+                raise DataError(f"data.sources[{i}] has no window of slice_len={slice_len}: every scene is shorter")
+            if not float(w) > 0:
+                raise DataError(f"data.sources[{i}].weight must be > 0, got {w!r}")
+        self.source_windows = [len(s) for s in starts]
+        self.weights = [float(w) for w in weights]
+        self.offsets = torch.cumsum(torch.tensor([0, *self.source_windows[:-1]]), 0)
+        self.quotas = source_quotas(self.weights, sum(self.source_windows))
+        super().__init__(torch.cat([torch.as_tensor(s, dtype=torch.int64) for s in starts]), slice_len, seed=seed,
+                         shuffle=True, rank=rank, world_size=world_size, drop_last=drop_last)
+
+    def source_of(self, window_ids: torch.Tensor) -> torch.Tensor:
+        """Source index of each window id."""
+        return torch.bucketize(window_ids, self.offsets, right=True) - 1
+
+    def epoch_order(self, epoch: int) -> torch.Tensor:
+        g = torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)
+        parts = []
+        for n, quota, offset in zip(self.source_windows, self.quotas, self.offsets.tolist()):
+            rounds = [torch.randperm(n, generator=g) for _ in range(-(-quota // n))]
+            parts.append(torch.cat([torch.zeros(0, dtype=torch.int64), *rounds])[:quota] + offset)
+        order = torch.cat(parts)
+        return order[torch.randperm(len(order), generator=g)]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "source_windows": list(self.source_windows), "weights": list(self.weights)}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        for k in ("source_windows", "weights"):
+            if list(state_dict.get(k, [])) != getattr(self, k):
+                raise DataError(f"sampler state has {k}={state_dict.get(k)} but this sampler has {getattr(self, k)}: "
+                                f"data.sources changed since the checkpoint")
+        super().load_state_dict(state_dict)
+
+
 def _mark_window_start(batch: TensorDictBase) -> TensorDictBase:
     """``is_init`` true at each window's first frame (the model resets its state there)."""
     is_init = batch["is_init"].clone()
@@ -159,5 +220,18 @@ def make_window_buffer(store: FrameStore, scene_ids: Sequence[int], slice_len: i
         raise DataError(f"train.batch_size must be >= 1, got {batch_size}")
     sampler = WindowSampler(window_starts(store, scene_ids, slice_len, stride), slice_len, seed=seed,
                             shuffle=shuffle, rank=rank, world_size=world_size, drop_last=drop_last)
+    return ReplayBuffer(storage=TensorStorage(store.frames), sampler=sampler, batch_size=batch_size * slice_len,
+                        transform=_mark_window_start, prefetch=prefetch or None)
+
+
+def make_source_buffer(store: FrameStore, source_scene_ids: Sequence[Sequence[int]], weights: Sequence[float],
+                       slice_len: int, batch_size: int, seed: int = 0, rank: int = 0, world_size: int = 1,
+                       stride: int = 1, drop_last: bool = False, prefetch: int | None = None) -> ReplayBuffer:
+    """``make_window_buffer`` over several sources of one store, windows drawn at the sources' weights."""
+    if batch_size < 1:
+        raise DataError(f"train.batch_size must be >= 1, got {batch_size}")
+    starts = [window_starts(store, ids, slice_len, stride) for ids in source_scene_ids]
+    sampler = WeightedWindowSampler(starts, weights, slice_len, seed=seed, rank=rank, world_size=world_size,
+                                    drop_last=drop_last)
     return ReplayBuffer(storage=TensorStorage(store.frames), sampler=sampler, batch_size=batch_size * slice_len,
                         transform=_mark_window_start, prefetch=prefetch or None)

@@ -1,5 +1,9 @@
 """Wire the data package and the model into what ``Trainer`` drives (objective, batches, validation).
 
+Training on several sources (``data.sources``, ``data/sources.py``): one frame store, windows drawn at
+the sources' weights (``WeightedWindowSampler``, its state in the checkpoint), anchors fitted on the
+endpoints of every source's training scenes together, validation on the main dataroot.
+
 Anchors: k-means of training future endpoints (agent frame at the Tf horizon, matched detections
 with a full future), cached under ``paths.cache/anchors`` keyed by the frame store's hash; a resume
 and a fine-tuning run (``train.init_from``) keep the checkpoint's anchors (they are a model buffer).
@@ -7,6 +11,8 @@ and a fine-tuning run (``train.init_from``) keep the checkpoint's anchors (they 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,20 +94,34 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     from omegaconf import OmegaConf
 
     from streammotp.data import DataConfig, load_frames_from_cfg, make_window_buffer
+    from streammotp.data.sampler import make_source_buffer
+    from streammotp.data.sources import load_with_sources, parse_sources
     from streammotp.model import build_model
 
-    store = load_frames_from_cfg(cfg)
     data_cfg = cfg.data
-    seed = int(cfg.seed)
-    train_ids = store.split_scene_ids(str(data_cfg.train_split))
+    typed = DataConfig.from_mapping(OmegaConf.to_container(data_cfg, resolve=True))
     # validation and model selection never run on the split motp-eval reports (DataConfig.selection_split)
-    select_split = DataConfig.from_mapping(OmegaConf.to_container(data_cfg, resolve=True)).selection_split
+    select_split = typed.selection_split
+    seed = int(cfg.seed)
+    stride = int(data_cfg.get("window_stride", 1))
+    sources = parse_sources(OmegaConf.to_container(data_cfg.get("sources") or [], resolve=True), typed,
+                            str(OmegaConf.select(cfg, "detector.path", default="")))
+    if sources:  # training windows from the sources at their weights; validation on the main dataroot
+        store = load_with_sources(typed, cfg.detector.path, sources, cfg.paths.cache, [select_split])
+        groups = [store.split_scene_ids(s.split_name(i)) for i, s in enumerate(sources)]
+        train_ids = [sid for g in groups for sid in g]
+        buffer = make_source_buffer(store, groups, [s.weight for s in sources], slice_len=int(data_cfg.slice_len),
+                                    batch_size=train_cfg.batch_size, seed=seed, rank=ctx.rank,
+                                    world_size=ctx.world_size, stride=stride)
+    else:
+        store = load_frames_from_cfg(cfg)
+        train_ids = store.split_scene_ids(str(data_cfg.train_split))
+        buffer = make_window_buffer(store, train_ids, slice_len=int(data_cfg.slice_len),
+                                    batch_size=train_cfg.batch_size, seed=seed, rank=ctx.rank,
+                                    world_size=ctx.world_size, stride=stride)
     val_ids = store.split_scene_ids(select_split)
     if not val_ids:
         raise ValueError(f"split {select_split!r} (data.tune_split, else data.val_split) has no scene to validate on")
-    stride = int(data_cfg.get("window_stride", 1))
-    buffer = make_window_buffer(store, train_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
-                                seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride)
     batches = WindowBatches(buffer, train_cfg.batch_size)
 
     model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
@@ -118,7 +138,7 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
         anchors = None
         if ctx.is_main:
             anchors = fit_anchors(store, train_ids, model.cfg, train_cfg, seed, Path(str(cfg.paths.cache)) / "anchors",
-                                  str(data_cfg.train_split))
+                                  "sources" if sources else str(data_cfg.train_split))
             if anchors is None:
                 anchors = model.core.anchors.detach().clone()
         anchors = broadcast_object(ctx, anchors)
@@ -161,6 +181,9 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
 
     index = store.index
     det_hash = str(index.get("detections_sha256", ""))
+    if sources:  # every detection file the model trains or validates on
+        shas = [det_hash, *(s["detections_sha256"] for s in index["sources"])]
+        det_hash = hashlib.sha256(json.dumps(shas).encode()).hexdigest()
     detector = None
     if "detector" in cfg and cfg.detector is not None:
         detector = cfg.detector.get("name", None) if hasattr(cfg.detector, "get") else str(cfg.detector)
