@@ -54,3 +54,68 @@ def greedy_above(score: np.ndarray, threshold: float) -> tuple[np.ndarray, np.nd
         rows.append(r)
         cols.append(c)
     return np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+
+
+def bev_corners(xy: np.ndarray, wl: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Corners [n, 4, 2] of rotated boxes (centre xy, width w across and length l along the heading)."""
+    half_l, half_w = wl[:, 1] / 2.0, wl[:, 0] / 2.0
+    local = np.stack([np.stack([half_l, half_w], -1), np.stack([-half_l, half_w], -1),
+                      np.stack([-half_l, -half_w], -1), np.stack([half_l, -half_w], -1)], axis=1)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    return np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1]], -1) + xy[:, None, :2]
+
+
+def giou(a_xyz: np.ndarray, a_wlh: np.ndarray, a_yaw: np.ndarray, b_xyz: np.ndarray, b_wlh: np.ndarray,
+         b_yaw: np.ndarray, pairs: np.ndarray | None = None, three_d: bool = False) -> np.ndarray:
+    """Generalized IoU of rotated boxes, [n] x [m] -> [n, m] (-1 where ``pairs [n, m]`` is False).
+
+    BEV: intersection and union of the footprints over the area of their convex hull; 3D (AB3DMOT's
+    giou_3d): the same with volumes, the hull's area times the pair's enclosing height span."""
+    import shapely
+
+    n, m = len(a_xyz), len(b_xyz)
+    out = np.full((n, m), -1.0)
+    ii, jj = np.nonzero(np.ones((n, m), bool) if pairs is None else pairs)
+    if ii.size == 0:
+        return out
+    ca = bev_corners(a_xyz[:, :2], a_wlh[:, :2], a_yaw)
+    cb = bev_corners(b_xyz[:, :2], b_wlh[:, :2], b_yaw)
+    pa, pb = shapely.polygons(ca), shapely.polygons(cb)
+    inter = shapely.area(shapely.intersection(pa[ii], pb[jj]))
+    hull = shapely.area(shapely.convex_hull(shapely.multipoints(np.concatenate([ca[ii], cb[jj]], axis=1))))
+    area_a = a_wlh[:, 0].astype(np.float64) * a_wlh[:, 1]
+    area_b = b_wlh[:, 0].astype(np.float64) * b_wlh[:, 1]
+    if three_d:
+        ha, hb = a_wlh[ii, 2].astype(np.float64), b_wlh[jj, 2].astype(np.float64)
+        za, zb = a_xyz[ii, 2], b_xyz[jj, 2]
+        top, bottom = np.maximum(za + ha / 2, zb + hb / 2), np.minimum(za - ha / 2, zb - hb / 2)
+        overlap = np.clip(np.minimum(za + ha / 2, zb + hb / 2) - np.maximum(za - ha / 2, zb - hb / 2), 0.0, None)
+        inter, union = inter * overlap, area_a[ii] * ha + area_b[jj] * hb - inter * overlap
+        hull = hull * (top - bottom)
+    else:
+        union = area_a[ii] + area_b[jj] - inter
+    out[ii, jj] = inter / np.maximum(union, 1e-9) - (hull - union) / np.maximum(hull, 1e-9)
+    return out
+
+
+def giou_candidates(a_xy: np.ndarray, a_wl: np.ndarray, b_xy: np.ndarray, b_wl: np.ndarray,
+                    giou_min: np.ndarray) -> np.ndarray:
+    """[n, m] bool: pairs whose GIoU can exceed ``giou_min [n]`` (> -1), so the others need no polygons.
+
+    Disjoint footprints have GIoU = U / C - 1, and their hull holds the trapezoid between the inscribed
+    discs' diameters across the centre line, so C >= d (r_a + r_b): beyond d = (A_a + A_b) / ((1 + g)
+    (r_a + r_b)) a pair cannot reach g (the 3D value is bounded the same way)."""
+    d = center_distance(a_xy, b_xy)
+    ra, rb = a_wl.min(axis=1) / 2.0, b_wl.min(axis=1) / 2.0
+    area = (a_wl[:, 0] * a_wl[:, 1])[:, None] + (b_wl[:, 0] * b_wl[:, 1])[None, :]
+    reach = area / ((1.0 + giou_min)[:, None] * np.maximum(ra[:, None] + rb[None, :], 1e-3))
+    overlap = (np.hypot(a_wl[:, 0], a_wl[:, 1])[:, None] + np.hypot(b_wl[:, 0], b_wl[:, 1])[None, :]) / 2.0
+    return d < np.maximum(reach, overlap)
+
+
+def mahalanobis(pred_xy: np.ndarray, cov_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray:
+    """Mahalanobis distance of detections from each track's predicted centre, [n] x [m] -> [n, m];
+    ``cov_xy [n, 2, 2]`` the innovation covariance (the track's predicted covariance + measurement noise)."""
+    diff = b_xy[None, :, :2] - pred_xy[:, None, :2]
+    inv = np.linalg.inv(cov_xy)
+    return np.sqrt(np.maximum(np.einsum("nmi,nij,nmj->nm", diff, inv, diff), 0.0))

@@ -2,8 +2,19 @@
 
 State per track: [x, y, z, vx, vy, vz] (global frame), white-acceleration process noise, measurement
 the detection centre (and, optionally, the detector's velocity). Association per class by Hungarian
-matching on centre distance between the predicted track and the detections, gated per class. Tracks are
-vectorised over arrays, so a frame costs a few small matrix products.
+matching between the predicted tracks and the detections, gated per class, on one of:
+
+- ``center``: 2D centre distance < ``match_distance`` (the baseline as it was);
+- ``giou_bev`` / ``giou_3d``: generalized IoU of the predicted box (KF centre, last size and yaw) and
+  the detection > ``giou_min`` (AB3DMOT's association); a box-overlap measure scales with the object,
+  and it still matches a track born without velocity to its next detection a car length ahead;
+- ``mahalanobis``: distance in standard deviations of the KF's predicted position < ``mahalanobis_gate``
+  (Chiu et al.), so a young track's gate is as wide as its velocity is unknown.
+
+``second_stage_score``: detections below it are matched only to the tracks the others left unmatched
+(ByteTrack's two stages), so a weak duplicate never takes a track from a confident detection.
+``birth_score`` may be one value or one per class. Tracks are vectorised over arrays, so a frame
+costs a few small matrix products.
 """
 
 from __future__ import annotations
@@ -15,7 +26,8 @@ import numpy as np
 
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import wrap_angle
-from streammotp.tracking.association import center_distance, hungarian_per_class
+from streammotp.tracking.association import (center_distance, giou, giou_candidates, hungarian_per_class,
+                                             mahalanobis)
 from streammotp.tracking.boxes import Detections, TrackedBoxes, concat_boxes
 from streammotp.tracking.motion import MotionMode, rollout_modes
 
@@ -25,9 +37,13 @@ class KalmanConfig:
     """Parameters of the baseline (conf/eval/baseline/kalman.yaml; tuned on train scenes)."""
 
     match_distance: dict[str, float] = field(default_factory=lambda: {c: 2.0 for c in TRACKING_CLASSES})
+    association: str = "center"  # center | giou_bev | giou_3d | mahalanobis
+    giou_min: dict[str, float] = field(default_factory=lambda: {c: -0.5 for c in TRACKING_CLASSES})
+    mahalanobis_gate: dict[str, float] = field(default_factory=lambda: {c: 3.0 for c in TRACKING_CLASSES})
+    second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched
     min_hits: int = 1
     max_age: int = 2
-    birth_score: float = 0.0
+    birth_score: float | dict[str, float] = 0.0  # one value, or one per class
     accel_std: float = 2.0
     pos_std: float = 0.3
     vel_std: float = 1.0
@@ -44,24 +60,47 @@ class KalmanConfig:
         MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
         MotionMode(1.0, 0.0, 0.6, 0.15), MotionMode(1.0, 0.0, 1.3, 0.10)])
 
+    def __post_init__(self) -> None:
+        if self.association not in ASSOCIATIONS:
+            raise ValueError(f"eval.kalman.association={self.association!r}; expected one of {ASSOCIATIONS}")
+        if not all(-1.0 < float(v) < 1.0 for v in self.giou_min.values()):
+            raise ValueError(f"eval.kalman.giou_min must lie in (-1, 1), got {self.giou_min}")
+
     @staticmethod
     def from_dict(d: dict) -> "KalmanConfig":
         d = dict(d)
-        md = d.pop("match_distance", None)
+        per_class = {k: d.pop(k) for k in ("match_distance", "giou_min", "mahalanobis_gate") if k in d}
         modes = d.pop("modes", None)
+        if isinstance(d.get("birth_score"), dict):
+            d["birth_score"] = _class_values("birth_score", d["birth_score"], {c: 0.0 for c in TRACKING_CLASSES})
         cfg = KalmanConfig(**d)
-        if md is not None:
-            if isinstance(md, (int, float)):
-                md = {c: float(md) for c in TRACKING_CLASSES}
-            unknown = set(md) - set(TRACKING_CLASSES)
-            if unknown:
-                raise ValueError(f"eval baseline match_distance: unknown class(es) {sorted(unknown)}")
-            cfg.match_distance = {**cfg.match_distance, **{k: float(v) for k, v in md.items()}}
+        for key, value in per_class.items():
+            setattr(cfg, key, _class_values(key, value, getattr(cfg, key)))
+        cfg.__post_init__()
         if modes is not None:
             cfg.modes = [MotionMode(**dict(m)) for m in modes]
             if not cfg.modes:
                 raise ValueError("eval baseline modes: at least one mode is needed")
         return cfg
+
+
+ASSOCIATIONS = ("center", "giou_bev", "giou_3d", "mahalanobis")
+
+
+def _class_values(key: str, value, base: dict[str, float]) -> dict[str, float]:
+    """A per-class mapping from one number (every class) or a partial {class: number} over ``base``."""
+    if isinstance(value, (int, float)):
+        return {c: float(value) for c in TRACKING_CLASSES}
+    unknown = set(value) - set(TRACKING_CLASSES)
+    if unknown:
+        raise ValueError(f"eval.kalman.{key}: unknown class(es) {sorted(unknown)}")
+    return {**base, **{k: float(v) for k, v in dict(value).items()}}
+
+
+def _class_array(values: float | dict[str, float]) -> np.ndarray:
+    if isinstance(values, dict):
+        return np.asarray([float(values[c]) for c in TRACKING_CLASSES])
+    return np.full(len(TRACKING_CLASSES), float(values))
 
 
 PRESETS_DIR = Path(__file__).resolve().parents[3] / "conf" / "eval" / "kalman"
@@ -91,7 +130,9 @@ class KalmanTracker:
         self.cfg = cfg
         self.horizon_steps = horizon_steps
         self.dt = dt
-        self.gate = np.asarray([cfg.match_distance[c] for c in TRACKING_CLASSES])
+        self.gate = {"center": _class_array(cfg.match_distance), "mahalanobis": _class_array(cfg.mahalanobis_gate),
+                     "giou": 1.0 - _class_array(cfg.giou_min)}  # GIoU as a cost: 1 - GIoU < 1 - giou_min
+        self.birth_score = _class_array(cfg.birth_score)
         self.reset()
 
     def reset(self) -> None:
@@ -167,8 +208,7 @@ class KalmanTracker:
         self.prev_t = float(t)
         self._predict(dt)
 
-        cost = center_distance(self.x[:, :2], det.xyz[:, :2])
-        ti, di = hungarian_per_class(cost, self.cls, det.cls, self.gate)
+        ti, di = self._associate(det)
         matched_det = det.subset(di)
         self._update(ti, matched_det)
         new_heading = self._headings(ti, matched_det.yaw)
@@ -189,7 +229,7 @@ class KalmanTracker:
         # births
         unmatched = np.ones(len(det), bool)
         unmatched[di] = False
-        born = np.nonzero(unmatched & (det.score >= cfg.birth_score))[0]
+        born = np.nonzero(unmatched & (det.score >= self.birth_score[det.cls]))[0]
         nb = born.size
         if nb:
             b = det.subset(born)
@@ -235,6 +275,34 @@ class KalmanTracker:
                 setattr(self, name, getattr(self, name)[alive])
         self.frame_count += 1
         return out
+
+    def _cost(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
+        """Track x detection cost [n, m] of ``association`` and its per-class gate (a pair matches below it)."""
+        kind = self.cfg.association
+        if kind == "center":
+            return center_distance(self.x[:, :2], det.xyz[:, :2]), self.gate["center"]
+        if kind == "mahalanobis":
+            cov = self.P[:, :2, :2] + np.eye(2)[None] * self.cfg.pos_std ** 2
+            return mahalanobis(self.x[:, :2], cov, det.xyz), self.gate["mahalanobis"]
+        gate = self.gate["giou"]
+        pairs = (self.cls[:, None] == det.cls[None, :]) & giou_candidates(
+            self.x[:, :2], self.wlh[:, :2].astype(np.float64), det.xyz, det.wlh[:, :2].astype(np.float64),
+            1.0 - gate[self.cls])
+        g = giou(self.x[:, :3], self.wlh, self.yaw, det.xyz, det.wlh, det.yaw, pairs, three_d=kind == "giou_3d")
+        return 1.0 - g, gate
+
+    def _associate(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
+        """(track rows, detection rows) matched this frame: one Hungarian pass per class, or two with
+        ``second_stage_score`` (confident detections first, the rest against the tracks left over)."""
+        cost, gate = self._cost(det)
+        if self.cfg.second_stage_score is None:
+            return hungarian_per_class(cost, self.cls, det.cls, gate)
+        first = np.flatnonzero(det.score >= self.cfg.second_stage_score)
+        rest = np.flatnonzero(det.score < self.cfg.second_stage_score)
+        t1, d1 = hungarian_per_class(cost[:, first], self.cls, det.cls[first], gate)
+        left = np.setdiff1d(np.arange(self.num_tracks), t1)
+        t2, d2 = hungarian_per_class(cost[np.ix_(left, rest)], self.cls[left], det.cls[rest], gate)
+        return np.concatenate([t1, left[t2]]), np.concatenate([first[d1], rest[d2]])
 
     def _track_score(self, score: np.ndarray, rows: np.ndarray) -> np.ndarray:
         h = self.cfg.track_score_hits

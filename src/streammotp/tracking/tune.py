@@ -8,8 +8,9 @@
 (as ``data.splits_file`` and ``motp-score --splits-file`` do); ``--no-predictions`` tracks and scores
 without writing futures (the choice is by AMOTA; several times faster).
 
-Grid search over the product of the grid's lists (defaults below); each point runs the tracker
-through the same loop and metrics as ``motp-eval``. Without ``--ckpt`` it tunes the Kalman baseline
+Grid search over the product of the grid's lists (defaults below), or over the union of the products
+of a JSON list of such objects (so each association metric meets only its own gate values); each
+point runs the tracker through the same loop and metrics as ``motp-eval``. Without ``--ckpt`` it tunes the Kalman baseline
 (``eval.kalman.*``, from the ``--preset``: print the winning values, record them as a preset under
 conf/eval/kalman/);
 with ``--ckpt`` the learned tracker's knobs (``eval.*`` of the checkpoint's own run as the base), and
@@ -43,15 +44,24 @@ COLUMNS = ("amota", "mota", "ids", "minade_k6_3s")
 
 
 def point_config(base: dict, point: dict) -> dict:
-    """The ``eval.kalman`` mapping of one grid point (``match_scale`` scales every class gate)."""
+    """The ``eval.kalman`` mapping of one grid point: ``match_scale`` scales every class gate, and
+    ``field.class`` (e.g. ``birth_score.pedestrian``) sets one class of a per-class field."""
+    from streammotp.nusc.classes import TRACKING_CLASSES
+
     k = json.loads(json.dumps(base))
     for key, value in point.items():
+        field_name, _, cls = key.partition(".")
         if key == "match_scale":
             k["match_distance"] = {c: round(float(v) * float(value), 3) for c, v in base["match_distance"].items()}
+        elif cls and field_name in k and cls in TRACKING_CLASSES:
+            current = k[field_name]
+            k[field_name] = {**({c: current for c in TRACKING_CLASSES} if not isinstance(current, dict) else current),
+                             cls: value}
         elif key in k:
             k[key] = value
         else:
-            raise ValueError(f"grid key {key!r} is not an eval.kalman field (known: {sorted(k)} + match_scale)")
+            raise ValueError(f"grid key {key!r} is not an eval.kalman field (known: {sorted(k)} + match_scale, "
+                             f"field.class)")
     return k
 
 
@@ -72,11 +82,42 @@ def model_point(base: dict, point: dict) -> dict:
     return e
 
 
+def grid_points(grid: dict | list[dict]) -> list[dict]:
+    """The points of a grid: the product of ``{param: [values]}``, or the union of the products of a list."""
+    parts = grid if isinstance(grid, list) else [grid]
+    points = []
+    for part in parts:
+        if not isinstance(part, dict) or not all(isinstance(v, list) for v in part.values()):
+            raise ValueError(f"a grid is {{param: [values]}} or a list of those, got {part!r}")
+        keys = list(part)
+        points += [dict(zip(keys, values)) for values in itertools.product(*(part[k] for k in keys))]
+    return points
+
+
+def run_kalman_grid(store, split: str, base: dict, points: list[dict], predictions: bool = False,
+                    echo: bool = True) -> list[dict]:
+    """Every point's metrics (``COLUMNS``, seconds) of the Kalman from ``base`` on ``split``, in grid order."""
+    from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline
+
+    rows = []
+    for point in points:
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            m = evaluate_baseline(store, split, EvalConfig(kalman=point_config(base, point), export_devkit=False,
+                                                           predictions=predictions), out_dir=tmp)
+        rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
+        if echo:
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def _table(rows: list[dict], keys: list[str]) -> str:
+    def cell(r: dict, k: str) -> str:
+        v = r.get(k, "-")
+        return f"{v:>12.4g}" if isinstance(v, float) else f"{json.dumps(v) if isinstance(v, dict) else v!s:>12s}"
+
     head = " ".join(f"{k:>12s}" for k in [*keys, *COLUMNS[:3]])
-    body = [" ".join(f"{r[k]:>12.4g}" if isinstance(r[k], float) else f"{r[k]!s:>12s}" for k in [*keys, *COLUMNS[:3]])
-            for r in rows[:10]]
-    return "\n".join([head, *body])
+    return "\n".join([head, *(" ".join(cell(r, k) for k in [*keys, *COLUMNS[:3]]) for r in rows[:10])])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="tracking only: no futures written or scored (minade columns are NaN)")
     p.add_argument("--detections", default=None, help="default with --ckpt: the checkpoint's detector file")
     p.add_argument("--detector", default=None, help="name the knob file is saved under (default: the checkpoint's)")
-    p.add_argument("--grid", default=None, help="JSON {param: [values]} replacing the default grid")
+    p.add_argument("--grid", default=None, help="JSON {param: [values]} (or a list of them: the union) replacing "
+                                                "the default grid; @FILE reads it from a file")
     p.add_argument("--preset", default="legacy", help="the Kalman preset (conf/eval/kalman/) the grid starts from")
     p.add_argument("--cache", default=None)
     p.add_argument("--out", default=None, help="write every point's metrics here (JSON)")
@@ -103,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from streammotp.data.store import load_frames
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline, evaluate_tracker, make_model_tracker
+    from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_model_tracker
     from streammotp.tracking.kalman import kalman_preset
 
     torch.set_num_threads(1)
@@ -129,29 +171,31 @@ def main(argv: list[str] | None = None) -> int:
     if args.splits_file:
         data["splits_file"] = args.splits_file
     data.update(train_split=args.split, val_split=args.split, tune_split=None)
-    grid = json.loads(args.grid) if args.grid else grid
+    if args.grid:
+        text = Path(args.grid[1:]).read_text() if args.grid.startswith("@") else args.grid
+        grid = json.loads(text)
+    points = grid_points(grid)
+    keys = list(dict.fromkeys(k for pt in points for k in pt))
     store = load_frames(data, detections, cache_dir=args.cache, splits=[args.split])
-    keys = list(grid)
-    rows = []
-    for values in itertools.product(*(grid[k] for k in keys)):
-        point = dict(zip(keys, values))
-        t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp:
-            if model is None:
-                m = evaluate_baseline(store, args.split, EvalConfig(kalman=point_config(base, point), export_devkit=False,
-                                                                    predictions=args.predictions), out_dir=tmp)
-            else:
+    if model is None:
+        rows = run_kalman_grid(store, args.split, base, points, args.predictions)
+    else:
+        rows = []
+        for point in points:
+            t0 = time.perf_counter()
+            with tempfile.TemporaryDirectory() as tmp:
                 cfg = EvalConfig.from_mapping({**model_point(base, point), "split": args.split, "export_devkit": False,
                                                "predictions": args.predictions, "figures": {"frames_per_scene": 0}})
                 m, _ = evaluate_tracker(make_model_tracker(model, store, cfg), store, args.split, cfg, tmp)
-        rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
-        print(json.dumps(rows[-1]), flush=True)
-    rows.sort(key=lambda r: -r["amota"])
+            rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
+            print(json.dumps(rows[-1]), flush=True)
+    order = sorted(range(len(rows)), key=lambda i: -rows[i]["amota"])
+    rows = [rows[i] for i in order]
     print("\n" + _table(rows, keys))
-    best_point = {k: rows[0][k] for k in keys}
+    best_point = points[order[0]]
     if model is None:
         best = point_config(base, best_point)
-        changed = sorted({"match_distance" if k == "match_scale" else k for k in best_point})
+        changed = sorted({"match_distance" if k == "match_scale" else k.partition(".")[0] for k in best_point})
         print(f"\nbest on {args.split} (record it as a preset, conf/eval/kalman/<name>.yaml, on top of "
               f"{args.preset}):\n" + "\n".join(f"{k}: {json.dumps(best[k], separators=(', ', ': '))}" for k in changed))
     else:
