@@ -8,7 +8,7 @@ mahalanobis_gate: 3.0    # standard deviations of the predicted position, one va
 second_stage_score: null # detections below it meet only the tracks the others left unmatched; null = one stage
 min_hits: 2
 max_age: 8
-birth_score: 0.4         # one value or per class
+birth_score: 0.4
 accel_std: 2.0
 pos_std: 0.3
 vel_std: 1.0

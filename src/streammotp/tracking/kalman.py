@@ -13,8 +13,8 @@ matching between the predicted tracks and the detections, gated per class, on on
 
 ``second_stage_score``: detections below it are matched only to the tracks the others left unmatched
 (ByteTrack's two stages), so a weak duplicate never takes a track from a confident detection.
-``birth_score`` may be one value or one per class. Tracks are vectorised over arrays, so a frame
-costs a few small matrix products.
+Every gate is one value or one per class. Tracks are vectorised over arrays, so a frame costs a few
+small matrix products.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class KalmanConfig:
     second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched
     min_hits: int = 1
     max_age: int = 2
-    birth_score: float | dict[str, float] = 0.0  # one value, or one per class
+    birth_score: float = 0.0
     accel_std: float = 2.0
     pos_std: float = 0.3
     vel_std: float = 1.0
@@ -71,8 +71,6 @@ class KalmanConfig:
         d = dict(d)
         per_class = {k: d.pop(k) for k in ("match_distance", "giou_min", "mahalanobis_gate") if k in d}
         modes = d.pop("modes", None)
-        if isinstance(d.get("birth_score"), dict):
-            d["birth_score"] = _class_values("birth_score", d["birth_score"], {c: 0.0 for c in TRACKING_CLASSES})
         cfg = KalmanConfig(**d)
         for key, value in per_class.items():
             setattr(cfg, key, _class_values(key, value, getattr(cfg, key)))
@@ -97,10 +95,8 @@ def _class_values(key: str, value, base: dict[str, float]) -> dict[str, float]:
     return {**base, **{k: float(v) for k, v in dict(value).items()}}
 
 
-def _class_array(values: float | dict[str, float]) -> np.ndarray:
-    if isinstance(values, dict):
-        return np.asarray([float(values[c]) for c in TRACKING_CLASSES])
-    return np.full(len(TRACKING_CLASSES), float(values))
+def _class_array(values: dict[str, float]) -> np.ndarray:
+    return np.asarray([float(values[c]) for c in TRACKING_CLASSES])
 
 
 PRESETS_DIR = Path(__file__).resolve().parents[3] / "conf" / "eval" / "kalman"
@@ -132,7 +128,6 @@ class KalmanTracker:
         self.dt = dt
         self.gate = {"center": _class_array(cfg.match_distance), "mahalanobis": _class_array(cfg.mahalanobis_gate),
                      "giou": 1.0 - _class_array(cfg.giou_min)}  # GIoU as a cost: 1 - GIoU < 1 - giou_min
-        self.birth_score = _class_array(cfg.birth_score)
         self.reset()
 
     def reset(self) -> None:
@@ -229,7 +224,7 @@ class KalmanTracker:
         # births
         unmatched = np.ones(len(det), bool)
         unmatched[di] = False
-        born = np.nonzero(unmatched & (det.score >= self.birth_score[det.cls]))[0]
+        born = np.nonzero(unmatched & (det.score >= cfg.birth_score))[0]
         nb = born.size
         if nb:
             b = det.subset(born)

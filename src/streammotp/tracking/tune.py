@@ -45,7 +45,7 @@ COLUMNS = ("amota", "mota", "ids", "minade_k6_3s")
 
 def point_config(base: dict, point: dict) -> dict:
     """The ``eval.kalman`` mapping of one grid point: ``match_scale`` scales every class gate, and
-    ``field.class`` (e.g. ``birth_score.pedestrian``) sets one class of a per-class field."""
+    ``field.class`` (e.g. ``mahalanobis_gate.pedestrian``) sets one class of a per-class field."""
     from streammotp.nusc.classes import TRACKING_CLASSES
 
     k = json.loads(json.dumps(base))
