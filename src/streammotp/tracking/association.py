@@ -65,35 +65,21 @@ def bev_corners(xy: np.ndarray, wl: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     return np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1]], -1) + xy[:, None, :2]
 
 
-def giou(a_xyz: np.ndarray, a_wlh: np.ndarray, a_yaw: np.ndarray, b_xyz: np.ndarray, b_wlh: np.ndarray,
-         b_yaw: np.ndarray, pairs: np.ndarray | None = None, three_d: bool = False) -> np.ndarray:
-    """Generalized IoU of rotated boxes, [n] x [m] -> [n, m] (-1 where ``pairs [n, m]`` is False).
-
-    BEV: intersection and union of the footprints over the area of their convex hull; 3D (AB3DMOT's
-    giou_3d): the same with volumes, the hull's area times the pair's enclosing height span."""
+def giou(a_xy: np.ndarray, a_wl: np.ndarray, a_yaw: np.ndarray, b_xy: np.ndarray, b_wl: np.ndarray,
+         b_yaw: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
+    """Generalized IoU of rotated footprints (bird's-eye view), [n] x [m] -> [n, m]: intersection over
+    union minus the share of the pair's convex hull that neither covers; -1 where ``pairs [n, m]`` is False."""
     import shapely
 
-    n, m = len(a_xyz), len(b_xyz)
+    n, m = len(a_xy), len(b_xy)
     out = np.full((n, m), -1.0)
     ii, jj = np.nonzero(np.ones((n, m), bool) if pairs is None else pairs)
     if ii.size == 0:
         return out
-    ca = bev_corners(a_xyz[:, :2], a_wlh[:, :2], a_yaw)
-    cb = bev_corners(b_xyz[:, :2], b_wlh[:, :2], b_yaw)
-    pa, pb = shapely.polygons(ca), shapely.polygons(cb)
-    inter = shapely.area(shapely.intersection(pa[ii], pb[jj]))
+    ca, cb = bev_corners(a_xy, a_wl, a_yaw), bev_corners(b_xy, b_wl, b_yaw)
+    inter = shapely.area(shapely.intersection(shapely.polygons(ca)[ii], shapely.polygons(cb)[jj]))
     hull = shapely.area(shapely.convex_hull(shapely.multipoints(np.concatenate([ca[ii], cb[jj]], axis=1))))
-    area_a = a_wlh[:, 0].astype(np.float64) * a_wlh[:, 1]
-    area_b = b_wlh[:, 0].astype(np.float64) * b_wlh[:, 1]
-    if three_d:
-        ha, hb = a_wlh[ii, 2].astype(np.float64), b_wlh[jj, 2].astype(np.float64)
-        za, zb = a_xyz[ii, 2], b_xyz[jj, 2]
-        top, bottom = np.maximum(za + ha / 2, zb + hb / 2), np.minimum(za - ha / 2, zb - hb / 2)
-        overlap = np.clip(np.minimum(za + ha / 2, zb + hb / 2) - np.maximum(za - ha / 2, zb - hb / 2), 0.0, None)
-        inter, union = inter * overlap, area_a[ii] * ha + area_b[jj] * hb - inter * overlap
-        hull = hull * (top - bottom)
-    else:
-        union = area_a[ii] + area_b[jj] - inter
+    union = (a_wl[ii, 0] * a_wl[ii, 1]).astype(np.float64) + b_wl[jj, 0] * b_wl[jj, 1] - inter
     out[ii, jj] = inter / np.maximum(union, 1e-9) - (hull - union) / np.maximum(hull, 1e-9)
     return out
 
@@ -104,7 +90,7 @@ def giou_candidates(a_xy: np.ndarray, a_wl: np.ndarray, b_xy: np.ndarray, b_wl: 
 
     Disjoint footprints have GIoU = U / C - 1, and their hull holds the trapezoid between the inscribed
     discs' diameters across the centre line, so C >= d (r_a + r_b): beyond d = (A_a + A_b) / ((1 + g)
-    (r_a + r_b)) a pair cannot reach g (the 3D value is bounded the same way)."""
+    (r_a + r_b)) a pair cannot reach g."""
     d = center_distance(a_xy, b_xy)
     ra, rb = a_wl.min(axis=1) / 2.0, b_wl.min(axis=1) / 2.0
     area = (a_wl[:, 0] * a_wl[:, 1])[:, None] + (b_wl[:, 0] * b_wl[:, 1])[None, :]

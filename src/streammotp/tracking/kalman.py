@@ -5,9 +5,10 @@ the detection centre (and, optionally, the detector's velocity). Association per
 matching between the predicted tracks and the detections, gated per class, on one of:
 
 - ``center``: 2D centre distance < ``match_distance`` (the baseline as it was);
-- ``giou_bev`` / ``giou_3d``: generalized IoU of the predicted box (KF centre, last size and yaw) and
-  the detection > ``giou_min`` (AB3DMOT's association); a box-overlap measure scales with the object,
-  and it still matches a track born without velocity to its next detection a car length ahead;
+- ``giou_bev``: generalized IoU of the footprints of the predicted box (KF centre, last size and yaw)
+  and the detection > ``giou_min`` (AB3DMOT's association, in bird's-eye view); a box-overlap measure
+  scales with the object, and still matches a track born without velocity to its next detection a car
+  length ahead;
 - ``mahalanobis``: distance in standard deviations of the KF's predicted position < ``mahalanobis_gate``
   (Chiu et al.), so a young track's gate is as wide as its velocity is unknown.
 
@@ -37,7 +38,7 @@ class KalmanConfig:
     """Parameters of the baseline (conf/eval/baseline/kalman.yaml; tuned on train scenes)."""
 
     match_distance: dict[str, float] = field(default_factory=lambda: {c: 2.0 for c in TRACKING_CLASSES})
-    association: str = "center"  # center | giou_bev | giou_3d | mahalanobis
+    association: str = "center"  # center | giou_bev | mahalanobis
     giou_min: dict[str, float] = field(default_factory=lambda: {c: -0.5 for c in TRACKING_CLASSES})
     mahalanobis_gate: dict[str, float] = field(default_factory=lambda: {c: 3.0 for c in TRACKING_CLASSES})
     second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched
@@ -82,7 +83,7 @@ class KalmanConfig:
         return cfg
 
 
-ASSOCIATIONS = ("center", "giou_bev", "giou_3d", "mahalanobis")
+ASSOCIATIONS = ("center", "giou_bev", "mahalanobis")
 
 
 def _class_values(key: str, value, base: dict[str, float]) -> dict[str, float]:
@@ -283,8 +284,7 @@ class KalmanTracker:
         pairs = (self.cls[:, None] == det.cls[None, :]) & giou_candidates(
             self.x[:, :2], self.wlh[:, :2].astype(np.float64), det.xyz, det.wlh[:, :2].astype(np.float64),
             1.0 - gate[self.cls])
-        g = giou(self.x[:, :3], self.wlh, self.yaw, det.xyz, det.wlh, det.yaw, pairs, three_d=kind == "giou_3d")
-        return 1.0 - g, gate
+        return 1.0 - giou(self.x[:, :2], self.wlh[:, :2], self.yaw, det.xyz[:, :2], det.wlh[:, :2], det.yaw, pairs), gate
 
     def _associate(self, det: Detections) -> tuple[np.ndarray, np.ndarray]:
         """(track rows, detection rows) matched this frame: one Hungarian pass per class, or two with

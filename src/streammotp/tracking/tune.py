@@ -94,6 +94,18 @@ def grid_points(grid: dict | list[dict]) -> list[dict]:
     return points
 
 
+def load_grid(text: str) -> dict | list[dict]:
+    """``--grid``: JSON text, or ``@FILE`` (JSON or YAML, e.g. conf/tune/kalman_real.yaml)."""
+    import yaml
+
+    if not text.startswith("@"):
+        return json.loads(text)
+    path = Path(text[1:])
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: grid file not found")
+    return yaml.safe_load(path.read_text())
+
+
 def run_kalman_grid(store, split: str, base: dict, points: list[dict], predictions: bool = False,
                     echo: bool = True) -> list[dict]:
     """Every point's metrics (``COLUMNS``, seconds) of the Kalman from ``base`` on ``split``, in grid order."""
@@ -133,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--detections", default=None, help="default with --ckpt: the checkpoint's detector file")
     p.add_argument("--detector", default=None, help="name the knob file is saved under (default: the checkpoint's)")
     p.add_argument("--grid", default=None, help="JSON {param: [values]} (or a list of them: the union) replacing "
-                                                "the default grid; @FILE reads it from a file")
+                                                "the default grid; @FILE reads it from a JSON or YAML file")
     p.add_argument("--preset", default="legacy", help="the Kalman preset (conf/eval/kalman/) the grid starts from")
     p.add_argument("--cache", default=None)
     p.add_argument("--out", default=None, help="write every point's metrics here (JSON)")
@@ -171,10 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.splits_file:
         data["splits_file"] = args.splits_file
     data.update(train_split=args.split, val_split=args.split, tune_split=None)
-    if args.grid:
-        text = Path(args.grid[1:]).read_text() if args.grid.startswith("@") else args.grid
-        grid = json.loads(text)
-    points = grid_points(grid)
+    points = grid_points(load_grid(args.grid) if args.grid else grid)
     keys = list(dict.fromkeys(k for pt in points for k in pt))
     store = load_frames(data, detections, cache_dir=args.cache, splits=[args.split])
     if model is None:
