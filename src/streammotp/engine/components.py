@@ -104,7 +104,8 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     select_split = typed.selection_split
     seed = int(cfg.seed)
     stride = int(data_cfg.get("window_stride", 1))
-    sources = parse_sources(OmegaConf.to_container(data_cfg.get("sources") or [], resolve=True), typed,
+    listed = data_cfg.get("sources")
+    sources = parse_sources(OmegaConf.to_container(listed, resolve=True) if listed else [], typed,
                             str(OmegaConf.select(cfg, "detector.path", default="")))
     if sources:  # training windows from the sources at their weights; validation on the main dataroot
         store = load_with_sources(typed, cfg.detector.path, sources, cfg.paths.cache, [select_split])

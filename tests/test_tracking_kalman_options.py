@@ -1,0 +1,107 @@
+"""The Kalman options for detectors without velocities, on hand-made boxes: BEV GIoU (values, the
+candidate bound), Mahalanobis distance, association that survives a track born without velocity,
+two-stage matching, and their config checks."""
+
+import numpy as np
+import pytest
+
+from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.tracking.association import giou, giou_candidates, mahalanobis
+from streammotp.tracking.boxes import Detections
+from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
+
+CAR = TRACKING_CLASSES.index("car")
+WL_CAR = (1.9, 4.5)
+
+
+def _boxes(xy, yaw=0.0, wl=WL_CAR):
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    n = len(xy)
+    return xy, np.tile(np.asarray(wl, np.float64), (n, 1)), np.full(n, float(yaw))
+
+
+def _dets(xy, score=0.9, yaw=0.0):
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    n = len(xy)
+    xyz = np.concatenate([xy, np.ones((n, 1))], axis=1)
+    wlh = np.tile(np.array([*WL_CAR, 1.6], np.float32), (n, 1))
+    return Detections(xyz, wlh, np.full(n, yaw), np.full((n, 2), np.nan, np.float32), np.full(n, CAR, np.int64),
+                      np.broadcast_to(np.asarray(score, np.float32), (n,)).copy(), np.arange(n))
+
+
+def test_giou_known_values():
+    a = _boxes([[0.0, 0.0]], wl=(1.0, 1.0))
+    same = giou(*a, *a)
+    touching = giou(*a, *_boxes([[1.0, 0.0]], wl=(1.0, 1.0)))  # IoU 0, hull = union: 0
+    half = giou(*a, *_boxes([[0.5, 0.0]], wl=(1.0, 1.0)))  # I 0.5, U 1.5, hull 1.5: 1/3
+    apart = giou(*a, *_boxes([[2.0, 0.0]], wl=(1.0, 1.0)))  # U 2, hull 3: -1/3
+    rotated = giou(*a, *_boxes([[0.0, 0.0]], yaw=np.pi / 4, wl=(1.0, 1.0)))  # octagon 2(sqrt2 - 1)
+    inter = 2 * (np.sqrt(2) - 1)
+    assert np.allclose([same[0, 0], touching[0, 0], half[0, 0], apart[0, 0]], [1.0, 0.0, 1 / 3, -1 / 3])
+    # the hull of a square and its 45-degree turn is the regular octagon of circumradius sqrt(2)/2
+    octagon = 2 * np.sqrt(2) * (np.sqrt(2) / 2) ** 2
+    assert rotated[0, 0] == pytest.approx(inter / (2 - inter) - (octagon - (2 - inter)) / octagon, abs=1e-9)
+    # a car length (4.5 m) along its heading: still GIoU -0.05 > -0.5
+    car = giou(*_boxes([[0.0, 0.0]]), *_boxes([[5.0, 0.0]]))
+    assert car[0, 0] == pytest.approx(17.1 / 18.05 - 1, abs=1e-9)
+
+
+def test_giou_candidates_never_drop_a_pair_above_the_gate():
+    rng = np.random.default_rng(0)
+    a_xy, b_xy = rng.uniform(-15, 15, (40, 2)), rng.uniform(-15, 15, (50, 2))
+    a_wl, b_wl = rng.uniform(0.5, 5.0, (40, 2)), rng.uniform(0.5, 5.0, (50, 2))
+    a_yaw, b_yaw = rng.uniform(-np.pi, np.pi, 40), rng.uniform(-np.pi, np.pi, 50)
+    full = giou(a_xy, a_wl, a_yaw, b_xy, b_wl, b_yaw)
+    for g in (-0.8, -0.5, 0.0):
+        cand = giou_candidates(a_xy, a_wl, b_xy, b_wl, np.full(40, g))
+        assert not ((full > g) & ~cand).any()
+        assert cand.mean() < 1.0  # the bound does prune
+        assert np.array_equal(giou(a_xy, a_wl, a_yaw, b_xy, b_wl, b_yaw, cand)[cand], full[cand])
+
+
+def test_mahalanobis_is_distance_in_sigmas():
+    cov = np.array([[[4.0, 0.0], [0.0, 1.0]]])
+    d = mahalanobis(np.zeros((1, 2)), cov, np.array([[2.0, 0.0], [0.0, 3.0], [2.0, 1.0]]))
+    assert np.allclose(d, [[1.0, 3.0, np.sqrt(2.0)]])
+
+
+def _ids(cfg: KalmanConfig, speed: float, frames: int = 8) -> list[int]:
+    """Track ids given to one car driving at ``speed`` (m/s) whose detector reports no velocity (NaN)."""
+    trk = KalmanTracker(cfg)
+    ids = []
+    for f in range(frames):
+        out = trk.step(_dets([[speed * 0.5 * f, 0.0]]), 0.5 * f)
+        ids.append(int(out.track_id[0]))
+    return ids
+
+
+@pytest.mark.parametrize("association", ["giou_bev", "mahalanobis"])
+def test_a_track_born_without_velocity_keeps_its_id(association):
+    base = dict(min_hits=1, max_age=2, birth_score=0.1, match_distance=2.0)
+    assert len(set(_ids(KalmanConfig.from_dict({**base, "association": "center"}), 10.0))) > 1  # 5 m jumps: lost
+    assert len(set(_ids(KalmanConfig.from_dict({**base, "association": association}), 10.0))) == 1
+
+
+def test_second_stage_keeps_a_weak_duplicate_off_the_track():
+    """A track, then a confident detection 1.0 m ahead and a weak one 0.3 m ahead: one Hungarian pass takes
+    the nearer weak box; with two stages the confident box continues the track and the weak one is left."""
+    def run(second):
+        trk = KalmanTracker(KalmanConfig.from_dict({"min_hits": 1, "birth_score": 0.5, "second_stage_score": second}))
+        trk.step(_dets([[0.0, 0.0]]), 0.0)
+        out = trk.step(_dets([[1.0, 0.0], [0.3, 0.0]], score=[0.9, 0.15]), 0.5)
+        return {int(s): int(i) for s, i in zip(out.slot, out.track_id)}
+
+    assert run(None) == {1: 0, 0: 1}  # the weak one continues track 0, the confident one is a new track
+    assert run(0.5) == {0: 0}  # the weak one matched nothing and is below birth_score
+
+
+def test_option_config_checks():
+    cfg = KalmanConfig.from_dict({"association": "mahalanobis", "mahalanobis_gate": {"car": 2.5}, "giou_min": -0.2})
+    assert cfg.mahalanobis_gate["car"] == 2.5 and cfg.mahalanobis_gate["pedestrian"] == 3.0
+    assert set(cfg.giou_min.values()) == {-0.2}
+    with pytest.raises(ValueError, match="association"):
+        KalmanConfig.from_dict({"association": "giou_3d"})
+    with pytest.raises(ValueError, match="giou_min"):
+        KalmanConfig.from_dict({"giou_min": -1.0})
+    with pytest.raises(ValueError, match="unknown class"):
+        KalmanConfig.from_dict({"mahalanobis_gate": {"lorry": 2.0}})

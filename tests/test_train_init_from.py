@@ -1,0 +1,74 @@
+"""``train.init_from``: fine-tuning loads another checkpoint's model weights only, into a new MLflow run
+(real local store); a different model config is refused naming the keys."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
+from streammotp.engine import checkpoint as ck
+from streammotp.engine.finetune import TAG_INIT_FROM
+
+pytestmark = pytest.mark.slow  # two trainings, each opening a fresh MLflow sqlite store
+
+TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
+              "model.num_modes=3", "model.prior_modes=2"]
+
+
+@pytest.fixture
+def train(monkeypatch, tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    """``motp-train`` composed and run in this process on the hand-made dataroot (1 epoch of 2 steps)."""
+    from hydra import compose, initialize_config_dir
+
+    from streammotp.train import CONF_DIR, run_training
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.setenv("MLFLOW_DISABLE_TELEMETRY", "true")
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    base = ["data=nuscenes", f"data.dataroot={tiny_dataroot}", f"data.version={TINY_VERSION}",
+            f"data.train_split={TINY_TRAIN}", f"data.val_split={TINY_VAL}", "data.future_len=2", "data.history_len=2",
+            "detector=json", f"detector.path={tiny_gt_det}", "train.epochs=1", "train.steps_per_epoch=2",
+            "train.batch_size=2", "train.progress=false", "train.online_eval=false", "logger.log_checkpoints=false",
+            "train.log_every=0",
+            f"paths.root={tmp_path}"]
+
+    def run(name: str, extra: list[str]) -> dict:
+        overrides = [*base, *extra, f"logger.run_name={name}"]
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides)
+        return run_training(cfg, overrides)
+
+    yield run
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(det)
+
+
+def test_init_from_loads_weights_only_into_a_new_run_and_refuses_another_model(train, tmp_path):
+    from streammotp.engine import mlflow_store as ms
+
+    source = train("source", TINY_MODEL)
+    src_state = ck.load(Path(source["run_dir"]) / ck.BEST)
+    # lr 0: AdamW leaves the weights as loaded, so the new run's checkpoint holds exactly the source's weights
+    tuned = train("tuned", [*TINY_MODEL, f"train.init_from={source['run_id']}", "train.lr=0.0"])
+    state = ck.load(Path(tuned["run_dir"]) / ck.LAST)
+    assert tuned["run_id"] != source["run_id"] and state["mlflow_run_id"] == tuned["run_id"]
+    assert state["model"].keys() == src_state["model"].keys()
+    assert all(torch.equal(state["model"][k], src_state["model"][k]) for k in state["model"])  # anchors included
+    assert (state["epoch"], state["step"]) == (1, 2)  # its own count, not the source's continued
+    steps = {int(s["step"]) for s in state["optimizer"]["state"].values()}
+    assert steps == {2}  # a fresh optimizer: 2 steps, not 2 + the source's 2
+    client = ms.connect(ms.resolve_store(tmp_path))
+    run = client.get_run(tuned["run_id"])
+    tag = json.loads(run.data.tags[TAG_INIT_FROM])
+    assert tag["run_id"] == source["run_id"] and tag["checkpoint"].endswith("best.pt") and tag["step"] == 2
+    assert run.data.params["train.init_from"] == source["run_id"] and run.info.status == "FINISHED"
+    assert [m.step for m in client.get_metric_history(source["run_id"], "loss")] == [1]  # the source run untouched
+    path = Path(source["run_dir"]) / ck.BEST
+    with pytest.raises(ck.CheckpointError, match=r"model.dim: checkpoint 16 != 24"):
+        train("other", [*TINY_MODEL, "model.dim=24", f"train.init_from={path}", "logger=none"])
+    with pytest.raises(ck.CheckpointError, match="does not exist"):
+        train("missing", [*TINY_MODEL, f"train.init_from={tmp_path}/none.pt", "logger=none"])
+
+
