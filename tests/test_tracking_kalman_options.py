@@ -1,10 +1,13 @@
 """The Kalman options for detectors without velocities, on hand-made boxes: BEV GIoU (values, the
 candidate bound), Mahalanobis distance, association that survives a track born without velocity,
-two-stage matching, and their config checks."""
+two-stage matching, their config checks, and the folds command on a hand-made dataroot."""
+
+import json
 
 import numpy as np
 import pytest
 
+from data_fixtures import TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.tracking.association import giou, giou_candidates, mahalanobis
 from streammotp.tracking.boxes import Detections
@@ -105,3 +108,30 @@ def test_option_config_checks():
         KalmanConfig.from_dict({"giou_min": -1.0})
     with pytest.raises(ValueError, match="unknown class"):
         KalmanConfig.from_dict({"mahalanobis_gate": {"lorry": 2.0}})
+
+
+def test_folds_command_on_the_hand_made_dataroot(tiny_dataroot, tiny_gt_det, tmp_path, capsys):  # noqa: F811
+    """Two leave-one-scene-out folds with a 2-point grid: one point leaves the options off, so the off row
+    is that point and the on row the better of the two on the fold's tuning scene."""
+    from streammotp.experiments import folds
+
+    f = tmp_path / "splits.json"
+    f.write_text(json.dumps({"both": ["scene-0001", "scene-0002"]}))
+    out = tmp_path / "folds"
+    grid = json.dumps([{"association": ["center"]}, {"association": ["mahalanobis"], "second_stage_score": [0.2]}])
+    args = ["--dataroot", str(tiny_dataroot), "--version", TINY_VERSION, "--split", "both", "--splits-file", str(f),
+            "--detections", str(tiny_gt_det), "--out", str(out), "--grid", grid, "--cache", str(tmp_path / "cache")]
+    assert folds.main(args) == 0
+    result = json.loads((out / "folds.json").read_text())
+    assert json.loads((out / "splits.json").read_text()) == {"fold0_tune": ["scene-0002"], "fold0_test": ["scene-0001"],
+                                                             "fold1_tune": ["scene-0001"], "fold1_test": ["scene-0002"]}
+    assert [fd["test_scene"] for fd in result["folds"]] == ["scene-0001", "scene-0002"]
+    assert all(fd["best_off"]["point"] == {"association": "center"} for fd in result["folds"])
+    assert set(result["summary"]) == {"kalman legacy", "kalman synth", "kalman tuned, options off",
+                                      "kalman tuned, options on"}
+    assert all(0.0 <= fd["test"]["kalman legacy"]["amota"] <= 1.0 for fd in result["folds"])
+    table = (out / "table.md").read_text()
+    assert "| kalman tuned, options on |" in table and "+-" in table
+    assert folds.main([*args[:-4], "--grid", '{"no_such_knob": [1]}']) == 2
+    assert "no_such_knob" in capsys.readouterr().err
+    assert folds.main([*args[:5], "mini_val", *args[6:]]) == 2
