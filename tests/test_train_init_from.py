@@ -9,7 +9,6 @@ import torch
 
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
-from streammotp.engine.finetune import TAG_INIT_FROM
 
 pytestmark = pytest.mark.slow  # two trainings, each opening a fresh MLflow sqlite store
 
@@ -61,7 +60,7 @@ def test_init_from_loads_weights_only_into_a_new_run_and_refuses_another_model(t
     assert steps == {2}  # a fresh optimizer: 2 steps, not 2 + the source's 2
     client = ms.connect(ms.resolve_store(tmp_path))
     run = client.get_run(tuned["run_id"])
-    tag = json.loads(run.data.tags[TAG_INIT_FROM])
+    tag = json.loads(run.data.tags[ms.TAG_INIT_FROM])
     assert tag["run_id"] == source["run_id"] and tag["checkpoint"].endswith("best.pt") and tag["step"] == 2
     assert run.data.params["train.init_from"] == source["run_id"] and run.info.status == "FINISHED"
     assert [m.step for m in client.get_metric_history(source["run_id"], "loss")] == [1]  # the source run untouched
@@ -72,3 +71,24 @@ def test_init_from_loads_weights_only_into_a_new_run_and_refuses_another_model(t
         train("missing", [*TINY_MODEL, f"train.init_from={tmp_path}/none.pt", "logger=none"])
 
 
+
+
+def test_folds_learned_and_fine_tuned_rows(train, tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
+    """experiments.folds with --ckpt (as trained) and --finetune (train.init_from per fold on its tuning scene)."""
+    from streammotp.experiments import folds
+
+    best = Path(train("source", [*TINY_MODEL, "logger=none"])["run_dir"]) / ck.BEST
+    f = tmp_path / "splits.json"
+    f.write_text(json.dumps({"both": ["scene-0001", "scene-0002"]}))
+    out = tmp_path / "folds"
+    rc = folds.main(["--dataroot", str(tiny_dataroot), "--version", TINY_VERSION, "--split", "both", "--splits-file",
+                     str(f), "--detections", str(tiny_gt_det), "--out", str(out), "--grid", '{"min_hits": [1]}',
+                     "--ckpt", str(best), "--finetune", str(best), "--finetune-epochs", "1",
+                     "--cache", str(tmp_path / "cache")])
+    assert rc == 0
+    result = json.loads((out / "folds.json").read_text())
+    assert {"learned (best.pt)", "fine-tuned from best.pt"} <= set(result["summary"])
+    for fold in result["folds"]:
+        tuned = ck.load(fold["finetune"]["checkpoint"])
+        assert tuned["config"]["train"]["init_from"] == str(best)
+        assert tuned["config"]["data"]["train_split"] == f"fold{fold['fold']}_tune"

@@ -158,7 +158,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         cfg = merge_resume_config(saved_state["config"], cfg,
                                  _command_line_overrides() if overrides is None else list(overrides))
     else:
-        init = _init_weights(cfg, ctx, client)  # before the run folder is claimed: a refused checkpoint leaves none
+        init = _init_weights(cfg, ctx, client)  # before the claim: a refused checkpoint claims no run folder
         claimed = None
         if ctx.is_main:
             try:
@@ -188,13 +188,11 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                 velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
         if parts.store.index.get("sources"):
-            tags["streammotp.sources"] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
-                                                                        "weight", "scenes", "frames")}
-                                                     for s in parts.store.index["sources"]])
+            tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
+                                                                  "weight", "scenes", "frames")}
+                                               for s in parts.store.index["sources"]])
         if init is not None:
-            from streammotp.engine.finetune import TAG_INIT_FROM
-
-            tags[TAG_INIT_FROM] = init.tag()
+            tags[ms.TAG_INIT_FROM] = init.tag()
         if saved_state and saved_state.get("mlflow_run_id"):
             run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
                                heartbeat_s=float(logger_cfg.heartbeat_s))

@@ -15,8 +15,6 @@ from typing import Any
 
 from streammotp.engine import checkpoint as ckpt
 
-TAG_INIT_FROM = "streammotp.init_from"  # {"checkpoint", "run_id", "epoch", "step"} of the weights' source
-
 
 @dataclass(frozen=True)
 class InitWeights:

@@ -49,6 +49,8 @@ TAG_RESUMABLE = "streammotp.resumable"  # "true" when the run stopped early with
 TAG_CHECKPOINT = "streammotp.checkpoint"  # absolute path of the run's last checkpoint
 TAG_END_REASON = "streammotp.end_reason"  # finished | time_limit | signal:SIGTERM | error:<type>
 TAG_TRAIN_RUN = "streammotp.train_run_id"  # on eval runs: the training run evaluated
+TAG_INIT_FROM = "streammotp.init_from"  # fine-tuning: {"checkpoint", "run_id", "epoch", "step"} of the start weights
+TAG_SOURCES = "streammotp.sources"  # data.sources: [{"dataroot", "version", "split", "detections", "weight", ...}]
 
 HEARTBEAT_S = 30.0
 DEAD_AFTER_S = 180.0  # a RUNNING run whose heartbeat is older than this is dead (missed >= 3 beats)

@@ -125,11 +125,11 @@ def run_folds(args, points: list[dict]) -> dict[str, Any]:
     """Every fold's rows (module docstring); writes folds.json and table.md into ``args.out``."""
     import torch
 
+    from streammotp.data.errors import DataError
     from streammotp.data.store import load_frames
     from streammotp.engine import checkpoint as ckpt_io
     from streammotp.evaluate import load_checkpoint_model
     from streammotp.tracking.kalman import kalman_preset
-    from streammotp.data.errors import DataError
     from streammotp.tracking.tune import point_config, run_kalman_grid
 
     torch.set_num_threads(1)
@@ -189,7 +189,8 @@ def run_folds(args, points: list[dict]) -> dict[str, Any]:
             evaluated[f"learned ({Path(args.ckpt).name})"] = _model_eval(model, store, test, eval_map)
         if finetune_saved is not None:
             t1 = time.perf_counter()
-            tuned_ckpt = _finetune(Path(args.finetune), finetune_saved, args, splits_file, tune, out / f"fold{i}" / "runs")
+            tuned_ckpt = _finetune(Path(args.finetune), finetune_saved, args, splits_file, tune,
+                                   out / f"fold{i}" / "runs")
             tuned_model, tuned_saved = load_checkpoint_model(tuned_ckpt)
             eval_map = {k: v for k, v in tuned_saved["config"]["eval"].items() if k != "knobs"}
             evaluated[f"fine-tuned from {Path(args.finetune).name}"] = _model_eval(tuned_model, store, test, eval_map)
