@@ -4,6 +4,7 @@
     launch/ddp.sh N [key=value ...]                 DDP on this machine (gloo on CPU, NCCL on CUDA), no open port
     torchrun --nnodes=M --nproc_per_node=N ... -m streammotp.train   DDP across machines (launch/SLURM.md)
     motp-train resume=<mlflow run id | run folder | checkpoint file> [edits]
+    motp-train train.init_from=<mlflow run id | run folder | checkpoint file> [overrides]
 
 A resume continues the same MLflow run and run folder from the newest good checkpoint, with the
 checkpoint's config plus the overrides given on this command line (changes recorded as a tag). A resume
@@ -11,6 +12,8 @@ from a file that is not its folder's newest checkpoint (``resume=<run>/best.pt``
 ``paths.root`` (a lone ``model.pt``, a downloaded artifact), starts a new run folder under ``paths.root``
 and a new MLflow run tagged ``streammotp.resumed_from``, so no later epoch is overwritten and no MLflow
 step is logged twice. Either way the run claims its folder first (``engine/rundir.py``).
+``train.init_from`` (fine-tuning) starts a new run from another checkpoint's model weights only
+(``engine/finetune.py``). Bad input (data, splits, checkpoints) ends with one line on stderr, exit 2.
 """
 
 from __future__ import annotations
@@ -93,6 +96,31 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
 
 
+def _init_weights(cfg, ctx, client):
+    """``train.init_from``'s model weights (``engine.finetune.InitWeights``), or None when unset."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.distributed import broadcast_object
+    from streammotp.engine.finetune import load_init_weights, resolve_init
+
+    ref = OmegaConf.select(cfg, "train.init_from", default=None)
+    if not ref:
+        return None
+    found = None
+    if ctx.is_main:
+        try:
+            found = str(resolve_init(str(ref), client))
+        except ckpt.CheckpointError as err:
+            found = err
+    found = broadcast_object(ctx, found)
+    if isinstance(found, ckpt.CheckpointError):
+        raise found
+    init = load_init_weights(found, OmegaConf.to_container(cfg.model, resolve=True))
+    log.info("fine-tuning from the model weights of %s (epoch %d, step %d)", init.path, init.epoch, init.step)
+    return init
+
+
 def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``).
 
@@ -116,9 +144,11 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         store = ms.resolve_store(cfg.paths.root, logger_cfg.tracking_uri)
         client = ms.connect(store, timeout_s=float(logger_cfg.connect_timeout_s))  # fails fast and clearly
 
-    saved_state = None
+    saved_state = init = None
     resumed_from = None  # the checkpoint a new run folder (and MLflow run) continues from
     fresh_dir = _run_dir(cfg)
+    if not cfg.resume:  # on every rank, before the claim: a refused checkpoint claims no run folder
+        init = _init_weights(cfg, ctx, client)
     plan = None  # rank 0: (checkpoint file or None, continue in its folder, claimed run folder), or the error
     if ctx.is_main:
         try:
@@ -152,14 +182,14 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                       keep_paths=not in_place)
             if not in_place:
                 resumed_from = used
-        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from)
+        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init)
     finally:
         if ctx.is_main:
             release_run_dir(run_dir)
 
 
 def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
-           resumed_from: Path | None) -> dict[str, Any]:
+           resumed_from: Path | None, init=None) -> dict[str, Any]:
     """:func:`run_training` once the run folder is claimed: build, open the MLflow run, fit."""
     from omegaconf import OmegaConf
 
@@ -178,7 +208,7 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
 
     from streammotp.engine.components import build_components
 
-    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir)
+    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir, init=init)
 
     run: ms.RunLogger | ms.NullRunLogger = ms.NullRunLogger()
     if ctx.is_main and client is not None:
@@ -187,6 +217,12 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
+        if parts.store.index.get("sources"):
+            tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
+                                                                  "weight", "scenes", "frames")}
+                                               for s in parts.store.index["sources"]])
+        if init is not None:
+            tags[ms.TAG_INIT_FROM] = init.tag()
         if resumed_from is not None:
             tags[ms.TAG_RESUMED_FROM] = json.dumps({"checkpoint": str(resumed_from), "epoch": saved_state["epoch"],
                                                     "step": saved_state["step"],
@@ -285,9 +321,16 @@ def _log_curves(run, history: list[dict], run_dir: Path) -> None:
 def main() -> None:
     import hydra
 
+    from streammotp.data.errors import DataError
+    from streammotp.engine.checkpoint import CheckpointError
+
     @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
     def _app(cfg):
-        metrics = run_training(cfg)
+        try:
+            metrics = run_training(cfg)
+        except (DataError, CheckpointError) as err:
+            print(f"motp-train: error: {err}", file=sys.stderr)
+            raise SystemExit(2) from None
         if metrics["end_reason"].startswith("signal:"):
             # Stopped cleanly with a resumable checkpoint, but not done: schedulers must not count it finished.
             raise SystemExit(128 + int(getattr(signal, metrics["end_reason"].split(":", 1)[1], signal.SIGTERM)))

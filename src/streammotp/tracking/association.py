@@ -54,3 +54,54 @@ def greedy_above(score: np.ndarray, threshold: float) -> tuple[np.ndarray, np.nd
         rows.append(r)
         cols.append(c)
     return np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+
+
+def bev_corners(xy: np.ndarray, wl: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Corners [n, 4, 2] of rotated boxes (centre xy, width w across and length l along the heading)."""
+    half_l, half_w = wl[:, 1] / 2.0, wl[:, 0] / 2.0
+    local = np.stack([np.stack([half_l, half_w], -1), np.stack([-half_l, half_w], -1),
+                      np.stack([-half_l, -half_w], -1), np.stack([half_l, -half_w], -1)], axis=1)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    return np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1]], -1) + xy[:, None, :2]
+
+
+def giou(a_xy: np.ndarray, a_wl: np.ndarray, a_yaw: np.ndarray, b_xy: np.ndarray, b_wl: np.ndarray,
+         b_yaw: np.ndarray, pairs: np.ndarray | None = None) -> np.ndarray:
+    """Generalized IoU of rotated footprints (bird's-eye view), [n] x [m] -> [n, m]: intersection over
+    union minus the share of the pair's convex hull that neither covers; -1 where ``pairs [n, m]`` is False."""
+    import shapely
+
+    n, m = len(a_xy), len(b_xy)
+    out = np.full((n, m), -1.0)
+    ii, jj = np.nonzero(np.ones((n, m), bool) if pairs is None else pairs)
+    if ii.size == 0:
+        return out
+    ca, cb = bev_corners(a_xy, a_wl, a_yaw), bev_corners(b_xy, b_wl, b_yaw)
+    inter = shapely.area(shapely.intersection(shapely.polygons(ca)[ii], shapely.polygons(cb)[jj]))
+    hull = shapely.area(shapely.convex_hull(shapely.multipoints(np.concatenate([ca[ii], cb[jj]], axis=1))))
+    union = (a_wl[ii, 0] * a_wl[ii, 1]).astype(np.float64) + b_wl[jj, 0] * b_wl[jj, 1] - inter
+    out[ii, jj] = inter / np.maximum(union, 1e-9) - (hull - union) / np.maximum(hull, 1e-9)
+    return out
+
+
+def giou_candidates(a_xy: np.ndarray, a_wl: np.ndarray, b_xy: np.ndarray, b_wl: np.ndarray,
+                    giou_min: np.ndarray) -> np.ndarray:
+    """[n, m] bool: pairs whose GIoU can exceed ``giou_min [n]`` (> -1), so the others need no polygons.
+
+    Disjoint footprints have GIoU = U / C - 1, and their hull holds the trapezoid between the inscribed
+    discs' diameters across the centre line, so C >= d (r_a + r_b): beyond d = (A_a + A_b) / ((1 + g)
+    (r_a + r_b)) a pair cannot reach g."""
+    d = center_distance(a_xy, b_xy)
+    ra, rb = a_wl.min(axis=1) / 2.0, b_wl.min(axis=1) / 2.0
+    area = (a_wl[:, 0] * a_wl[:, 1])[:, None] + (b_wl[:, 0] * b_wl[:, 1])[None, :]
+    reach = area / ((1.0 + giou_min)[:, None] * np.maximum(ra[:, None] + rb[None, :], 1e-3))
+    overlap = (np.hypot(a_wl[:, 0], a_wl[:, 1])[:, None] + np.hypot(b_wl[:, 0], b_wl[:, 1])[None, :]) / 2.0
+    return d < np.maximum(reach, overlap)
+
+
+def mahalanobis(pred_xy: np.ndarray, cov_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray:
+    """Mahalanobis distance of detections from each track's predicted centre, [n] x [m] -> [n, m];
+    ``cov_xy [n, 2, 2]`` the innovation covariance (the track's predicted covariance + measurement noise)."""
+    diff = b_xy[None, :, :2] - pred_xy[:, None, :2]
+    inv = np.linalg.inv(cov_xy)
+    return np.sqrt(np.maximum(np.einsum("nmi,nij,nmj->nm", diff, inv, diff), 0.0))
