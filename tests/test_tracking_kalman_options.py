@@ -85,6 +85,21 @@ def test_a_track_born_without_velocity_keeps_its_id(association):
     assert len(set(_ids(KalmanConfig.from_dict({**base, "association": association}), 10.0))) == 1
 
 
+def test_unknown_velocity_speed_widens_only_a_young_track_without_velocity():
+    """Centre gate 2 m, car at 10 m/s (5 m per frame): widened by 8 m/s x 0.5 s the first match holds, and
+    from then on the track's own velocity carries it; a car jumping 5 m *with* a known velocity of 0 (a
+    second object) is not caught by the widening."""
+    base = dict(min_hits=1, max_age=2, birth_score=0.1, match_distance=2.0, association="center")
+    assert len(set(_ids(KalmanConfig.from_dict({**base, "unknown_velocity_speed": 8.0}), 10.0))) == 1
+    assert len(set(_ids(KalmanConfig.from_dict({**base, "unknown_velocity_speed": {"car": 4.0}}), 10.0))) > 1
+    trk = KalmanTracker(KalmanConfig.from_dict({**base, "unknown_velocity_speed": 8.0}))
+    d0 = _dets([[0.0, 0.0]])
+    d0.vel[:] = 0.0  # a detector with velocities: this track's velocity is known (standing)
+    a = trk.step(d0, 0.0)
+    b = trk.step(_dets([[5.0, 0.0]]), 0.5)
+    assert int(a.track_id[0]) != int(b.track_id[0])
+
+
 def test_second_stage_keeps_a_weak_duplicate_off_the_track():
     """A track, then a confident detection 1.0 m ahead and a weak one 0.3 m ahead: one Hungarian pass takes
     the nearer weak box; with two stages the confident box continues the track and the weak one is left."""

@@ -134,6 +134,23 @@ def test_gating_rejects_a_confident_pair_far_from_the_prediction():
     assert gated[1][1].track_id.tolist() != gated[0][1].track_id.tolist()
 
 
+@pytest.mark.parametrize("vel_known", [False, True])
+def test_unknown_velocity_widens_the_gate_of_a_track_seen_once(vel_known):
+    """A car at 10 m/s from a detector without velocities (5 m per frame, reported [0, 0]): its path stands
+    still, so the 2 m gate loses it unless ``unknown_velocity_speed`` widens it; never when velocities are known."""
+    frames = [_frame(t, [(5.0 * t, 0.0, 0.0, 0.0, 0.0, 0, 0.9)]) for t in range(2)]
+    for f in frames:
+        f.set("vel_known", torch.tensor(vel_known))
+    plan = np.full((N + 1, N + 1), 1e-6)
+    plan[0, 0] = 0.99
+    step = lambda: ScriptedPlan({1: plan}, future_len=12, modes=2)  # noqa: E731
+    base = dict(match_prob=0.5, birth_score=0.1, gate_m=GATES)
+    plain = _run(OnlineConfig(**base), frames, step())
+    assert plain[1][1].track_id.tolist() != plain[0][1].track_id.tolist()
+    wide = _run(OnlineConfig(**base, unknown_velocity_speed={"car": 8.0}), frames, step())
+    assert (wide[1][1].track_id.tolist() == wide[0][1].track_id.tolist()) is not vel_known
+
+
 def test_second_stage_picks_up_what_the_plan_left():
     frames = [_frame(t, [(0.3 * t, 0.0, 0.0, 0.6, 0.0, 0, 0.9)]) for t in range(3)]
     plan = np.full((N + 1, N + 1), 1e-6)  # the plan matches nothing at frame 1

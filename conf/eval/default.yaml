@@ -37,3 +37,4 @@ birth_suppress_scale: null     # no birth within gate_m * this of a track of its
 coast_history: true      # true: coasted boxes enter the track's history as observed | false: masked, real time gaps
 coast_min_step_m: 0.0    # a coasted step shorter than this keeps the last yaw (a parked car keeps its heading)
 track_score_hits: 0.0    # >0: tracking_score = detection score * (1 - exp(-hits / this))
+unknown_velocity_speed: null   # m/s per class (needs gate_m): a track seen once, by a detector without velocities, gets gate + speed x gap

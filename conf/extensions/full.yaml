@@ -30,3 +30,4 @@ eval:
   coast_min_step_m: 0.3
   output_coasted: false
   track_score_hits: 3.0
+  unknown_velocity_speed: {car: 6.0, truck: 5.0, bus: 5.0, trailer: 4.0, motorcycle: 6.0, bicycle: 3.0, pedestrian: 1.0}

@@ -6,6 +6,7 @@ association: center      # center: centre distance < match_distance | giou_bev: 
 giou_min: -0.5           # one value or per class (giou_bev)
 mahalanobis_gate: 3.0    # standard deviations of the predicted position, one value or per class (mahalanobis)
 second_stage_score: null # detections below it meet only the tracks the others left unmatched; null = one stage
+unknown_velocity_speed: null  # m/s per class (center): gate + speed x gap for a track whose velocity is not yet seen
 min_hits: 2
 max_age: 8
 birth_score: 0.4

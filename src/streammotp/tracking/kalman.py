@@ -12,6 +12,10 @@ matching between the predicted tracks and the detections, gated per class, on on
 - ``mahalanobis``: distance in standard deviations of the KF's predicted position < ``mahalanobis_gate``
   (Chiu et al.), so a young track's gate is as wide as its velocity is unknown.
 
+``unknown_velocity_speed`` (``center`` only): a track born without a velocity (a detector without
+velocities) and not matched since has its gate widened by that class's speed x the frame gap, so its
+second detection, a car length ahead, is still its own.
+
 ``second_stage_score``: detections below it are matched only to the tracks the others left unmatched
 (ByteTrack's two stages), so a weak duplicate never takes a track from a confident detection.
 Every gate is one value or one per class. Tracks are vectorised over arrays, so a frame costs a few
@@ -42,6 +46,7 @@ class KalmanConfig:
     giou_min: dict[str, float] = field(default_factory=lambda: {c: -0.5 for c in TRACKING_CLASSES})
     mahalanobis_gate: dict[str, float] = field(default_factory=lambda: {c: 3.0 for c in TRACKING_CLASSES})
     second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched
+    unknown_velocity_speed: dict[str, float] | None = None  # m/s per class: gate widening, velocity never seen
     min_hits: int = 1
     max_age: int = 2
     birth_score: float = 0.0
@@ -71,10 +76,12 @@ class KalmanConfig:
     def from_dict(d: dict) -> "KalmanConfig":
         d = dict(d)
         per_class = {k: d.pop(k) for k in ("match_distance", "giou_min", "mahalanobis_gate") if k in d}
+        if d.get("unknown_velocity_speed") is not None:
+            per_class["unknown_velocity_speed"] = d.pop("unknown_velocity_speed")
         modes = d.pop("modes", None)
         cfg = KalmanConfig(**d)
         for key, value in per_class.items():
-            setattr(cfg, key, _class_values(key, value, getattr(cfg, key)))
+            setattr(cfg, key, _class_values(key, value, getattr(cfg, key) or {c: 0.0 for c in TRACKING_CLASSES}))
         cfg.__post_init__()
         if modes is not None:
             cfg.modes = [MotionMode(**dict(m)) for m in modes]
@@ -129,6 +136,7 @@ class KalmanTracker:
         self.dt = dt
         self.gate = {"center": _class_array(cfg.match_distance), "mahalanobis": _class_array(cfg.mahalanobis_gate),
                      "giou": 1.0 - _class_array(cfg.giou_min)}  # GIoU as a cost: 1 - GIoU < 1 - giou_min
+        self.unknown_speed = None if cfg.unknown_velocity_speed is None else _class_array(cfg.unknown_velocity_speed)
         self.reset()
 
     def reset(self) -> None:
@@ -143,7 +151,9 @@ class KalmanTracker:
         self.hits = np.zeros(0, np.int64)
         self.misses = np.zeros(0, np.int64)
         self.score = np.zeros(0, np.float32)
+        self.vel_seen = np.zeros(0, bool)  # born with a velocity, or matched since birth
         self.next_id = 0
+        self.dt = 0.0
         self.prev_t: float | None = None
         self.frame_count = 0
 
@@ -202,6 +212,7 @@ class KalmanTracker:
         cfg = self.cfg
         dt = 0.0 if self.prev_t is None else float(t - self.prev_t)
         self.prev_t = float(t)
+        self.dt = dt
         self._predict(dt)
 
         ti, di = self._associate(det)
@@ -219,6 +230,7 @@ class KalmanTracker:
         self.wlh[ti] = matched_det.wlh
         self.score[ti] = matched_det.score
         self.hits[ti] += 1
+        self.vel_seen[ti] = True
         self.misses += 1
         self.misses[ti] = 0
 
@@ -232,11 +244,13 @@ class KalmanTracker:
             x = np.zeros((nb, 6))
             x[:, :3] = b.xyz
             P = np.tile(np.diag([cfg.pos_std ** 2] * 3 + [10.0 ** 2] * 3), (nb, 1, 1))
+            ok = np.zeros(nb, bool)
             if cfg.use_det_velocity:
                 v = b.vel.astype(np.float64)
                 ok = np.isfinite(v).all(axis=1)
                 x[ok, 3:5] = v[ok]
                 P[ok, 3, 3] = P[ok, 4, 4] = cfg.vel_std ** 2
+            self.vel_seen = np.concatenate([self.vel_seen, ok])
             self.x = np.concatenate([self.x, x])
             self.P = np.concatenate([self.P, P])
             self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + nb)])
@@ -267,7 +281,8 @@ class KalmanTracker:
         # deaths
         alive = self.misses <= cfg.max_age
         if not alive.all():
-            for name in ("x", "P", "ids", "cls", "wlh", "yaw", "heading", "omega", "hits", "misses", "score"):
+            for name in ("x", "P", "ids", "cls", "wlh", "yaw", "heading", "omega", "hits", "misses", "score",
+                         "vel_seen"):
                 setattr(self, name, getattr(self, name)[alive])
         self.frame_count += 1
         return out
@@ -276,7 +291,11 @@ class KalmanTracker:
         """Track x detection cost [n, m] of ``association`` and its per-class gate (a pair matches below it)."""
         kind = self.cfg.association
         if kind == "center":
-            return center_distance(self.x[:, :2], det.xyz[:, :2]), self.gate["center"]
+            cost = center_distance(self.x[:, :2], det.xyz[:, :2])
+            if self.unknown_speed is not None:  # distance scaled so that the class gate reaches gate + speed * dt
+                g = self.gate["center"][self.cls]
+                cost = cost * (g / (g + ~self.vel_seen * self.unknown_speed[self.cls] * self.dt))[:, None]
+            return cost, self.gate["center"]
         if kind == "mahalanobis":
             cov = self.P[:, :2, :2] + np.eye(2)[None] * self.cfg.pos_std ** 2
             return mahalanobis(self.x[:, :2], cov, det.xyz), self.gate["mahalanobis"]

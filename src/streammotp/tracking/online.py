@@ -59,6 +59,7 @@ class OnlineConfig:
     coast_history: bool = True
     coast_min_step_m: float = 0.0
     track_score_hits: float = 0.0
+    unknown_velocity_speed: dict[str, float] | None = None  # m/s per class: gate widening, velocity never seen
     dt: float = 0.5
 
     def __post_init__(self) -> None:
@@ -72,7 +73,8 @@ class OnlineConfig:
             if set(self.gate_m) != set(TRACKING_CLASSES):
                 raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
                                  f"got {sorted(self.gate_m)}")
-        needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale}
+        needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale,
+                      "unknown_velocity_speed": self.unknown_velocity_speed}
         for name, value in needs_gate.items():
             if value is not None and self.gate_m is None:
                 raise ValueError(f"eval.{name}={value} needs eval.gate_m (the per-class gates it scales)")
@@ -84,6 +86,14 @@ class OnlineConfig:
         from streammotp.nusc.classes import TRACKING_CLASSES
 
         return np.asarray([float(self.gate_m[c]) for c in TRACKING_CLASSES])
+
+    def unknown_speeds(self) -> np.ndarray | None:
+        """Per-class ``unknown_velocity_speed`` (m/s) indexed by tracking class, classes left out 0 (None: off)."""
+        if self.unknown_velocity_speed is None:
+            return None
+        from streammotp.nusc.classes import TRACKING_CLASSES
+
+        return np.asarray([float(self.unknown_velocity_speed.get(c, 0.0)) for c in TRACKING_CLASSES])
 
 
 @dataclass
@@ -150,6 +160,7 @@ class OnlineTracker:
         self.coast_len = model.future_len + 1
         self.gt_birth_ids = gt_birth_ids
         self.gates = cfg.gates()
+        self.unknown_speed = cfg.unknown_speeds()
         self.dropped_births = 0
         self.evicted = 0
 
@@ -226,6 +237,9 @@ class OnlineTracker:
         gate = None
         if self.gates is not None:
             gate = self.gates[b["cls"]] * (1.0 + cfg.gate_growth * (gap - 1))
+            if self.unknown_speed is not None and not bool(td.get("vel_known", True)):
+                # a track seen once by a detector without velocities: its path stands still, the object may not
+                gate = gate + (b["hits"] <= 1) * self.unknown_speed[b["cls"]] * cfg.dt * gap
             allowed &= centre_gate(now_xy, det["xyz"][:, :2], gate)
         if cfg.assignment == "greedy":
             ti, dj = greedy_above(np.where(allowed, plan[:M, :N], -1.0), cfg.match_prob)
