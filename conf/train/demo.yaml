@@ -1,5 +1,5 @@
 # `make demo`: the small default trained on 2 CPU cores within a few minutes: a fixed budget of 3 epochs
-# (285 optimizer steps on the default dataset); max_minutes is a safety cap only (a run that hits it ends
+# (342 optimizer steps on the default dataset); max_minutes is a safety cap only (a run that hits it ends
 # `time_limit`, and the demo says its result does not count).
 defaults:
   - default
