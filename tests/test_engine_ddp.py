@@ -15,7 +15,7 @@ import pytest
 
 from data_fixtures import tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
-from test_train_resume import _env, _overrides, in_process  # noqa: F401
+from test_train_resume import _env, _overrides
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
@@ -99,7 +99,7 @@ def _ddp_watching_sockets(args: list[str]) -> tuple[subprocess.CompletedProcess,
 
 
 def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_dataroot, tiny_gt_det,  # noqa: F811
-                                                             in_process):  # noqa: F811
+                                                             in_process):
     from streammotp.engine import mlflow_store as ms
 
     args = _overrides(tmp_path, tiny_dataroot, tiny_gt_det, "ddp", epochs=2) + ["train.batch_size=1"]

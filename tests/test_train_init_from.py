@@ -17,31 +17,16 @@ TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred
 
 
 @pytest.fixture
-def train(monkeypatch, tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
+def train(monkeypatch, tmp_path, tiny_dataroot, tiny_gt_det, in_process):  # noqa: F811
     """``motp-train`` composed and run in this process on the hand-made dataroot (1 epoch of 2 steps)."""
-    from hydra import compose, initialize_config_dir
-
-    from streammotp.train import CONF_DIR, run_training
-
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     monkeypatch.setenv("MLFLOW_DISABLE_TELEMETRY", "true")
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
     base = ["data=nuscenes", f"data.dataroot={tiny_dataroot}", f"data.version={TINY_VERSION}",
             f"data.train_split={TINY_TRAIN}", f"data.val_split={TINY_VAL}", "data.future_len=2", "data.history_len=2",
             "detector=json", f"detector.path={tiny_gt_det}", "train.epochs=1", "train.steps_per_epoch=2",
             "train.batch_size=2", "train.progress=false", "train.online_eval=false", "logger.log_checkpoints=false",
             "train.log_every=0",
             f"paths.root={tmp_path}"]
-
-    def run(name: str, extra: list[str]) -> dict:
-        overrides = [*base, *extra, f"logger.run_name={name}"]
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides)
-        return run_training(cfg, overrides)
-
-    yield run
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
+    return lambda name, extra: in_process([*base, *extra, f"logger.run_name={name}"])
 
 
 def test_init_from_loads_weights_only_into_a_new_run_and_refuses_another_model(train, tmp_path):

@@ -68,27 +68,6 @@ def _wait_for_epoch(run_dir: Path, epoch: int, proc: subprocess.Popen, timeout: 
     pytest.fail(f"no checkpoint of epoch {epoch} in {run_dir} within {timeout} s")
 
 
-@pytest.fixture
-def in_process(monkeypatch):
-    """``motp-train`` composed and run inside this process (a resume needs no fresh interpreter);
-    restores the process-wide torch settings the trainer changes."""
-    from hydra import compose, initialize_config_dir
-
-    from streammotp.train import CONF_DIR, run_training
-
-    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
-    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-
-    def run(overrides: list[str]) -> dict:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides)
-        return run_training(cfg, overrides)
-
-    yield run
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(det)
-
-
 def _params(path: Path) -> dict[str, torch.Tensor]:
     return ck.load(path)["model"]
 
