@@ -149,6 +149,8 @@ def test_unknown_velocity_widens_the_gate_of_a_track_seen_once(vel_known):
     assert plain[1][1].track_id.tolist() != plain[0][1].track_id.tolist()
     wide = _run(OnlineConfig(**base, unknown_velocity_speed={"car": 8.0}), frames, step())
     assert (wide[1][1].track_id.tolist() == wide[0][1].track_id.tolist()) is not vel_known
+    with pytest.raises(ValueError, match="unknown class.*'cars'"):
+        OnlineConfig(**base, unknown_velocity_speed={"cars": 8.0})
 
 
 def test_second_stage_picks_up_what_the_plan_left():

@@ -73,6 +73,13 @@ class OnlineConfig:
             if set(self.gate_m) != set(TRACKING_CLASSES):
                 raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
                                  f"got {sorted(self.gate_m)}")
+        if self.unknown_velocity_speed is not None:
+            from streammotp.nusc.classes import TRACKING_CLASSES
+
+            unknown = set(self.unknown_velocity_speed) - set(TRACKING_CLASSES)
+            if unknown:
+                raise ValueError(f"eval.unknown_velocity_speed: unknown class(es) {sorted(unknown)}; "
+                                 f"expected some of {list(TRACKING_CLASSES)}")
         needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale,
                       "unknown_velocity_speed": self.unknown_velocity_speed}
         for name, value in needs_gate.items():
