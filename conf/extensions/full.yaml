@@ -3,6 +3,7 @@
 # - model.vel_flag / vel_dropout: "velocity unknown" input, so one model serves detectors with and without velocities
 # - model.motion_prior=cv: prediction modes (all but model.free_modes) as residuals over the constant-velocity path
 # - model.geo_affinity: a learned pairwise term from the proposal's pose in the tracklet's predicted frame
+# - model.mode_target_temp: soft mode-classification targets, so the most probable mode is one that is never far off
 # - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
 # - train.own_assoc: later in training, rows whose tracklets and memory come from the model's own association
 # - eval.*: track management around the plan (gates, dustbin-aware Hungarian, second stage, tentative tracks,
@@ -13,6 +14,7 @@ model:
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true
+  mode_target_temp: 1.0    # metres of ADE
 train:
   own_assoc:
     enabled: true

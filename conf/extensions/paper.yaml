@@ -6,6 +6,7 @@ model:
   vel_flag: false
   vel_dropout: 0.0
   geo_affinity: false
+  mode_target_temp: null
 train:
   own_assoc:
     enabled: false

@@ -36,6 +36,7 @@ track_loss: nll       # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heterosc
 motion_prior: none    # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
 free_modes: 0         # ... how many of the K modes (the last ones) stay absolute, off the prior
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
+mode_target_temp: null  # wta's classification target: null = the closest mode (hard) | metres: softmax(-ADE_k / temp)
 track_loss_weight: 30.0 # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~100x L_track,
                         # and under grad clipping a smaller lambda starves the association)
 track_loss_norm: matches  # N_m = real matched pairs (the paper) | all: every 1 of A_g (matches + dustbin entries, ~4x more)

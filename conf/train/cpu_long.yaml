@@ -11,8 +11,8 @@ lr: 1.0e-3
 max_minutes: 75
 val_every: 1
 val_max_windows: 64
-best_metric: amota       # chosen on data.tune_split's online evaluation
-best_mode: max
+best_metric: val_loss    # the training objective (tracking and prediction) on data.tune_split: an AMOTA
+best_mode: min           # choice kept the first epoch, whose predictor is the least trained
 lr_schedule:
   name: cosine
   warmup_steps: 50

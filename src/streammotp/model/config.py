@@ -38,6 +38,7 @@ class ModelConfig:
     uncertainty_floor: float | None = 0.0
     track_loss: str = "nll"
     pred_loss: str = "wta"
+    mode_target_temp: float | None = None
     track_loss_weight: float = 30.0
     track_loss_norm: str = "matches"
     pos_scale: float = 10.0
@@ -64,6 +65,8 @@ class ModelConfig:
                 and self.uncertainty_floor >= self.uncertainty_bound:
             raise ValueError(f"model.uncertainty_floor={self.uncertainty_floor} must be below "
                              f"model.uncertainty_bound={self.uncertainty_bound}")
+        if self.mode_target_temp is not None and self.mode_target_temp <= 0:
+            raise ValueError(f"model.mode_target_temp must be > 0 or null, got {self.mode_target_temp}")
         if self.free_modes < 0:
             raise ValueError(f"model.free_modes must be >= 0, got {self.free_modes}")
         if not 0.0 <= self.vel_dropout < 1.0:

@@ -6,6 +6,10 @@ import torch
 from torch import Tensor, nn
 
 _NEG = -1e9
+EXP_FLOOR = -80.0
+"""Floor of ``x - max`` before ``exp``: torch's CPU ``exp`` leaves its vectorised path for inputs that
+underflow (below about -87 in float32, masked -1e9 included) and runs 50-200x slower there; the floor
+keeps it on the fast path, and ``exp(-80)`` (2e-35) vanishes next to the maximum's 1 in any sum."""
 
 
 class MLP(nn.Sequential):
@@ -161,7 +165,7 @@ def masked_softmax(scores: Tensor, valid: Tensor | None) -> Tensor:
     (6-16 keys) dimensions of neighbour and mode attention."""
     if valid is not None:
         scores = scores.masked_fill(~valid, _NEG)
-    e = torch.exp(scores - scores.amax(-1, keepdim=True))
+    e = torch.exp((scores - scores.amax(-1, keepdim=True)).clamp_min(EXP_FLOOR))
     if valid is not None:
         e = e * valid
     return e / e.sum(-1, keepdim=True).clamp_min(1e-30)

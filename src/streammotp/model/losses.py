@@ -68,21 +68,29 @@ def gmm_nll(gmm: Tensor, target: Tensor) -> Tensor:
 
 
 def prediction_loss(gmm: Tensor, prob: Tensor, target: Tensor, target_mask: Tensor, agent_mask: Tensor,
-                    mode: str) -> tuple[Tensor, Tensor]:
+                    mode: str, target_temp: float | None = None) -> tuple[Tensor, Tensor]:
     """Sum over valid agents of the NLL of one branch, and the number of such agents.
 
     ``gmm [B, A, K, T, 5]``, ``prob [B, A, K]``, ``target [B, A, T, 2]`` (agent frame), masks
     ``[B, A, T]`` / ``[B, A]``. ``wta``: NLL of the mode closest to the target (ADE over valid steps)
-    plus cross-entropy selecting it (Multipath++ / MTR). ``mixture``: -log of the full mixture (Eq. 10).
+    plus a cross-entropy on the mode probabilities (Multipath++ / MTR), whose target is that closest
+    mode, or with ``target_temp`` (metres) the soft target ``softmax(-ADE_k / target_temp)`` (HiVT):
+    a hard target rewards the mode that is most often closest, a soft one also a mode that is never far,
+    which is what the most probable mode is used for. ``mixture``: -log of the full mixture (Eq. 10).
     Steps without ground truth are left out of the product over steps.
     """
     tm = target_mask.float()
     nll = (gmm_nll(gmm, target) * tm.unsqueeze(-2)).sum(-1)
     log_p = torch.log(prob.clamp_min(1e-9))
     if mode == "wta":
-        err = ((gmm[..., :2] - target.unsqueeze(-3)).norm(dim=-1) * tm.unsqueeze(-2)).sum(-1)
+        err = ((gmm[..., :2] - target.unsqueeze(-3)).norm(dim=-1) * tm.unsqueeze(-2)).sum(-1)  # [B, A, K]
         best = err.argmin(-1, keepdim=True)
-        per_agent = (nll.gather(-1, best) - log_p.gather(-1, best)).squeeze(-1)
+        if target_temp is None:
+            cls = -log_p.gather(-1, best).squeeze(-1)
+        else:
+            ade = err.detach() / tm.sum(-1, keepdim=True).clamp_min(1.0)
+            cls = -(torch.softmax(-ade / target_temp, -1) * log_p).sum(-1)
+        per_agent = nll.gather(-1, best).squeeze(-1) + cls
     else:
         per_agent = -torch.logsumexp(log_p - nll, dim=-1)
     valid = agent_mask & target_mask.any(-1)
@@ -105,12 +113,14 @@ def frame_losses(td: TensorDictBase, cfg: ModelConfig) -> dict[str, Tensor]:
     det_xy, det_yaw = td.get(("det", "xyz"))[..., :2].to(f64), td.get(("det", "yaw")).to(f64)
     tgt = global_to_agent(td.get(("det", "gt_future"))[..., :tf, :].to(f64), det_xy, det_yaw).float()
     s, c = prediction_loss(td.get(("out", "pred_det")), td.get(("out", "prob_det")), tgt,
-                           td.get(("det", "gt_future_mask"))[..., :tf].bool(), det_mask, cfg.pred_loss)
+                           td.get(("det", "gt_future_mask"))[..., :tf].bool(), det_mask, cfg.pred_loss,
+                           cfg.mode_target_temp)
     l_pred = s / c.clamp_min(1)
     if cfg.dual_stream:
         trk_xy, trk_yaw = td.get(("trk", "xyz"))[..., :2].to(f64), td.get(("trk", "yaw")).to(f64)
         tgt_t = global_to_agent(td.get(("trk", "gt_future"))[..., : tf + 1, :].to(f64), trk_xy, trk_yaw).float()
         s_t, c_t = prediction_loss(td.get(("out", "pred_trk")), td.get(("out", "prob_trk")), tgt_t,
-                                   td.get(("trk", "gt_future_mask"))[..., : tf + 1].bool(), trk_mask, cfg.pred_loss)
+                                   td.get(("trk", "gt_future_mask"))[..., : tf + 1].bool(), trk_mask, cfg.pred_loss,
+                                   cfg.mode_target_temp)
         l_pred = l_pred + s_t / c_t.clamp_min(1)
     return {"loss_track": l_track, "loss_pred": l_pred, "loss": cfg.track_loss_weight * l_track + l_pred}

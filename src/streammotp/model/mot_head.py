@@ -7,6 +7,7 @@ import torch
 from torch import Tensor, nn
 
 from .config import ModelConfig
+from .layers import EXP_FLOOR
 
 _NEG = -1e9
 
@@ -42,9 +43,10 @@ def log_sinkhorn(scores: Tensor, row_mask: Tensor, col_mask: Tensor, iters: int)
 
 def _logsumexp(x: Tensor, dim: int) -> Tensor:
     """logsumexp of finite ``x`` (masked entries are -1e9, never -inf): torch.logsumexp's handling of
-    infinite maxima costs four extra passes, and Sinkhorn calls this 2 * iters times per frame."""
+    infinite maxima costs four extra passes, and Sinkhorn calls this 2 * iters times per frame; the
+    shifted values are floored at ``EXP_FLOOR`` (see there)."""
     m = x.amax(dim, keepdim=True)
-    return torch.log(torch.exp(x - m).sum(dim)) + m.squeeze(dim)
+    return torch.log(torch.exp((x - m).clamp_min(EXP_FLOOR)).sum(dim)) + m.squeeze(dim)
 
 
 def _full_mask(row_mask: Tensor, col_mask: Tensor) -> Tensor:
