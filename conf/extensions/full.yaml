@@ -14,7 +14,7 @@ model:
   vel_flag: true
   vel_dropout: 0.2
   geo_affinity: true
-  mode_target_temp: 1.0    # metres of ADE
+  mode_target_temp: 2.0    # metres of ADE over the horizon: larger favours a mode with a low expected error
 train:
   own_assoc:
     enabled: true
