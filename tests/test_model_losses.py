@@ -109,3 +109,47 @@ def test_agent_global_round_trip_far_from_origin():
     assert (back - pts).abs().max() < 1e-5
     ahead = agent_to_global(torch.tensor([[[1.0, 0.0]]]), origin, yaw)
     torch.testing.assert_close(ahead[0, 0] - origin[0], torch.tensor([math.cos(2.9), math.sin(2.9)], dtype=torch.float64))
+
+
+def _two_outcome_modes():
+    """One context, two equally likely futures (straight, 2 m left or right at the end); modes: one
+    near each future and one in the middle that is never the closest but never far."""
+    t = 6
+    x = torch.arange(1, t + 1, dtype=torch.float32)
+    path = lambda side: torch.stack([x, side * 2.0 * x / t], -1)  # noqa: E731
+    targets = torch.stack([path(1.0), path(-1.0)])[None]  # [1, A=2, T, 2]
+
+    def mode(p):
+        return torch.cat([p, torch.zeros(t, 3)], -1)
+
+    modes = torch.stack([mode(path(1.15)), mode(path(-1.15)), mode(path(0.0))])  # [K=3, T, 5]
+    return modes.expand(1, 2, 3, t, 5), targets
+
+
+def _fitted_probabilities(target_temp):
+    """The mode probabilities, shared by both agents (one context), that minimise the wta loss."""
+    gmm, targets = _two_outcome_modes()
+    logit = torch.zeros(3, requires_grad=True)
+    opt = torch.optim.Adam([logit], lr=0.05)
+    mask = torch.ones(1, 2, targets.shape[2], dtype=torch.bool)
+    agent = torch.ones(1, 2, dtype=torch.bool)
+    for _ in range(400):
+        opt.zero_grad()
+        loss, _ = prediction_loss(gmm, torch.softmax(logit, 0).expand(1, 2, 3), targets, mask, agent, "wta", target_temp)
+        loss.backward()
+        opt.step()
+    return torch.softmax(logit, 0).detach()
+
+
+def test_soft_mode_target_favours_the_mode_that_is_never_far():
+    gmm, targets = _two_outcome_modes()
+    mask = torch.ones(1, 2, targets.shape[2], dtype=torch.bool)
+    agent = torch.ones(1, 2, dtype=torch.bool)
+    prob = torch.softmax(torch.randn(1, 2, 3, generator=torch.Generator().manual_seed(1)), -1)
+    hard, _ = prediction_loss(gmm, prob, targets, mask, agent, "wta")
+    cold, _ = prediction_loss(gmm, prob, targets, mask, agent, "wta", 1e-4)
+    assert torch.isclose(hard, cold)  # a vanishing temperature is the hard target
+    p_hard = _fitted_probabilities(None)
+    assert p_hard[2] < 0.01 and p_hard[:2].min() > 0.45  # the middle mode is never the closest
+    p_soft = _fitted_probabilities(5.0)
+    assert p_soft.argmax() == 2  # ... but it has the lowest expected error

@@ -60,3 +60,21 @@ def test_empty_sides_give_finite_plans_and_gradients():
     torch.testing.assert_close(p[1, :2, 4], torch.ones(2), atol=1e-4, rtol=0)   # no proposals: deaths
     torch.where(torch.isfinite(lp), lp, torch.zeros_like(lp)).sum().backward()
     assert torch.isfinite(scores.grad).all()
+
+
+def test_floored_exponentials_match_the_plain_reductions():
+    """Sinkhorn's logsumexp and the attention softmax floor ``x - max`` before exp (speed): the
+    results must equal torch's own reductions, masked entries and far tails included."""
+    from streammotp.model.layers import masked_softmax
+    from streammotp.model.mot_head import _logsumexp
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(3, 9, 11, generator=g) * -300.0
+    x[:, :, 0] = torch.randn(3, 9, generator=g)
+    x[0, 2, 3:] = -1e9
+    torch.testing.assert_close(_logsumexp(x, 2), torch.logsumexp(x.double(), 2).float(), rtol=0, atol=1e-6)
+    torch.testing.assert_close(_logsumexp(x, 1), torch.logsumexp(x.double(), 1).float(), rtol=0, atol=1e-6)
+    valid = torch.rand(3, 9, 11, generator=g) > 0.3
+    valid[1, 4] = False
+    ref = torch.softmax(x.double().masked_fill(~valid, -torch.inf), -1).nan_to_num(0.0).float()
+    torch.testing.assert_close(masked_softmax(x, valid), ref, rtol=0, atol=1e-6)
