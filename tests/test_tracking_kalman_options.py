@@ -149,4 +149,7 @@ def test_folds_command_on_the_hand_made_dataroot(tiny_dataroot, tiny_gt_det, tmp
     assert "| kalman tuned, options on |" in table and "+-" in table
     assert folds.main([*args[:-4], "--grid", '{"no_such_knob": [1]}']) == 2
     assert "no_such_knob" in capsys.readouterr().err
+    assert folds.main([*args, "--eval-override", "eval.no_such_key=1"]) == 2
+    assert "no_such_key" in capsys.readouterr().err
+    assert folds.parse_overrides(["eval.gate_m={car:3.0}", "max_age=8"]) == {"gate_m": {"car": 3.0}, "max_age": 8}
     assert folds.main([*args[:5], "mini_val", *args[6:]]) == 2

@@ -69,11 +69,12 @@ def test_folds_learned_and_fine_tuned_rows(train, tmp_path, tiny_dataroot, tiny_
     rc = folds.main(["--dataroot", str(tiny_dataroot), "--version", TINY_VERSION, "--split", "both", "--splits-file",
                      str(f), "--detections", str(tiny_gt_det), "--out", str(out), "--grid", '{"min_hits": [1]}',
                      "--ckpt", str(best), "--finetune", str(best), "--finetune-epochs", "1",
-                     "--cache", str(tmp_path / "cache")])
+                     "--eval-override", "eval.max_age=2", "--cache", str(tmp_path / "cache")])
     assert rc == 0
     result = json.loads((out / "folds.json").read_text())
     assert {"learned (best.pt)", "fine-tuned from best.pt"} <= set(result["summary"])
     for fold in result["folds"]:
+        assert {e["max_age"] for e in fold["learned_eval"].values()} == {2}  # --eval-override on both rows
         tuned = ck.load(fold["finetune"]["checkpoint"])
         assert tuned["config"]["train"]["init_from"] == str(best)
         assert tuned["config"]["data"]["train_split"] == f"fold{fold['fold']}_tune"

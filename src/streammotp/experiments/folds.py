@@ -2,7 +2,8 @@
 
     python -m streammotp.experiments.folds --dataroot D --version v1.0-mini --split mini_train \\
         --detections D/detections/megvii_mini_train.json --out DIR \\
-        [--grid @conf/tune/kalman_real.yaml] [--ckpt CKPT] [--finetune CKPT [--finetune-minutes 10]]
+        [--grid @conf/tune/kalman_real.yaml] [--ckpt CKPT] [--finetune CKPT [--finetune-minutes 10]] \\
+        [--eval-override KEY=VALUE ...]
 
 For the scenes of ``--split`` present in the dataroot, fold i holds scene i out: ``DIR/splits.json``
 names ``fold<i>_tune`` (the others) and ``fold<i>_test`` (scene i), read as a splits file (the dataroot
@@ -12,7 +13,8 @@ may be read-only). Rows, every one scored on each test scene with the same metri
 - ``kalman tuned, options off``: the best point on the fold's tuning scenes (AMOTA) among the grid's
   points that leave this issue's options (association metric, its gates, two-stage matching) as in
   ``legacy``; ``kalman tuned, options on``: the best of the whole grid. Both from one pass over the grid;
-- ``learned (CKPT)`` with ``--ckpt``: the checkpoint's tracker and eval config, as trained;
+- ``learned (CKPT)`` with ``--ckpt``: the checkpoint's tracker and eval config, as trained, with
+  ``--eval-override KEY=VALUE`` applied (also to the fine-tuned row; values are YAML: ``{car: 6.0}``);
 - ``fine-tuned`` with ``--finetune CKPT``: per fold a new training run started from CKPT's weights
   (``train.init_from``) on the tuning scenes, its recipe otherwise the checkpoint's, capped at
   ``--finetune-minutes`` (the run's best.pt by its ``train.best_metric`` on those same scenes).
@@ -74,6 +76,36 @@ def format_table(rows: dict[str, list[dict]], folds: list[str]) -> str:
     for name, per_fold in rows.items():
         lines.append(f"| {name} | " + " | ".join(f"{f['amota']:.3f} / {f['ids']:.0f}" for f in per_fold) + " |")
     return "\n".join(lines)
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``["max_age=8", "eval.gate_m={car:3.0}"]`` -> ``{"max_age": 8, "gate_m": {"car": 3.0}}``: values in
+    Hydra's override grammar, as on ``motp-eval``'s command line; a key that is no ``eval`` field is refused."""
+    from dataclasses import fields
+
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    from streammotp.tracking.evaluate import EvalConfig
+
+    known = {f.name for f in fields(EvalConfig)}
+    parser = OverridesParser.create()
+    out = {}
+    for item in items:
+        try:
+            override = parser.parse_override(item)
+        except HydraException as err:
+            raise ValueError(f"--eval-override {item!r}: {err}") from None
+        key = override.key_or_group.removeprefix("eval.")
+        if key not in known:
+            raise ValueError(f"--eval-override {item!r}: no eval key {key!r}; known: {sorted(known)}")
+        out[key] = override.value()
+    return out
+
+
+def learned_eval_map(saved: dict, overrides: dict[str, Any]) -> dict[str, Any]:
+    """A learned row's eval config: the checkpoint's own ``eval`` with the command line's overrides on top."""
+    return {**{k: v for k, v in saved["config"]["eval"].items() if k != "knobs"}, **overrides}
 
 
 def _evaluate(tracker_factory, store, split: str, eval_map: dict) -> dict[str, float]:
@@ -178,22 +210,26 @@ def run_folds(args, points: list[dict]) -> dict[str, Any]:
                   "best_on": {"point": points[best_on], "tune_amota": grid_rows[best_on]["amota"]},
                   "best_off": None if best_off is None else {"point": points[best_off],
                                                              "tune_amota": grid_rows[best_off]["amota"]},
-                  "test": {}}
+                  "test": {}, "learned_eval": {}}
         evaluated = {"kalman legacy": _kalman_eval(store, test, legacy),
                      "kalman synth": _kalman_eval(store, test, synth),
                      "kalman tuned, options on": _kalman_eval(store, test, configs[best_on])}
         if best_off is not None:
             evaluated["kalman tuned, options off"] = _kalman_eval(store, test, configs[best_off])
         if model is not None:
-            eval_map = {k: v for k, v in saved_model["config"]["eval"].items() if k != "knobs"}
-            evaluated[f"learned ({Path(args.ckpt).name})"] = _model_eval(model, store, test, eval_map)
+            eval_map = learned_eval_map(saved_model, args.eval_override)
+            name = f"learned ({Path(args.ckpt).name})"
+            evaluated[name] = _model_eval(model, store, test, eval_map)
+            record["learned_eval"][name] = eval_map
         if finetune_saved is not None:
             t1 = time.perf_counter()
             tuned_ckpt = _finetune(Path(args.finetune), finetune_saved, args, splits_file, tune,
                                    out / f"fold{i}" / "runs")
             tuned_model, tuned_saved = load_checkpoint_model(tuned_ckpt)
-            eval_map = {k: v for k, v in tuned_saved["config"]["eval"].items() if k != "knobs"}
-            evaluated[f"fine-tuned from {Path(args.finetune).name}"] = _model_eval(tuned_model, store, test, eval_map)
+            eval_map = learned_eval_map(tuned_saved, args.eval_override)
+            name = f"fine-tuned from {Path(args.finetune).name}"
+            evaluated[name] = _model_eval(tuned_model, store, test, eval_map)
+            record["learned_eval"][name] = eval_map
             record["finetune"] = {"checkpoint": str(tuned_ckpt), "s": time.perf_counter() - t1}
         for name, metrics in evaluated.items():
             rows[name].append(metrics)
@@ -229,6 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finetune", default=None, help="also a fine-tuned row: per fold, train.init_from this checkpoint")
     p.add_argument("--finetune-minutes", type=float, default=10.0, help="train.max_minutes of each fine-tuning run")
     p.add_argument("--finetune-epochs", type=int, default=5, help="train.epochs of each fine-tuning run")
+    p.add_argument("--eval-override", action="append", default=[], metavar="KEY=VALUE",
+                   help="eval.KEY of the learned and fine-tuned rows (repeatable; YAML value)")
     p.add_argument("--mlflow", action="store_true", help="log the fine-tuning runs (store under --out)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=str(Path(os.environ.get("STREAMMOTP_HOME", os.getcwd())) / ".cache"),
@@ -251,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     from streammotp.tracking.kalman import KalmanConfig, kalman_preset
     from streammotp.tracking.tune import point_config
 
-    try:  # the grid and the preset first: a bad key fails before any fold runs
+    try:  # the grid, the preset and the overrides first: a bad key fails before any fold runs
+        args.eval_override = parse_overrides(args.eval_override)
         points = grid_points(load_grid(args.grid))
         base = kalman_preset(args.preset)
         for point in points:
