@@ -7,6 +7,7 @@ from collections import Counter
 
 import pytest
 
+from streammotp.data.cli import main
 from streammotp.nusc.classes import TRACKING_CLASSES, category_to_tracking_name
 
 from data_fixtures import TINY_VERSION, mini_det, mini_nusc, tiny_dataroot, tiny_gt_det, tiny_nusc  # noqa: F401
@@ -58,3 +59,12 @@ def test_info_errors(tmp_path):
     assert r.returncode == 2 and f"{tmp_path}/v1.0-mini: no such table folder" in r.stderr
     r = motp_data("frobnicate")
     assert r.returncode == 2 and "unknown action 'frobnicate'" in r.stderr
+
+
+@pytest.mark.parametrize("action", ["info", "synth", "detect"])
+def test_action_help_prints_usage_and_defaults(action, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([action, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: motp-data {action}") and f"conf/data_{action}.yaml" in out
+    assert list(tmp_path.iterdir()) == []  # nothing written

@@ -87,12 +87,29 @@ def detect(argv: list[str]) -> int:
     return 0
 
 
+ACTION_CONFIGS = {"info": "data_info", "synth": "data_synth", "detect": "data_detect"}
+HELP_FLAGS = ("-h", "--help")
+
+
+def action_help(action: str) -> str:
+    """The usage line of ``action`` and its composed defaults (every key it takes, as ``key=value``)."""
+    from omegaconf import OmegaConf
+
+    lines = [u.strip() for u in USAGE.removeprefix("usage:").splitlines() if u.split()[1] == action]
+    cfg = _compose(ACTION_CONFIGS[action], [])
+    return (f"usage: {lines[0]}\n\ndefaults (conf/{ACTION_CONFIGS[action]}.yaml; override any as key=value):\n"
+            + OmegaConf.to_yaml(cfg, resolve=False))
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or argv[0] in ("-h", "--help", "help"):
+    if not argv or argv[0] in (*HELP_FLAGS, "help"):
         print(USAGE)
         return 0 if argv else 2
     action, rest = argv[0], argv[1:]
+    if action in ACTION_CONFIGS and any(a in HELP_FLAGS for a in rest):
+        print(action_help(action))
+        return 0
     if action == "synth":
         from streammotp.world.cli import main as synth_main
 
