@@ -1,5 +1,6 @@
-"""The folded attention paths of ``MaskedAttention`` against a plain multi-head attention written out:
-keys and values projected per key, the STPE term added to them, softmax over the valid keys."""
+"""Optimised model paths against plain references written out: ``MaskedAttention``'s folded paths
+against a multi-head attention that projects every key and adds the STPE term to it; the dual stream's
+``map_tracklet_predictions`` against a loop over tracklets and proposals."""
 
 import math
 
@@ -54,3 +55,32 @@ def test_shared_queries_are_projected_once_and_broadcast():
     valid = torch.ones(b, s, dtype=torch.bool)
     ref = plain_attention(att, q.expand(b, 2, d), x, valid)
     torch.testing.assert_close(att.attend_projected(q, att.kv(x), valid), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_tracklet_predictions_mapped_to_proposals_equal_an_explicit_loop():
+    """``map_tracklet_predictions`` (one float64 einsum about the ego) against the sum over tracklets of
+    each mode path taken to global coordinates and back into the proposal's frame, far from the origin."""
+    from types import SimpleNamespace
+
+    from streammotp.model.geometry import agent_to_global, global_to_agent
+    from streammotp.model.model import map_tracklet_predictions
+
+    g = torch.Generator().manual_seed(2)
+    b, m, n, k, t = 2, 4, 3, 2, 5
+    f64 = torch.float64
+    trk = SimpleNamespace(xy=torch.rand(b, m, 2, generator=g, dtype=f64) * 60 + 4000.0,
+                          yaw=torch.rand(b, m, generator=g, dtype=f64) * 6.3 - 3.15)
+    det = SimpleNamespace(xy=torch.rand(b, n, 2, generator=g, dtype=f64) * 60 + 4000.0,
+                          yaw=torch.rand(b, n, generator=g, dtype=f64) * 6.3 - 3.15)
+    mu = torch.randn(b, m, k, t, 2, generator=g) * 10
+    assoc = torch.rand(b, m, n, generator=g) * (torch.rand(b, m, n, generator=g) > 0.3)
+    centre = torch.tensor([[4010.0, 4020.0], [4030.0, 4000.0]], dtype=f64)
+    mapped, mass = map_tracklet_predictions(mu, trk, det, assoc, centre)
+    for bi in range(b):
+        for j in range(n):
+            ref = torch.zeros(k, t, 2, dtype=f64)
+            for i in range(m):
+                world = agent_to_global(mu[bi, i], trk.xy[bi, i].expand(k, 2), trk.yaw[bi, i].expand(k))
+                ref += assoc[bi, i, j].double() * global_to_agent(world, det.xy[bi, j].expand(k, 2), det.yaw[bi, j].expand(k))
+            torch.testing.assert_close(mapped[bi, j].double(), ref, rtol=1e-5, atol=1e-4)
+            torch.testing.assert_close(mass[bi, j], assoc[bi, :, j].sum(), rtol=1e-6, atol=1e-6)
