@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from streammotp.tracking.boxes import TrackedBoxes
-from streammotp.tracking.writers import ResultsCollector
+from streammotp.tracking.writers import TOP_MODES, ResultsCollector, consensus_first
 
 
 def _boxes(n, k=2, t=4, seed=0):
@@ -73,3 +73,37 @@ def test_prediction_file_has_a_valid_companion(tmp_path):
     assert flat.shape == (9, 2, 3, 2)
     np.testing.assert_array_equal(side.modes.modes, flat)
     np.testing.assert_array_equal(flat, np.round(flat, 3))
+
+
+def _fan(t=6):
+    """Three straight modes fanning out (left, middle, right) and a far one; the far one is the most probable."""
+    x = np.arange(1, t + 1, dtype=np.float64)
+    paths = [np.stack([x, s * x], -1) for s in (0.5, 0.0, -0.5)] + [np.stack([-x, 0 * x], -1)]
+    return np.stack(paths), np.array([0.25, 0.2, 0.25, 0.3])
+
+
+def test_consensus_first_gives_the_least_expected_ade_mode_the_top_probability():
+    modes, probs = _fan()
+    out = consensus_first(modes, probs)
+    assert out.argmax() == 1  # the middle one: close to the others, near half of the mass on each side
+    assert sorted(out) == sorted(probs) and out[3] == probs[1] and out[[0, 2]].tolist() == probs[[0, 2]].tolist()
+    one_mode = consensus_first(modes[:1], np.array([1.0]))
+    assert one_mode.tolist() == [1.0]
+    probs2 = np.array([0.1, 0.7, 0.1, 0.1])  # already the consensus: unchanged
+    assert consensus_first(modes, probs2).tolist() == probs2.tolist()
+
+
+def test_collector_top_mode_consensus_rewrites_only_the_probabilities(tmp_path):
+    modes, probs = _fan()
+    b = TrackedBoxes(xyz=np.zeros((1, 3)), wlh=np.ones((1, 3), np.float32), yaw=np.zeros(1),
+                     vel=np.zeros((1, 2), np.float32), cls=np.zeros(1, np.int64), score=np.ones(1, np.float32),
+                     track_id=np.arange(1), slot=np.arange(1), modes=modes[None], probs=probs[None])
+    out = {}
+    for top in TOP_MODES:
+        col = ResultsCollector(horizon_steps=6, num_modes=4, top_mode=top)
+        col.add("s1", "s0", b)
+        out[top] = col.predictions["s1"][0]
+    assert out["probability"]["modes"] == out["consensus"]["modes"]
+    assert np.argmax(out["probability"]["probs"]) == 3 and np.argmax(out["consensus"]["probs"]) == 1
+    with pytest.raises(ValueError, match="top_mode"):
+        ResultsCollector(horizon_steps=6, num_modes=4, top_mode="mean")

@@ -14,6 +14,8 @@ tp_recall: null          # prediction metrics on TP detections at the score reac
 score: true              # compute metrics with streammotp.evaluation after writing the files
 export_devkit: true      # also write the devkit prediction-challenge file (predictions_devkit.json)
 predictions: true        # false: tracking only (no futures written or scored)
+top_mode: probability    # which mode the top probability marks (K = 1): probability (as predicted) | consensus
+                         # (the mode of least expected ADE to the mixture, tracking/writers.py; extensions=full)
 figures:                 # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off
   scenes: 1
   frames_per_scene: 3

@@ -6,6 +6,7 @@
 # - model.mode_target_temp: soft mode-classification targets, so the most probable mode is one that is never far off
 # - data.tracklets.mode=tracker: training tracklets as an online tracker holds them (lost, false-positive, duplicate)
 # - train.own_assoc: later in training, rows whose tracklets and memory come from the model's own association
+# - eval.top_mode=consensus: the K = 1 answer is the mode of least expected ADE to the predicted mixture
 # - eval.*: track management around the plan (gates, dustbin-aware Hungarian, second stage, tentative tracks,
 #   birth suppression, coasting that keeps the observed history); knobs tuned on data.tune_split
 model:
@@ -32,4 +33,5 @@ eval:
   coast_min_step_m: 0.3
   output_coasted: false
   track_score_hits: 3.0
+  top_mode: consensus
   unknown_velocity_speed: {car: 6.0, truck: 5.0, bus: 5.0, trailer: 4.0, motorcycle: 6.0, bicycle: 3.0, pedestrian: 1.0}

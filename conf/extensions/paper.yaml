@@ -24,3 +24,4 @@ eval:
   coast_history: true
   coast_min_step_m: 0.0
   track_score_hits: 0.0
+  top_mode: probability

@@ -24,7 +24,7 @@ from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
 from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, run_split
-from streammotp.tracking.writers import ResultsCollector
+from streammotp.tracking.writers import TOP_MODES, ResultsCollector
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +48,7 @@ class EvalConfig(OnlineConfig):
     score: bool = True
     export_devkit: bool = True
     predictions: bool = True  # false: tracking only (no futures written or scored; tuning by AMOTA)
+    top_mode: str = "probability"  # probability | consensus (tracking.writers.consensus_first)
     kalman: dict = field(default_factory=dict)
     figures: dict = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3})
 
@@ -60,6 +61,8 @@ class EvalConfig(OnlineConfig):
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
         check_tp_recall(self.tp_recall, "eval.tp_recall")
+        if self.top_mode not in TOP_MODES:
+            raise ValueError(f"eval.top_mode={self.top_mode!r}; expected one of {TOP_MODES}")
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":
@@ -150,7 +153,7 @@ def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tup
     steps = cfg.horizon_steps
     if isinstance(tracker, ModelSceneTracker):
         steps = min(steps, tracker.tracker.model.future_len)  # a model trained for a shorter future
-    collector = ResultsCollector(steps, num_modes, cfg.dt, cfg.max_boxes, method=method)
+    collector = ResultsCollector(steps, num_modes, cfg.dt, cfg.max_boxes, method=method, top_mode=cfg.top_mode)
     keep = None
     extra: dict[str, float] = {}
     if not cfg.predictions:

@@ -42,11 +42,39 @@ def prediction_entry(tracking_id: str, tracking_name: str, score: float, xyz, mo
     }
 
 
+TOP_MODES = ("probability", "consensus")
+
+
+def consensus_first(modes: np.ndarray, probs: np.ndarray) -> np.ndarray:
+    """``probs [K]`` with the consensus mode of ``modes [K, T, 2]`` given the top probability.
+
+    The consensus mode is the one of least expected ADE to the mixture itself (sum_j p_j ADE(k, j)):
+    the Bayes decision under ADE loss when one trajectory must be chosen (minimum Bayes risk). Where a
+    classifier spreads its mass over near-equal alternatives, its argmax is a coin toss between them and
+    the consensus mode is the one in their middle. Its probability and the top one are swapped; the other
+    modes, and the set of probabilities, are unchanged.
+    """
+    p = np.asarray(probs, dtype=np.float64)
+    if p.size < 2:
+        return np.asarray(probs)
+    m = np.asarray(modes, dtype=np.float64)
+    ade = np.linalg.norm(m[:, None] - m[None], axis=-1).mean(-1)  # [K, K]
+    k, top = int(np.argmin(ade @ p)), int(np.argmax(p))
+    out = np.array(probs, copy=True)
+    out[[top, k]] = out[[k, top]]
+    return out
+
+
 class ResultsCollector:
-    """Accumulates one split's results; ids are made unique per scene by a scene prefix."""
+    """Accumulates one split's results; ids are made unique per scene by a scene prefix. ``top_mode``:
+    which mode a future's highest probability marks (what K = 1 metrics and a planner take):
+    ``probability`` as predicted, ``consensus`` (:func:`consensus_first`)."""
 
     def __init__(self, horizon_steps: int, num_modes: int, dt: float = 0.5, max_boxes: int = 500,
-                 method: str = "streammotp"):
+                 method: str = "streammotp", top_mode: str = "probability"):
+        if top_mode not in TOP_MODES:
+            raise ValueError(f"eval.top_mode={top_mode!r}; expected one of {TOP_MODES}")
+        self.top_mode = top_mode
         self.horizon_steps = horizon_steps
         self.num_modes = num_modes
         self.dt = dt
@@ -89,8 +117,9 @@ class ResultsCollector:
             })
             # futures are predicted for this frame's detected objects: a coasted box (slot -1) is tracking only
             if boxes.modes is not None and boxes.slot[i] >= 0 and (pred_mask is None or pred_mask[i]):
-                pred.append(prediction_entry(tid, TRACKING_CLASSES[c], score, boxes.xyz[i],
-                                             np.asarray(boxes.modes[i])[:, : self.horizon_steps], boxes.probs[i]))
+                modes = np.asarray(boxes.modes[i])[:, : self.horizon_steps]
+                probs = consensus_first(modes, boxes.probs[i]) if self.top_mode == "consensus" else boxes.probs[i]
+                pred.append(prediction_entry(tid, TRACKING_CLASSES[c], score, boxes.xyz[i], modes, probs))
         self.tracking[sample_token] = trk
         self.predictions[sample_token] = pred
 
