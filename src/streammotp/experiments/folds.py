@@ -14,7 +14,7 @@ may be read-only). Rows, every one scored on each test scene with the same metri
   points that leave this issue's options (association metric, its gates, two-stage matching) as in
   ``legacy``; ``kalman tuned, options on``: the best of the whole grid. Both from one pass over the grid;
 - ``learned (CKPT)`` with ``--ckpt``: the checkpoint's tracker and eval config, as trained, with
-  ``--eval-override KEY=VALUE`` applied (also to the fine-tuned row; values are YAML: ``{car: 6.0}``);
+  ``--eval-override KEY=VALUE`` applied (also to the fine-tuned row; Hydra override syntax: ``{car:6.0}``);
 - ``fine-tuned`` with ``--finetune CKPT``: per fold a new training run started from CKPT's weights
   (``train.init_from``) on the tuning scenes, its recipe otherwise the checkpoint's, capped at
   ``--finetune-minutes`` (the run's best.pt by its ``train.best_metric`` on those same scenes).
@@ -266,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finetune-minutes", type=float, default=10.0, help="train.max_minutes of each fine-tuning run")
     p.add_argument("--finetune-epochs", type=int, default=5, help="train.epochs of each fine-tuning run")
     p.add_argument("--eval-override", action="append", default=[], metavar="KEY=VALUE",
-                   help="eval.KEY of the learned and fine-tuned rows (repeatable; YAML value)")
+                   help="eval.KEY of the learned and fine-tuned rows (repeatable; Hydra override syntax)")
     p.add_argument("--mlflow", action="store_true", help="log the fine-tuning runs (store under --out)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=str(Path(os.environ.get("STREAMMOTP_HOME", os.getcwd())) / ".cache"),
