@@ -15,10 +15,14 @@ from pathlib import Path
 from .errors import DataError
 
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
-USAGE = ("usage: motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json|text]\n"
-         "       motp-data synth out=DIR [key=value ...]\n"
-         "       motp-data detect dataroot=D version=V profile=NAME seed=S out=J [points=auto|known|unknown] "
-         "[force=true]")
+ACTION_USAGE = {
+    "info": "motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json|text]",
+    "synth": "motp-data synth out=DIR [key=value ...]",
+    "detect": "motp-data detect dataroot=D version=V profile=NAME seed=S out=J [points=auto|known|unknown] [force=true]",
+}
+ACTION_CONFIGS = {"info": "data_info", "synth": "data_synth", "detect": "data_detect"}
+USAGE = "usage: " + "\n       ".join(ACTION_USAGE.values())
+HELP_FLAGS = ("-h", "--help")
 
 
 def _compose(name: str, overrides: list[str]):
@@ -87,17 +91,12 @@ def detect(argv: list[str]) -> int:
     return 0
 
 
-ACTION_CONFIGS = {"info": "data_info", "synth": "data_synth", "detect": "data_detect"}
-HELP_FLAGS = ("-h", "--help")
-
-
 def action_help(action: str) -> str:
     """The usage line of ``action`` and its composed defaults (every key it takes, as ``key=value``)."""
     from omegaconf import OmegaConf
 
-    lines = [u.strip() for u in USAGE.removeprefix("usage:").splitlines() if u.split()[1] == action]
     cfg = _compose(ACTION_CONFIGS[action], [])
-    return (f"usage: {lines[0]}\n\ndefaults (conf/{ACTION_CONFIGS[action]}.yaml; override any as key=value):\n"
+    return (f"usage: {ACTION_USAGE[action]}\n\ndefaults (conf/{ACTION_CONFIGS[action]}.yaml; override any as key=value):\n"
             + OmegaConf.to_yaml(cfg, resolve=False))
 
 
