@@ -24,7 +24,7 @@ from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
 from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, run_split
-from streammotp.tracking.writers import TOP_MODES, ResultsCollector
+from streammotp.tracking.writers import ResultsCollector, check_top_mode
 
 log = logging.getLogger(__name__)
 
@@ -61,8 +61,7 @@ class EvalConfig(OnlineConfig):
         if self.max_age < 0:
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
         check_tp_recall(self.tp_recall, "eval.tp_recall")
-        if self.top_mode not in TOP_MODES:
-            raise ValueError(f"eval.top_mode={self.top_mode!r}; expected one of {TOP_MODES}")
+        check_top_mode(self.top_mode)
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":

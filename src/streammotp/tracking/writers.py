@@ -45,6 +45,12 @@ def prediction_entry(tracking_id: str, tracking_name: str, score: float, xyz, mo
 TOP_MODES = ("probability", "consensus")
 
 
+def check_top_mode(top_mode: str) -> None:
+    """Refuse an ``eval.top_mode`` that is none of :data:`TOP_MODES`, naming it."""
+    if top_mode not in TOP_MODES:
+        raise ValueError(f"eval.top_mode={top_mode!r}; expected one of {TOP_MODES}")
+
+
 def consensus_first(modes: np.ndarray, probs: np.ndarray) -> np.ndarray:
     """``probs [K]`` with the consensus mode of ``modes [K, T, 2]`` given the top probability.
 
@@ -72,8 +78,7 @@ class ResultsCollector:
 
     def __init__(self, horizon_steps: int, num_modes: int, dt: float = 0.5, max_boxes: int = 500,
                  method: str = "streammotp", top_mode: str = "probability"):
-        if top_mode not in TOP_MODES:
-            raise ValueError(f"eval.top_mode={top_mode!r}; expected one of {TOP_MODES}")
+        check_top_mode(top_mode)
         self.top_mode = top_mode
         self.horizon_steps = horizon_steps
         self.num_modes = num_modes
