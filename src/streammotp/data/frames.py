@@ -15,11 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from streammotp.nusc.geometry import MATCH_DIST_M
+
 from .detections import FrameDetections
 from .tables import SceneGT
-
-MATCH_DIST_M = 2.0
-"""Association gate of the paper's inputs and of the nuScenes evaluation (centre distance, metres)."""
 
 
 @dataclass(frozen=True)

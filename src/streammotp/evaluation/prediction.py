@@ -25,11 +25,11 @@ from streammotp.evaluation.prediction_json import ModeTexts, read_prediction_jso
 from streammotp.evaluation.prediction_sidecar import Companion, JsonDigest, ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.nusc.geometry import MATCH_DIST_M
 
 HORIZONS_S = (3, 6)
 TOP_K = (1, 6)
 MISS_TOLERANCE_M = 2.0
-MATCH_DIST_M = 2.0
 
 
 class PredEntry:

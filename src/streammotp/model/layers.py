@@ -5,7 +5,8 @@ import math
 import torch
 from torch import Tensor, nn
 
-_NEG = -1e9
+NEG = -1e9
+"""Logit of a masked entry (finite, so a fully masked row stays NaN-free)."""
 EXP_FLOOR = -80.0
 """Floor of ``x - max`` before ``exp``: torch's CPU ``exp`` leaves its vectorised path for inputs that
 underflow (below about -87 in float32, masked -1e9 included) and runs 50-200x slower there; the floor
@@ -164,7 +165,7 @@ def masked_softmax(scores: Tensor, valid: Tensor | None) -> Tensor:
     no valid entry is all zeros. Written out because torch's CPU softmax is ~5x slower on the short
     (6-16 keys) dimensions of neighbour and mode attention."""
     if valid is not None:
-        scores = scores.masked_fill(~valid, _NEG)
+        scores = scores.masked_fill(~valid, NEG)
     e = torch.exp((scores - scores.amax(-1, keepdim=True)).clamp_min(EXP_FLOOR))
     if valid is not None:
         e = e * valid

@@ -7,9 +7,7 @@ import torch
 from torch import Tensor, nn
 
 from .config import ModelConfig
-from .layers import EXP_FLOOR
-
-_NEG = -1e9
+from .layers import EXP_FLOOR, NEG
 
 
 def log_sinkhorn(scores: Tensor, row_mask: Tensor, col_mask: Tensor, iters: int) -> Tensor:
@@ -26,12 +24,12 @@ def log_sinkhorn(scores: Tensor, row_mask: Tensor, col_mask: Tensor, iters: int)
     n_b = col_mask.sum(-1).to(scores.dtype)
     norm = -torch.log((m_b + n_b).clamp_min(1.0))
     ones = torch.zeros_like
-    log_mu = torch.cat([torch.where(row_mask, ones(row_mask, dtype=scores.dtype), _NEG),
-                        torch.where(n_b > 0, torch.log(n_b.clamp_min(1.0)), _NEG).unsqueeze(-1)], -1) + norm[:, None]
-    log_nu = torch.cat([torch.where(col_mask, ones(col_mask, dtype=scores.dtype), _NEG),
-                        torch.where(m_b > 0, torch.log(m_b.clamp_min(1.0)), _NEG).unsqueeze(-1)], -1) + norm[:, None]
+    log_mu = torch.cat([torch.where(row_mask, ones(row_mask, dtype=scores.dtype), NEG),
+                        torch.where(n_b > 0, torch.log(n_b.clamp_min(1.0)), NEG).unsqueeze(-1)], -1) + norm[:, None]
+    log_nu = torch.cat([torch.where(col_mask, ones(col_mask, dtype=scores.dtype), NEG),
+                        torch.where(m_b > 0, torch.log(m_b.clamp_min(1.0)), NEG).unsqueeze(-1)], -1) + norm[:, None]
     valid = _full_mask(row_mask, col_mask)
-    z = scores.masked_fill(~valid, _NEG)
+    z = scores.masked_fill(~valid, NEG)
     u = torch.zeros_like(log_mu)
     v = torch.zeros_like(log_nu)
     for _ in range(iters):

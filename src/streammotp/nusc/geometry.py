@@ -1,6 +1,10 @@
-"""Quaternion <-> yaw in the nuScenes convention (quaternions are [w, x, y, z])."""
+"""Quaternion <-> yaw in the nuScenes convention (quaternions are [w, x, y, z]), and the match distance."""
 
 import numpy as np
+
+MATCH_DIST_M = 2.0
+"""Centre distance (metres) within which a box matches a GT box: the nuScenes 2 m threshold, used for the
+model's input association, the prediction metrics' box matching and the detector realism figures."""
 
 
 def yaw_to_quaternion(yaw: np.ndarray | float) -> np.ndarray:

@@ -37,9 +37,8 @@ import numpy as np
 from streammotp.data.detections import FrameDetections
 from streammotp.data.tables import Dataroot
 from streammotp.nusc.classes import TRACKING_CLASS_RANGE_M, TRACKING_CLASSES
-from streammotp.nusc.geometry import wrap_angle
+from streammotp.nusc.geometry import MATCH_DIST_M, wrap_angle
 
-MATCH_DIST_M = 2.0
 RANGE_BINS_M: tuple[tuple[float, float], ...] = ((0.0, 20.0), (20.0, 30.0), (30.0, 50.0))
 SCORE_BINS: tuple[tuple[float, float], ...] = ((0.0, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.5), (0.5, 0.7),
                                                (0.7, 1.01))
