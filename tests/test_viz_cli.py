@@ -58,7 +58,7 @@ def test_png_per_frame_differs_between_frames(run_files, tmp_path, capsys):
     d = run_files["dir"]
     rc = cli.main(["--dataroot", str(run_files["dataroot"]), "--version", run_files["version"],
                    "--results", str(d / "tracking_results.json"), "--predictions", str(d / "predictions.json"),
-                   "--scene", run_files["scene"], "--frames", "5,20", "--out", str(tmp_path), "--gif"])
+                   "--scene", run_files["scene"], "--frames", "5,20", "--out", str(tmp_path), "--gif", "--formats", "png"])
     assert rc == 0
     a, b = tmp_path / f"{run_files['scene']}_f005.png", tmp_path / f"{run_files['scene']}_f020.png"
     assert a.stat().st_size > 10_000 and b.stat().st_size > 10_000
@@ -112,4 +112,4 @@ def test_console_script_runs(run_files, tmp_path):
                            "--results", str(run_files["dir"] / "tracking_results.json"), "--frames", "0",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip().endswith("_f000.png")
+    assert sorted(line.rsplit("_", 1)[-1] for line in proc.stdout.split()) == ["f000.pdf", "f000.png", "f000.svg"]

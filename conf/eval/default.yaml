@@ -19,6 +19,8 @@ top_mode: probability    # which mode the top probability marks (K = 1): probabi
 figures:                 # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off
   scenes: 1
   frames_per_scene: 3
+  width: one             # one (paper column, 3.5 in) | two (columns, 7.16 in) | inches
+  formats: [png]         # of png, pdf, svg (motp-viz writes all three)
 
 # Online tracker around the model (streammotp.tracking.online)
 knobs: auto              # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune

@@ -192,11 +192,14 @@ def _log_figures(client, run_id: str, data_cfg, fig_cfg, files: dict[str, Path])
     if "tracking" not in files:
         return
     try:
+        from streammotp.viz.bev import BevStyle, paper_width, parse_formats
         from streammotp.viz.scene_figures import log_figures
 
         log_figures(client, run_id, str(data_cfg.dataroot), str(data_cfg.version), files["tracking"],
                     predictions=files.get("predictions"), scenes=int(fig_cfg.get("scenes", 1)),
-                    frames_per_scene=int(fig_cfg["frames_per_scene"]))
+                    frames_per_scene=int(fig_cfg["frames_per_scene"]),
+                    style=BevStyle(width_in=paper_width(fig_cfg.get("width", "one"))),
+                    formats=parse_formats(",".join(fig_cfg.get("formats", ["png"]))))
     except Exception as err:  # noqa: BLE001
         log.warning("could not log figures to eval run %s: %s", run_id, err)
 

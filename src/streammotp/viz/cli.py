@@ -5,12 +5,14 @@ From files::
     motp-viz --dataroot D --version v1.0-trainval --results tracking_results.json \
              --predictions predictions.json --scene scene-0103 --frames 0,10,20 --out figs/ [--gif]
 
-From a run (an eval run, or a training run: its latest eval run)::
+From a run (an eval run; or a training run: its latest finished eval run, else its own
+``submissions/val`` files)::
 
     motp-viz --run RUN_ID --frames all --gif --out figs/
 
-The dataroot and version of a run are read from its params (``data.dataroot``, ``data.version``)
-unless given.
+Each frame is written as PNG (300 dpi), PDF and SVG, one paper column wide (``--width two``: two
+columns). The dataroot and version of a run are read from its params (``data.dataroot``,
+``data.version``) unless given.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import os
 import sys
 from pathlib import Path
 
-from streammotp.viz.bev import BevStyle
+from streammotp.viz.bev import FORMATS, PAPER_WIDTHS_IN, BevStyle, paper_width, parse_formats
 from streammotp.viz.inputs import VizInputError
 
 TRACKING_FILE = "tracking_results.json"
@@ -44,41 +46,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", type=float, default=BevStyle.view_m, help="half-width of the view around ego, metres")
     p.add_argument("--history", type=int, default=BevStyle.history_frames, help="past keyframes drawn per track")
     p.add_argument("--no-gt-boxes", action="store_true", help="do not draw GT boxes")
-    p.add_argument("--dpi", type=int, default=BevStyle.dpi)
+    p.add_argument("--dpi", type=int, default=BevStyle.dpi, help="of the PNG and GIF (default: 300)")
+    p.add_argument("--width", default="one", help="figure width: one (column, %.2f in), two (columns, %.2f in) or "
+                   "inches" % (PAPER_WIDTHS_IN["one"], PAPER_WIDTHS_IN["two"]))
+    p.add_argument("--formats", default=",".join(FORMATS), help=f"file types per frame (default: {','.join(FORMATS)})")
     return p
 
 
-def files_of_run(args: argparse.Namespace) -> None:
-    """Fill results/predictions/dataroot/version from an MLflow run's artifacts and params."""
-    from streammotp.engine.mlflow_store import TAG_KIND, connect, resolve_store
-
-    client = connect(resolve_store(args.root, args.tracking_uri))
-    run = client.get_run(args.run)
-    if run.data.tags.get(TAG_KIND) == "train":
-        evals = client.search_runs([run.info.experiment_id],
-                                   filter_string=f"tags.`streammotp.train_run_id` = '{args.run}'",
-                                   order_by=["attributes.start_time DESC"], max_results=1)
-        if not evals:
-            raise VizInputError(f"run {args.run} is a training run with no eval run; run `motp-eval ckpt={args.run}`")
-        run = evals[0]
-    names = {}
+def _artifact_names(client, run_id: str) -> dict[str, str]:
+    """File name -> artifact path of a run's files (the first found of each name)."""
+    names: dict[str, str] = {}
     stack = [""]
     while stack:
-        for item in client.list_artifacts(run.info.run_id, stack.pop() or None):
+        for item in client.list_artifacts(run_id, stack.pop() or None):
             if item.is_dir:
                 stack.append(item.path)
             else:
                 names.setdefault(Path(item.path).name, item.path)
+    return names
+
+
+def files_of_run(args: argparse.Namespace) -> None:
+    """Fill results/predictions/dataroot/version from an MLflow run's artifacts and params. A training run
+    stands for its latest finished eval run (one still running has no complete files), else for its own
+    validation submissions (``submissions/val``)."""
+    from streammotp.engine.mlflow_store import TAG_KIND, connect, resolve_store
+
+    client = connect(resolve_store(args.root, args.tracking_uri))
+    run = client.get_run(args.run)
+    training = run.data.tags.get(TAG_KIND) == "train"
+    if training:
+        evals = client.search_runs([run.info.experiment_id],
+                                   filter_string=f"tags.`streammotp.train_run_id` = '{args.run}' "
+                                                 "and attributes.status = 'FINISHED'",
+                                   order_by=["attributes.end_time DESC"], max_results=1)
+        run = evals[0] if evals else run
+    names = _artifact_names(client, run.info.run_id)
+    if TRACKING_FILE not in names and training and run.info.run_id == args.run:
+        raise VizInputError(f"run {args.run} is a training run with no finished eval run and no {TRACKING_FILE} "
+                            f"in its submissions; run `motp-eval ckpt={args.run}`")
     if TRACKING_FILE not in names:
         raise VizInputError(f"run {run.info.run_id} has no {TRACKING_FILE} artifact (artifacts: {sorted(names)})")
-    from mlflow.artifacts import download_artifacts
-
     dest = Path(args.out) / f".run-{run.info.run_id}"
     dest.mkdir(parents=True, exist_ok=True)
-    args.results = download_artifacts(run_id=run.info.run_id, artifact_path=names[TRACKING_FILE], dst_path=str(dest))
+    args.results = client.download_artifacts(run.info.run_id, names[TRACKING_FILE], str(dest))
     if args.predictions is None and PREDICTION_FILE in names:
-        args.predictions = download_artifacts(run_id=run.info.run_id, artifact_path=names[PREDICTION_FILE],
-                                              dst_path=str(dest))
+        args.predictions = client.download_artifacts(run.info.run_id, names[PREDICTION_FILE], str(dest))
     params = run.data.params
     args.dataroot = args.dataroot or params.get("data.dataroot")
     args.version = args.version or params.get("data.version")
@@ -89,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     from streammotp.data.errors import DataError
 
     try:
+        style = BevStyle(view_m=args.view, history_frames=args.history, show_gt_boxes=not args.no_gt_boxes, dpi=args.dpi,
+                         width_in=paper_width(args.width))
+        formats = parse_formats(args.formats)
         if args.run:
             files_of_run(args)
         missing = [f"--{k}" for k in ("dataroot", "version", "results") if not getattr(args, k)]
@@ -97,9 +113,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         from streammotp.viz.scene_figures import render_scene
 
-        style = BevStyle(view_m=args.view, history_frames=args.history, show_gt_boxes=not args.no_gt_boxes, dpi=args.dpi)
         paths = render_scene(args.dataroot, args.version, args.results, args.out, predictions=args.predictions,
-                             detections=args.detections, scene=args.scene, frames=args.frames, gif=args.gif, style=style)
+                             detections=args.detections, scene=args.scene, frames=args.frames, gif=args.gif, style=style,
+                             formats=formats)
     except (VizInputError, DataError, ValueError) as err:
         print(f"motp-viz: {err}", file=sys.stderr)
         return 2

@@ -61,9 +61,10 @@ def parse_frames(spec: str | None, n: int) -> list[int]:
 def render_scene(dataroot: str | Path, version: str, results: str | Path, out_dir: str | Path, *,
                  predictions: str | Path | None = None, detections: str | Path | None = None,
                  scene: str | None = None, frames: str | None = None, gif: bool = False,
-                 style: bev.BevStyle = bev.BevStyle(), root: Dataroot | None = None) -> list[Path]:
-    """Write ``<scene>_f<frame>.png`` per chosen frame (and ``<scene>.gif`` over them; ``<scene>`` is
-    :func:`file_stem` of the name); returns the paths."""
+                 style: bev.BevStyle = bev.BevStyle(), formats: tuple[str, ...] = ("png",),
+                 root: Dataroot | None = None) -> list[Path]:
+    """Write ``<scene>_f<frame>.<format>`` per chosen frame and format (and ``<scene>.gif`` over them;
+    ``<scene>`` is :func:`file_stem` of the name); returns the paths."""
     root = root or read_dataroot(dataroot, version)
     sc = pick_scene(root, scene, results)
     tracks = load_boxes(results, sc.sample_tokens, tracking=True)
@@ -72,22 +73,23 @@ def render_scene(dataroot: str | Path, version: str, results: str | Path, out_di
     chosen = parse_frames(frames, sc.num_frames)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
+    written, images = [], []
     stem = file_stem(sc.name)
     for f in chosen:
         fig = bev.render_frame(sc, f, tracks=tracks, predictions=preds, detections=dets, style=style)
-        path = out / f"{stem}_f{f:03d}.png"
-        bev.save_png(fig, path)
-        written.append(path)
+        written += bev.save(fig, out / f"{stem}_f{f:03d}", formats)
+        if gif:
+            images.append(bev.frame_image(fig))
     if gif:
         path = out / f"{stem}.gif"
-        bev.save_gif(sc, chosen, path, tracks=tracks, predictions=preds, detections=dets, style=style)
+        bev.save_gif(images, path)
         written.append(path)
     return written
 
 
 def log_figures(client, run_id: str, dataroot: str | Path, version: str, results: str | Path, *,
                 predictions: str | Path | None = None, scenes: int = 2, frames_per_scene: int = 3,
+                style: bev.BevStyle = bev.BevStyle(), formats: tuple[str, ...] = ("png",),
                 artifact_path: str = "figures", work_dir: str | Path | None = None) -> list[str]:
     """For evaluation: render a few frames of the first ``scenes`` scenes covered by ``results`` and log
     them as artifacts of ``run_id`` under ``figures/``. Returns the artifact paths logged."""
@@ -102,7 +104,7 @@ def log_figures(client, run_id: str, dataroot: str | Path, version: str, results
             n = sc.num_frames
             picks = sorted({int(round(i * (n - 1) / max(frames_per_scene - 1, 1))) for i in range(frames_per_scene)})
             paths = render_scene(dataroot, version, results, tmp, predictions=predictions, scene=sc.name,
-                                 frames=",".join(map(str, picks)), root=root)
+                                 frames=",".join(map(str, picks)), style=style, formats=formats, root=root)
             for p in paths:
                 client.log_artifact(run_id, str(p), artifact_path)
                 logged.append(f"{artifact_path}/{p.name}")
