@@ -149,6 +149,30 @@ def test_sweep_plot(tmp_path):
     assert sweep_plot(table, spec_mod.PlotSpec("train.lr", ("minade_k6_3s",)), tmp_path / "q.png") is None
 
 
+def test_sweep_plot_keeps_the_table_order_and_its_whole_title():
+    from matplotlib.text import Text
+
+    from streammotp.experiments.history import RunRecord
+    from streammotp.experiments.plots import sweep_figure
+    from streammotp.experiments.tables import group
+
+    order = ["megvii", "gt", "centerpoint"]  # the sweep's grid order, not sorted
+    runs = [RunRecord(f"r{i}", "e", "", "finished", "FINISHED", None, None, params={"detector": d},
+                      metrics={"amota": 0.1 * i}) for i, d in enumerate(order)]
+    title = "detectors sweep, scale small, 3 seeds: AMOTA of the learned tracker against the detector it reads, " * 2
+    table = group(runs, ["detector"], ["amota"], row_order=[(d,) for d in order], title=title.strip())
+    fig = sweep_figure(table, spec_mod.PlotSpec("detector", ("amota",)))
+    [ax] = fig.axes
+    assert [t.get_text() for t in ax.get_xticklabels()] == order
+    [bars] = ax.containers
+    line = bars.lines[0]
+    assert list(line.get_xdata()) == [0, 1, 2] and list(line.get_ydata()) == pytest.approx([0.0, 0.1, 0.2])
+    fig.canvas.draw()
+    [sup] = [t for t in fig.findobj(Text) if t.get_text().replace("\n", " ") == title.strip()]
+    box, page = sup.get_window_extent(), fig.bbox
+    assert page.x0 <= box.x0 and box.x1 <= page.x1 and box.y1 <= page.y1, "the title is cut"
+
+
 def test_sweep_key_continues_only_the_same_sweep():
     from streammotp.experiments.sweep import sweep_key
 
