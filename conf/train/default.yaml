@@ -42,7 +42,8 @@ online_eval: auto        # auto: also run streammotp.tracking's whole-scene eval
 best_metric: val_loss    # metric that selects best.pt ...
 best_mode: min           # ... lower (min) or higher (max) is better
 steps_per_epoch: null    # cap on optimizer steps per epoch (smoke tests); null = every window once
-progress: true           # tqdm bars (epochs, steps) on rank 0
+progress: true           # progress on rank 0: tqdm bars (epochs, steps) on a terminal, else step lines:
+progress_every: 10       # off a terminal (logs, pipes, sweeps) one log line every N steps of an epoch (0 = none)
 log_every: 10            # step-level MLflow metrics every N optimizer steps (0 = off)
 anchor_endpoints: 20000  # at most this many training future endpoints for the k-means anchors
 init_from: null          # fine-tuning: a checkpoint (file | run folder | MLflow run id) whose model weights start a

@@ -35,6 +35,7 @@ from streammotp.engine.distributed import DistContext, all_reduce_max, all_reduc
 from streammotp.engine.schedule import (LRSchedule, MemorySampling, OwnAssociationSampling, load_scheduler_state,
                                        make_scheduler, scheduler_state)
 from streammotp.engine.signals import StopRequest
+from streammotp.progress import Progress
 
 log = logging.getLogger("streammotp.train")
 
@@ -66,6 +67,7 @@ class TrainConfig:
     best_mode: str = "min"
     steps_per_epoch: int | None = None
     progress: bool = True
+    progress_every: int = 10
     log_every: int = 10
     anchor_endpoints: int = 20000
     init_from: str | None = None  # fine-tuning: start from this checkpoint's model weights (engine/finetune.py)
@@ -77,6 +79,8 @@ class TrainConfig:
             raise ValueError(f"train.best_mode={self.best_mode!r}; expected min or max")
         if self.epochs < 1 or self.batch_size < 1 or self.val_every < 1:
             raise ValueError("train.epochs, train.batch_size and train.val_every must be >= 1")
+        if self.progress_every < 0:
+            raise ValueError(f"train.progress_every={self.progress_every}: expected >= 0 (0 = no step lines off a terminal)")
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> "TrainConfig":
@@ -350,14 +354,13 @@ class Trainer:
         deadline = None if cfg.max_minutes is None else time.monotonic() + 60.0 * float(cfg.max_minutes)
         end_reason = "finished"
         progress = cfg.progress and self.ctx.is_main
-        from tqdm.auto import tqdm
-
-        epoch_bar = tqdm(total=cfg.epochs, initial=self.state.epoch, desc="epochs", disable=not progress,
-                         position=0, leave=True, dynamic_ncols=True)
+        # Off a terminal the epoch lines of _finish_epoch stand for the epoch bar.
+        epoch_bar = Progress(cfg.epochs, "epochs", 0, log.info, enabled=progress, initial=self.state.epoch,
+                             unit="epoch")
         while self.state.epoch < cfg.epochs:
             start = self.state.batch_in_epoch
-            step_bar = tqdm(total=self.steps_per_epoch, initial=start, desc=f"epoch {self.state.epoch + 1}",
-                            disable=not progress, position=1, leave=False, dynamic_ncols=True)
+            step_bar = Progress(self.steps_per_epoch, f"epoch {self.state.epoch + 1}/{cfg.epochs} step",
+                                cfg.progress_every, log.info, enabled=progress, initial=start, position=1, leave=False)
             t0 = time.monotonic()
             frames = 0.0
             stopped = None
@@ -377,8 +380,7 @@ class Trainer:
                 if self.ctx.is_main and cfg.log_every and self.state.step % cfg.log_every == 0:
                     self.run.log_metrics({f"step_{k}": v for k, v in stats.items()}
                                          | {"step_mem_keep_prob": keep, "step_own_assoc_prob": own}, step=self.state.step)
-                step_bar.set_postfix(loss=f"{stats['loss']:.3f}", refresh=False)
-                step_bar.update(1)
+                step_bar.update(1, loss=f"{stats['loss']:.3f}")
                 # Every rank agrees on stopping after the same step (a signal may reach one rank only).
                 want = 0.0
                 if stop is not None and stop.requested:

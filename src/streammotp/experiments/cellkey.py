@@ -12,7 +12,8 @@ import hashlib
 import json
 from typing import Any
 
-NOT_HASHED: tuple[str, ...] = ("hydra", "logger", "paths", "resume", "ckpt", "eval.out_dir", "train.progress")
+NOT_HASHED: tuple[str, ...] = ("hydra", "logger", "paths", "resume", "ckpt", "eval.out_dir", "train.progress",
+                             "train.progress_every")
 
 
 def _drop(tree: dict[str, Any], dotted: str) -> None:

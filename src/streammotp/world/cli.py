@@ -81,8 +81,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"motp-data synth: {out} already holds nuScenes data ({len(found)} table or detection files, e.g. "
               f"{found[0]}) that this would overwrite; give a new or empty folder, or force=true", file=sys.stderr)
         return 2
+    if int(cfg.progress_every) < 0:
+        print(f"motp-data synth: progress_every={cfg.progress_every}: expected >= 0 (0 = no progress lines off a "
+              f"terminal)", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
-    summary = synthesize(synth, profiles, out, progress=bool(cfg.progress), workers=int(cfg.workers))
+    summary = synthesize(synth, profiles, out, progress=bool(cfg.progress), workers=int(cfg.workers),
+                         progress_every=int(cfg.progress_every))
     dets = ", ".join(f"{k}: {v}" for k, v in summary.detections.items())
     print(f"wrote {out} ({synth.version}): {summary.scenes} scenes, {summary.samples} samples, "
           f"{summary.annotations} annotations; detections {dets} [{time.perf_counter() - t0:.1f} s]")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from streammotp.progress import Progress, to_stderr
 from streammotp.world.config import SynthConfig
 from streammotp.world.detections import DetectorProfile, detect_scene, write_detections
 from streammotp.world.scene import SceneData, simulate_scene
@@ -64,7 +65,7 @@ def _make_scene_job(args: tuple) -> tuple:
 
 
 def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: Path,
-               progress: bool = False, workers: int = 1) -> SynthSummary:
+               progress: bool = False, workers: int = 1, progress_every: int = 10) -> SynthSummary:
     out = Path(out)
     train, val = official_scene_names(cfg.num_train_scenes, cfg.num_val_scenes)
     fit = len(train) - cfg.tune_scenes  # the last train scenes form synth_tune
@@ -72,10 +73,7 @@ def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: P
     w = cfg.world
     writer = DatarootWriter(out, cfg.version, cfg.seed, w.ego.lidar_forward_m, w.ego.lidar_height_m)
     results: dict[str, dict[str, list]] = {name: {} for name in profiles}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(jobs), desc="synth scenes", unit="scene")
+    bar = Progress(len(jobs), "synth scenes", progress_every, to_stderr, enabled=progress, unit="scene")
     args = [(cfg, dict(profiles), i, name) for i, (name, _) in enumerate(jobs)]
     pool = ProcessPoolExecutor(max_workers=workers) if workers > 1 and len(jobs) > 1 else None
     made = pool.map(_make_scene_job, args) if pool else map(_make_scene_job, args)
@@ -87,13 +85,11 @@ def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: P
             n_ann += int(sensed.annotated.sum())
             for p, res in dets.items():
                 results[p].update(res)
-            if bar is not None:
-                bar.update(1)
+            bar.update(1)
     finally:
         if pool is not None:
             pool.shutdown()
-        if bar is not None:
-            bar.close()
+        bar.close()
     writer.finish()
     for p, res in results.items():
         write_detections(out / "detections" / f"{p}.json", res)
