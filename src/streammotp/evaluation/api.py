@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from streammotp.evaluation.degenerate import warn_if_degenerate
 from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.gtcache import load_cached
@@ -69,6 +70,7 @@ def _score(dataroot, version, split, results, predictions, tp_recall, classes, g
     data, source = _as_data(results)
     boxes = parse_tracking(data, gt, source)
     out, _ = evaluate_tracking(gt, boxes)
+    warn_if_degenerate(boxes, out, source)
     if predictions is not None:
         if isinstance(predictions, dict):
             pf = parse_predictions(predictions, gt, "predictions")
