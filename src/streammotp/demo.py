@@ -75,6 +75,18 @@ def results_table(rows: dict[str, dict[str, float]], table: list[tuple[str, bool
     return "\n".join(lines)
 
 
+def ui_hint(cfg, run_id: str) -> str:
+    """Where to look at the run: the literal ``mlflow ui`` command for this store, or its server's URL."""
+    from streammotp.engine import mlflow_store as ms
+
+    store = ms.resolve_store(str(cfg.paths.root), cfg.logger.tracking_uri)
+    where = f"MLflow run {run_id} (experiment '{cfg.logger.experiment}')"
+    command = ms.ui_command(store)
+    if command is None:
+        return f"{where}: open {store.tracking_uri}"
+    return f"{where}: run `{command}` and open http://127.0.0.1:5000"
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     t0 = time.monotonic()
@@ -122,8 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         better = max(rows2, key=lambda n: rows2[n]["amota"])
         print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; "
               f"train=cpu_long trains longer, the paper 180 epochs (conf/train/paper.yaml).")
-    print(f"\n[demo] MLflow run {metrics['run_id']}: run `make ui` and open http://127.0.0.1:5000 "
-          f"(experiment '{cfg.logger.experiment}'); checkpoints in {metrics['run_dir']}")
+    print(f"\n[demo] {ui_hint(cfg, metrics['run_id'])}; checkpoints in {metrics['run_dir']}")
     print(f"[demo] total wall time {(time.monotonic() - t0) / 60:.1f} min")
     return 0
 

@@ -6,6 +6,7 @@ Small API shared by ``motp-train``, ``motp-eval`` and ``motp-runs``:
   an explicit URI (``logger.tracking_uri``), else the embedded default: a sqlite file at an absolute
   path ``<root>/mlflow.db`` plus the artifact folder ``<root>/mlartifacts`` (MLflow 3.18's own
   default is relative to the current directory and its plain folder store is refused).
+- ``ui_command(store) -> str``: the literal ``mlflow ui ...`` command for the embedded store (127.0.0.1).
 - ``connect(store) -> MlflowClient``: turns telemetry off, checks the store answers *now* (a clear
   ``TrackingUnreachable`` instead of retries that last hours).
 - ``experiment_id(client, store, name)``: get or create an experiment (artifacts under the store's folder).
@@ -23,8 +24,10 @@ import contextlib
 import json
 import math
 import os
+import shlex
 import socket
 import subprocess
+import sys
 import threading
 import time
 import urllib.error
@@ -90,6 +93,17 @@ def resolve_store(root: str | Path, tracking_uri: str | None = None) -> Tracking
             artifacts = (Path(uri[len("sqlite:///"):]).parent / "mlartifacts").as_uri()
         return TrackingStore(uri, artifacts)
     return TrackingStore(f"sqlite:///{root / 'mlflow.db'}", (root / "mlartifacts").as_uri())
+
+
+def ui_command(store: TrackingStore, port: int = 5000) -> str | None:
+    """The shell command that opens the embedded store's MLflow UI on 127.0.0.1 from any folder (``make ui``
+    only works inside the clone); None for a tracking server, which serves its own UI."""
+    if not store.is_embedded:
+        return None
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store.tracking_uri]
+    if store.artifact_root:
+        cmd += ["--default-artifact-root", store.artifact_root]
+    return shlex.join(cmd)
 
 
 def _check_http(uri: str, timeout_s: float) -> None:
