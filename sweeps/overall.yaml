@@ -11,9 +11,8 @@ metrics: [amota, amotp, mota, minade_k6_3s, minfde_k6_3s, minade_k6_6s, minfde_k
 cells: [overall/streammotp_setting1, overall/streammotp_setting2, overall/kalman_setting1, overall/kalman_setting2]
 scales:
   small:
-    description: "synthetic town (data=synth), tiny model (dim 32, 1 layer), 2 epochs of at most 25 steps (batch 4, capped at 3 min) per cell, memory always kept (2 epochs are too few for the paper's scheduled sampling, which starts at epoch 2 by default), whole-scene eval on the 8 val scenes; ~2 CPU min per trained cell"
-    seeds: [0]
-    overrides: [data=synth, train.epochs=2, train.steps_per_epoch=25, train.val_max_windows=32, train.max_minutes=3, train.online_eval=false, train.memory_sampling.enabled=false, model.dim=32, model.heads=4, model.num_layers=1]
+    base: small            # sweeps/scales/small.yaml; this sweep changes nothing of it
+    minutes_per_cell: null # not measured yet
   paper:
     description: "real nuScenes trainval, the paper's model and schedule (180 epochs, train=paper), slice 10; needs data.dataroot, with the Megvii results at <dataroot>/detections/megvii.json and GT boxes as detections at detections/gt.json (the detector configs' default paths); one GPU per cell"
     seeds: [0, 1, 2]

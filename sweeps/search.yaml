@@ -23,9 +23,10 @@ search:
 overrides: [detector=centerpoint, eval.setting=multi_step, eval.tp_recall=0.6]
 scales:
   small:
-    description: "synthetic town, 4 trials of 1 epoch capped at 3 min each (a smoke search on CPU)"
-    seeds: [0]
-    overrides: [data=synth, train.epochs=1, train.steps_per_epoch=25, train.val_max_windows=32, train.max_minutes=3, train.online_eval=false, train.memory_sampling.enabled=false, model.heads=4, "hydra.sweeper.n_trials=4"]
+    base: small            # sweeps/scales/small.yaml, less the searched keys (model.dim, model.num_layers, ...)
+    description: "4 Optuna trials (the searched keys are the search's, not the base's)"
+    overrides: ["hydra.sweeper.n_trials=4"]
+    minutes_per_cell: null # not measured yet
   paper:
     description: "real nuScenes trainval, 48 trials of 60 epochs each (train=paper train.epochs=60), one GPU per trial; use n_jobs with a launcher for parallel trials"
     seeds: [0]

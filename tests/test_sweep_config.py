@@ -186,3 +186,62 @@ def test_interrupted_cell_run_gets_the_params_it_lacks(tmp_path, monkeypatch):
     fresh = open_cell_run(client, exp, None, "cell:new", cell_tags, params, None)
     fresh.close("FINISHED")
     assert client.get_run(fresh.run_id).data.params == want and fresh.run_id != cell.run_id
+
+
+@pytest.mark.parametrize("name", [*PAPER_TABLES, "search"])
+def test_small_scale_is_the_shared_base_plus_the_sweeps_delta(name):
+    """Every small scale builds on sweeps/scales/small.yaml: its overrides are the base's (less the keys
+    the sweep sweeps), then its own delta; the file states its time per cell (null: not measured)."""
+    from omegaconf import OmegaConf
+
+    raw = OmegaConf.to_container(OmegaConf.load(spec_mod.SWEEPS_DIR / f"{name}.yaml"))["scales"]["small"]
+    assert raw["base"] == "small" and "minutes_per_cell" in raw
+    base = spec_mod.load_base("small")
+    s = spec_mod.load(name)
+    swept = {*s.grid, *(s.search.params if s.search else ()), "experiment", "seed"}
+    delta = tuple(raw.get("overrides", []))
+    small = s.scale("small")
+    kept = [o for o in base["overrides"] if spec_mod.override_key(o) not in swept]
+    assert small.delta == delta and small.overrides == tuple(spec_mod.merge_overrides(kept, delta))
+    assert small.seeds == base["seeds"] and small.description.startswith(base["description"])
+    assert not set(delta) & set(base["overrides"]), "a delta repeats the base"
+    budget = {spec_mod.override_key(o): o.split("=", 1)[1] for o in small.overrides}
+    assert budget["train.epochs"] and budget["train.steps_per_epoch"], "the budget is a number of steps"
+
+
+def test_scale_delta_copying_the_base_is_refused(tmp_path):
+    base = spec_mod.load_base("small")
+    spec = {"name": "x", "rows": ["model.dim"], "metrics": ["amota"], "grid": {"model.dim": [8, 16]},
+            "scales": {"small": {"base": "small", "overrides": ["model.heads=2"]}, "paper": {"seeds": [0]}}}
+    path = tmp_path / "x.yaml"
+    path.write_text(json.dumps(spec))
+    small = spec_mod.load(str(path)).scale("small")
+    assert "model.heads=2" in small.overrides and "model.heads=4" not in small.overrides
+    assert not any(o.startswith("model.dim=") for o in small.overrides), "the swept key is the sweep's"
+    spec["scales"]["small"]["overrides"] = [base["overrides"][0]]
+    path.write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=r"scales\.small\.overrides.*repeat the base scale 'small'"):
+        spec_mod.load(str(path))
+    spec["scales"]["small"] = {"base": "tiny"}
+    path.write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match="no base scale 'tiny'.*known: \\['small'\\]"):
+        spec_mod.load(str(path))
+
+
+def test_training_cut_short_by_max_minutes_does_not_count():
+    """A training run that FINISHED on the safety cap (end reason time_limit) is resumed, not reused, and
+    its cell fails naming the cap; one that trained all its steps counts."""
+    from mlflow.entities import Run, RunData, RunInfo, RunTag
+
+    from streammotp.engine.mlflow_store import TAG_END_REASON
+    from streammotp.experiments.cell import check_full_budget, cut_short
+
+    def run(reason):
+        info = RunInfo(run_id="r1", experiment_id="0", user_id="u", status="FINISHED", start_time=0, end_time=1,
+                       lifecycle_stage="active")
+        return Run(info, RunData(tags=[RunTag(TAG_END_REASON, reason)]))
+
+    assert cut_short(run("time_limit")) and not cut_short(run("finished"))
+    with pytest.raises(RuntimeError, match=r"r1 hit the safety cap train.max_minutes=30 .*does not count"):
+        check_full_budget(run("time_limit"), 30)
+    check_full_budget(run("finished"), 30)

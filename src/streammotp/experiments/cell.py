@@ -7,7 +7,9 @@
    with this hash, skip it (return its objective);
 2. otherwise open the cell run (a child of the sweep's parent run; an interrupted cell's run is
    reopened), then train: a training run named ``cell-<hash>`` that FINISHED is reused, one that
-   was interrupted (killed, dead, preempted) is continued with ``resume=<its run id>``;
+   was interrupted (killed, dead, preempted, or cut short by the safety cap ``train.max_minutes``)
+   is continued with ``resume=<its run id>``; a cell whose training is cut short fails (it does not
+   count: a scale's budget is its steps) until a re-run has trained all its steps;
 3. evaluate the trained model (``motp-eval ckpt=<training run>``, or ``baseline=...``) and copy the
    evaluation metrics onto the cell run, which links both runs (they are re-parented under it).
 
@@ -223,7 +225,7 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
     from omegaconf import open_dict
 
     runs = find_training(client, exp, h)
-    if runs and runs[0].info.status == "FINISHED":
+    if runs and runs[0].info.status == "FINISHED" and not cut_short(runs[0]):
         log.info("cell %s: training run %s already finished: reused", h, runs[0].info.run_id)
         return runs[0].info.run_id
     resume = runs[0].info.run_id if runs else None
@@ -248,7 +250,24 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
     if not runs or runs[0].info.status != "FINISHED":
         status = runs[0].info.status if runs else "missing"
         raise RuntimeError(f"training run cell-{h} did not finish (status {status})")
+    check_full_budget(runs[0], cfg.train.max_minutes)
     return runs[0].info.run_id
+
+
+def cut_short(train_run) -> bool:
+    """Training that ended on ``train.max_minutes`` (FINISHED, end reason ``time_limit``) before its steps."""
+    from streammotp.engine import mlflow_store as ms
+
+    return train_run.data.tags.get(ms.TAG_END_REASON) == "time_limit"
+
+
+def check_full_budget(train_run, max_minutes) -> None:
+    """A scale's budget is its steps: training cut short by the safety cap ``train.max_minutes`` is no
+    cell of that scale, so the cell fails instead of entering the table (a re-run resumes the training)."""
+    if cut_short(train_run):
+        raise RuntimeError(f"training run {train_run.info.run_id} hit the safety cap train.max_minutes={max_minutes} "
+                           f"before its steps were done: this cell does not count; re-run the sweep to continue "
+                           f"its training where it stopped")
 
 
 def main() -> None:

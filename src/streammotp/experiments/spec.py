@@ -5,6 +5,11 @@ scales: ``small`` (CPU, minutes) and ``paper`` (the paper's settings, a GPU). Th
 Cartesian product (``grid: {key: [values]}``) or, when the table's rows are not a product (the
 ablation's five rows), a list of ``experiment=`` choices (``cells: [conf/experiment names]``), or
 both (the product of the two).
+
+A scale may name a shared ``base`` (``sweeps/scales/<base>.yaml``: seeds, overrides, description);
+its own ``overrides`` are then the delta on top of the base (a delta repeating a base override is
+refused), and the base's overrides of keys the sweep itself sweeps are left out. ``minutes_per_cell``
+states the measured wall time of one cell at this scale (null: not measured).
 """
 
 from __future__ import annotations
@@ -19,21 +24,28 @@ from omegaconf import OmegaConf
 
 SWEEPS_DIR = Path(__file__).resolve().parents[3] / "sweeps"
 """The repository's sweep files (the package is installed editable, src layout)."""
+SCALES_DIR = SWEEPS_DIR / "scales"
+"""The shared base scales a sweep's scale can build on (``base: small``)."""
 
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # the name is a folder and file name of the sweep's outputs
 _TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot", "search"}
 _SEARCH_KEYS = {"objective", "direction", "n_trials", "n_jobs", "sampler_seed", "params"}
-_SCALE_KEYS = {"seeds", "overrides", "description"}
+_SCALE_KEYS = {"seeds", "overrides", "description", "base", "minutes_per_cell"}
+_BASE_KEYS = {"seeds", "overrides", "description"}
 
 
 @dataclass(frozen=True)
 class Scale:
-    """How big a sweep runs: seeds and the overrides every cell gets at this scale."""
+    """How big a sweep runs: seeds and the overrides every cell gets at this scale (resolved: the base's,
+    then the sweep's ``delta``)."""
 
     name: str
     seeds: tuple[int, ...]
     overrides: tuple[str, ...]
     description: str = ""
+    base: str | None = None
+    delta: tuple[str, ...] = ()
+    minutes_per_cell: float | None = None
 
 
 @dataclass(frozen=True)
@@ -190,6 +202,7 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
             raise ValueError(f"{where}: a search has no 'grid' or 'cells' (its space is search.params)")
     elif not grid and not cells:
         raise ValueError(f"{where}: a sweep needs 'grid', 'cells' or 'search'")
+    swept = {*grid, *(search.params if search else ()), "experiment", "seed"}
     scales = {}
     for sname, sdata in (data["scales"] or {}).items():
         if not isinstance(sdata, dict):
@@ -197,11 +210,7 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
         bad = set(sdata) - _SCALE_KEYS
         if bad:
             raise ValueError(f"{where}: scales.{sname}: unknown field(s) {sorted(bad)}")
-        seeds = tuple(int(s) for s in _str_list(sdata.get("seeds", [0]), f"{where}: scales.{sname}.seeds"))
-        if not seeds:
-            raise ValueError(f"{where}: scales.{sname}.seeds is empty")
-        scales[str(sname)] = Scale(str(sname), seeds, _str_list(sdata.get("overrides"), f"{where}: scales.{sname}.overrides"),
-                                   str(sdata.get("description", "")))
+        scales[str(sname)] = _scale(str(sname), sdata, swept, f"{where}: scales.{sname}")
     if "small" not in scales or "paper" not in scales:
         raise ValueError(f"{where}: scales must define 'small' (CPU) and 'paper' (GPU)")
     plot = None
@@ -216,6 +225,48 @@ def parse(data: dict[str, Any], path: Path | None = None) -> SweepSpec:
         overrides=_str_list(data.get("overrides"), f"{where}: overrides"), scales=scales, plot=plot,
         description=str(data.get("description", "")), search=search, path=path,
     )
+
+
+def _seeds(value: Any, where: str) -> tuple[int, ...]:
+    seeds = tuple(int(s) for s in _str_list(value, f"{where}.seeds"))
+    if not seeds:
+        raise ValueError(f"{where}.seeds is empty")
+    return seeds
+
+
+def load_base(name: str, scales_dir: Path = SCALES_DIR) -> dict[str, Any]:
+    """A shared base scale (``sweeps/scales/<name>.yaml``), validated."""
+    path = scales_dir / f"{name}.yaml"
+    if not _PLAIN_NAME.fullmatch(name) or not path.is_file():
+        known = sorted(p.stem for p in scales_dir.glob("*.yaml"))
+        raise ValueError(f"no base scale {name!r} ({path}); known: {known}")
+    data = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    if not isinstance(data, dict) or set(data) - _BASE_KEYS:
+        raise ValueError(f"{path}: a base scale is a mapping of {sorted(_BASE_KEYS)}")
+    return {"seeds": _seeds(data.get("seeds", [0]), str(path)), "overrides": _str_list(data.get("overrides"), f"{path}: overrides"),
+            "description": str(data.get("description", ""))}
+
+
+def _scale(name: str, sdata: dict[str, Any], swept: set[str], where: str) -> Scale:
+    """One scale, its base (if any) resolved: base overrides (without the swept keys), then the delta."""
+    delta = _str_list(sdata.get("overrides"), f"{where}.overrides")
+    minutes = sdata.get("minutes_per_cell")
+    if minutes is not None and (isinstance(minutes, bool) or not isinstance(minutes, (int, float)) or minutes <= 0):
+        raise ValueError(f"{where}.minutes_per_cell: expected a positive number of minutes or null, got {minutes!r}")
+    minutes = None if minutes is None else float(minutes)
+    own = str(sdata.get("description", ""))
+    if sdata.get("base") is None:
+        return Scale(name, _seeds(sdata.get("seeds", [0]), where), delta, own, minutes_per_cell=minutes)
+    base_name = str(sdata["base"])
+    base = load_base(base_name)
+    copied = sorted(set(delta) & set(base["overrides"]))
+    if copied:
+        raise ValueError(f"{where}.overrides: {copied} repeat the base scale {base_name!r} "
+                         f"({SCALES_DIR / base_name}.yaml); a delta holds only what differs")
+    kept = [o for o in base["overrides"] if override_key(o) not in swept]
+    seeds = _seeds(sdata["seeds"], where) if "seeds" in sdata else base["seeds"]
+    description = "; ".join(d for d in (base["description"], own) if d)
+    return Scale(name, seeds, tuple(merge_overrides(kept, delta)), description, base_name, delta, minutes)
 
 
 def load(name_or_path: str, sweeps_dir: Path = SWEEPS_DIR) -> SweepSpec:

@@ -186,6 +186,8 @@ def run(argv: list[str]) -> int:
           f"({len(seeds)} seed(s)), launcher {args.launcher}")
     if scale.description:
         print(f"  scale: {scale.description}")
+    print(f"  time per cell: {scale.minutes_per_cell:g} min, measured" if scale.minutes_per_cell else
+          f"  time per cell: not measured (scales.{args.scale}.minutes_per_cell of {spec.path or spec.name})")
     if args.dry_run:
         print(" ".join(cmd))
         return 0
