@@ -24,3 +24,4 @@ memory_sampling:
   steepness: 10.0
   p_min: 0.0
 log_every: 20
+progress_every: 25        # off a terminal: 4 step lines per epoch of 114
