@@ -43,10 +43,11 @@ def test_training_off_a_terminal_writes_step_lines_not_bars(tiny_dataroot, tiny_
     assert re.search(r"epoch 2/2 .*loss=", out), "the epoch summary line is still logged"
 
 
+@pytest.mark.slow  # a subprocess: its imports take most of it
 def test_synthesis_off_a_terminal_writes_scene_lines(tmp_path: Path):
     out = _run("streammotp.world.cli", [f"out={tmp_path / 's'}", "progress=true", "progress_every=2",
-                                        "synth.num_train_scenes=2", "synth.num_tune_scenes=0", "synth.num_val_scenes=1",
-                                        "synth.frames_per_scene=6", "synth.detectors=[gt]"])
+                                        "synth.num_train_scenes=3", "synth.num_tune_scenes=0", "synth.num_val_scenes=0",
+                                        "synth.frames_per_scene=4", "synth.detectors=[gt]"])
     assert "\r" not in out
     assert re.findall(r"synth scenes (\d)/3 ", out) == ["2", "3"], out
 

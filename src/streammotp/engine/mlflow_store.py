@@ -100,7 +100,8 @@ def ui_command(store: TrackingStore, port: int = 5000) -> str | None:
     only works inside the clone); None for a tracking server, which serves its own UI."""
     if not store.is_embedded:
         return None
-    cmd = [sys.executable, "-m", "mlflow", "ui", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store.tracking_uri]
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--host", "127.0.0.1", "--port", str(port),
+           "--backend-store-uri", store.tracking_uri]
     if store.artifact_root:
         cmd += ["--default-artifact-root", store.artifact_root]
     return shlex.join(cmd)

@@ -80,7 +80,8 @@ class TrainConfig:
         if self.epochs < 1 or self.batch_size < 1 or self.val_every < 1:
             raise ValueError("train.epochs, train.batch_size and train.val_every must be >= 1")
         if self.progress_every < 0:
-            raise ValueError(f"train.progress_every={self.progress_every}: expected >= 0 (0 = no step lines off a terminal)")
+            raise ValueError(f"train.progress_every={self.progress_every}: expected >= 0 "
+                             f"(0 = no step lines off a terminal)")
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> "TrainConfig":

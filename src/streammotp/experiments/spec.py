@@ -243,7 +243,8 @@ def load_base(name: str, scales_dir: Path = SCALES_DIR) -> dict[str, Any]:
     data = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
     if not isinstance(data, dict) or set(data) - _BASE_KEYS:
         raise ValueError(f"{path}: a base scale is a mapping of {sorted(_BASE_KEYS)}")
-    return {"seeds": _seeds(data.get("seeds", [0]), str(path)), "overrides": _str_list(data.get("overrides"), f"{path}: overrides"),
+    return {"seeds": _seeds(data.get("seeds", [0]), str(path)),
+            "overrides": _str_list(data.get("overrides"), f"{path}: overrides"),
             "description": str(data.get("description", ""))}
 
 
