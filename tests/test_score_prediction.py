@@ -259,3 +259,19 @@ def test_matching_equals_the_plain_greedy_rule(gt, preds):
         assert ours == _plain_greedy(pf, gt, classes) and len(ours) > 100
         scores = [e.score for e, _ in matched]
         assert scores == sorted(scores, reverse=True)
+
+
+def test_cli_states_the_class_set_and_tp_recall_of_its_prediction_metrics(score_root, tables, preds, tmp_path, capsys):
+    """The same key (minade_k6_6s) differs with the class set: the table and the JSON line say which was scored."""
+    from streammotp.evaluation.cli import main
+
+    results, predictions = tmp_path / "r.json", tmp_path / "p.json"
+    results.write_text(json.dumps(make_submission(tables, SCENES, seed=1, noise=0.2, score="const")))
+    predictions.write_text(json.dumps(preds))
+    args = ["--dataroot", str(score_root), "--version", VERSION, "--split", "two", "--results", str(results),
+            "--predictions", str(predictions)]
+    assert main(args) == 0
+    assert "prediction (classes: all, tp_recall: none)" in capsys.readouterr().out
+    assert main([*args, "--classes", "vehicle", "--tp-recall", "0.6", "--json"]) == 0
+    line = json.loads(capsys.readouterr().out)
+    assert (line["pred_classes"], line["tp_recall"]) == ("vehicle", 0.6)

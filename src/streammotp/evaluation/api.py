@@ -13,7 +13,7 @@ from streammotp.evaluation.prediction import check_tp_recall, evaluate_predictio
 from streammotp.evaluation.prediction_sidecar import digest_ahead
 from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
-from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.nusc.classes import TRACKING_CLASSES, class_set_label
 
 _GT_CACHE: dict[tuple[str, str, str, str], GroundTruth] = {}
 
@@ -32,6 +32,12 @@ def load_ground_truth(dataroot: str | Path, version: str, split: str, *, cache: 
     if cache:
         _GT_CACHE[key] = gt
     return gt
+
+
+def prediction_scope(classes: tuple[str, ...] | None, tp_recall: float | None) -> dict[str, Any]:
+    """What prediction metrics covered, to record beside them (``minade_k6_6s`` on vehicles is not the one on all
+    classes): ``{"pred_classes": "all" | "vehicle" | "car,bus", "tp_recall": None | 0.6}``."""
+    return {"pred_classes": class_set_label(classes or TRACKING_CLASSES), "tp_recall": tp_recall}
 
 
 def _as_data(obj: str | Path | dict) -> tuple[Any, str]:

@@ -11,14 +11,12 @@ import json
 import math
 import sys
 
-from streammotp.nusc.classes import TRACKING_CLASSES, VEHICLE_CLASSES
-
-_CLASS_SETS = {"all": TRACKING_CLASSES, "vehicle": VEHICLE_CLASSES}
+from streammotp.nusc.classes import CLASS_SETS, TRACKING_CLASSES
 
 
 def _parse_classes(text: str) -> tuple[str, ...]:
-    if text in _CLASS_SETS:
-        return _CLASS_SETS[text]
+    if text in CLASS_SETS:
+        return CLASS_SETS[text]
     names = tuple(c.strip() for c in text.split(",") if c.strip())
     bad = [c for c in names if c not in TRACKING_CLASSES]
     if bad or not names:
@@ -68,7 +66,7 @@ def _fmt(v: float) -> str:
     return f"{v:.4f}"
 
 
-def _table(metrics: dict[str, float]) -> str:
+def _table(metrics: dict[str, float], scope: dict | None) -> str:
     lines = ["tracking (nuScenes TrackingEval, tracking_nips_2019)"]
     head = ["amota", "amotp", "mota", "motar", "motp", "recall", "faf", "ids", "frag", "tp", "fp", "fn", "mt", "ml"]
     lines.append("  " + "  ".join(f"{k:>8}" for k in head))
@@ -76,7 +74,8 @@ def _table(metrics: dict[str, float]) -> str:
     lines.append("  per-class AMOTA: " + "  ".join(f"{c}={_fmt(metrics[f'amota_{c}'])}" for c in sorted(TRACKING_CLASSES)))
     pred_keys = [k for k in metrics if k.startswith(("minade", "minfde", "mr_", "mrfde", "tc_", "mode_", "pred_"))]
     if pred_keys:
-        lines.append("prediction")
+        recall = "none" if scope["tp_recall"] is None else scope["tp_recall"]
+        lines.append(f"prediction (classes: {scope['pred_classes']}, tp_recall: {recall})")
         for k in pred_keys:
             lines.append(f"  {k:<24} {_fmt(metrics[k])}")
     return "\n".join(lines)
@@ -84,7 +83,7 @@ def _table(metrics: dict[str, float]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from streammotp.evaluation.api import score
+    from streammotp.evaluation.api import prediction_scope, score
 
     try:
         metrics = score(args.dataroot, args.version, args.split, args.results, args.predictions,
@@ -93,11 +92,12 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"motp-score: error: {e}", file=sys.stderr)
         return 2
+    scope = prediction_scope(args.classes, args.tp_recall) if args.predictions else None
     if args.json:
         clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in metrics.items()}
-        print(json.dumps(clean, allow_nan=False))
+        print(json.dumps({**clean, **(scope or {})}, allow_nan=False))
     else:
-        print(_table(metrics))
+        print(_table(metrics, scope))
     return 0
 
 

@@ -25,6 +25,18 @@ TRACKING_CLASS_RANGE_M: dict[str, float] = {
 VEHICLE_CLASSES: tuple[str, ...] = ("car", "truck", "bus", "trailer", "motorcycle", "bicycle")
 """The paper's Setting 2 evaluates prediction on 'all vehicle classes' (tracking classes but pedestrian)."""
 
+CLASS_SETS: dict[str, tuple[str, ...]] = {"all": TRACKING_CLASSES, "vehicle": VEHICLE_CLASSES}
+"""Named class sets of the prediction metrics (``motp-score --classes``)."""
+
+
+def class_set_label(classes) -> str:
+    """``all`` / ``vehicle`` for a named set (any order), else the comma-joined names: what a metric set covered."""
+    chosen = set(classes)
+    for name, members in CLASS_SETS.items():
+        if chosen == set(members):
+            return name
+    return ",".join(c for c in TRACKING_CLASSES if c in chosen)
+
 _CATEGORY_TO_TRACKING: dict[str, str] = {
     "vehicle.car": "car",
     "vehicle.truck": "truck",
