@@ -110,6 +110,9 @@ def test_motp_eval_on_a_trained_checkpoint_end_to_end(synth_dataroot, tmp_path):
     assert ours["amota"] == pytest.approx(official["amota"], abs=1e-3)
     logged = json.loads((out / "metrics.json").read_text())
     assert logged["amota"] == pytest.approx(ours["amota"], abs=1e-9)
+    # the class set and tp_recall travel with the prediction metrics: Setting 2 scores vehicles only
+    assert (logged["pred_classes"], logged["tp_recall"]) == ("vehicle", None) == (ours["pred_classes"], ours["tp_recall"])
+    assert logged["minade_k6_6s"] == pytest.approx(ours["minade_k6_6s"], abs=1e-9)
 
     # the devkit's prediction classes accept the challenge-format export
     from nuscenes.eval.prediction.data_classes import Prediction
@@ -125,6 +128,17 @@ def test_motp_eval_on_a_trained_checkpoint_end_to_end(synth_dataroot, tmp_path):
     assert len(runs) == 1
     run = runs[0]
     assert run.data.tags["streammotp.train_run_id"] == train_run.info.run_id
+    assert run.info.run_name == (f"eval streammotp {synth_dataroot.name}/synth_val gt multi_step "
+                                 f"ckpt={train_run.info.run_id[:8]} eval.birth_score=0.1")
+    assert {k: run.data.tags[f"streammotp.{k}"] for k in ("method", "dataset", "split", "detector", "setting",
+                                                          "pred_classes", "tp_recall")} == {
+        "method": "streammotp", "dataset": synth_dataroot.name, "split": "synth_val", "detector": "gt",
+        "setting": "multi_step", "pred_classes": "vehicle", "tp_recall": "none"}
+    listed = subprocess.run([sys.executable, "-m", "streammotp.experiments.runs_cli", "--root", str(root), "--kind",
+                             "eval", "--format", "csv"], capture_output=True, text=True, env=_env(), timeout=120)
+    assert listed.returncode == 0, listed.stderr[-2000:]
+    header, row = listed.stdout.strip().splitlines()
+    assert dict(zip(header.split(","), row.split(",")))["classes"] == "vehicle"
     assert run.data.metrics["amota"] == pytest.approx(ours["amota"], abs=1e-9)
     arts = {a.path for a in client.list_artifacts(run.info.run_id, "results")}
     assert {"results/tracking_results.json", "results/predictions.json",

@@ -113,6 +113,8 @@ def test_run_logs_params_tags_metrics_artifacts(reference, root):
                 ms.TAG_HOST, ms.TAG_HEARTBEAT, ms.TAG_PID):
         assert key in tags, key
     assert tags[ms.TAG_RESUMABLE] == "false" and tags[ms.TAG_END_REASON] == "finished"
+    assert (tags[ms.TAG_METHOD], tags[ms.TAG_SPLIT], tags[ms.TAG_DETECTOR]) == ("streammotp", TINY_TRAIN, "json")
+    assert ms.TAG_SETTING not in tags  # train.online_eval=false: no prediction metric, no prediction scope
     assert tags[ms.TAG_CHECKPOINT] == str(reference)
     for key in ("loss", "loss_track", "loss_pred", "val_loss", "assoc_acc", "mem_keep_prob", "lr"):
         assert key in metrics, key
@@ -149,7 +151,7 @@ def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root,
 
 
 def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny_dataroot, tiny_gt_det,  # noqa: F811
-                                                           in_process):
+                                                           in_process, capsys):
     from streammotp.engine import mlflow_store as ms
 
     args = _overrides(root, tiny_dataroot, tiny_gt_det, "term")
@@ -173,6 +175,11 @@ def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny
     assert run.info.status == "FINISHED" and run.data.params["train.log_every"] == "1"
     change = [v for k, v in run.data.tags.items() if k.startswith("streammotp.resume.")]
     assert change and '"train.log_every": ["1", "2"]' in change[0]
+    from streammotp.experiments import runs_cli
+
+    assert runs_cli.main(["--root", str(root), "--where", "train.log_every=2", "--format", "csv"]) == 0
+    listed = capsys.readouterr().out.strip().splitlines()
+    assert len(listed) == 2 and listed[1].startswith(state["mlflow_run_id"]) and "train.log_every=2" in listed[1]
 
 
 def test_fresh_run_into_a_taken_run_folder_is_refused(reference, root, tiny_dataroot, tiny_gt_det):  # noqa: F811

@@ -3,6 +3,7 @@ enabled: false
 tracking_uri: null
 experiment: streammotp
 run_name: null
+run_label: null
 sweep: null
 heartbeat_s: 30
 connect_timeout_s: 5

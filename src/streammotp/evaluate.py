@@ -90,20 +90,27 @@ def _knob_file(choice, ckpt_path: Path | None, cfg) -> Path | None:
     return path if path.is_file() else None
 
 
-def run_eval(cfg) -> dict[str, Any]:
-    """Evaluate ``cfg.ckpt`` or ``cfg.baseline`` on ``cfg.eval.split``; returns metrics + file paths + run id."""
+def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate ``cfg.ckpt`` or ``cfg.baseline`` on ``cfg.eval.split``; returns metrics + file paths + run id.
+
+    ``overrides``: the ``key=value`` list ``cfg`` was composed with (they win over a checkpoint's config and
+    name the run); None = read them from the running Hydra app."""
     import torch
     from omegaconf import OmegaConf
 
     from streammotp.data import load_frames_from_cfg
     from streammotp.engine import mlflow_store as ms
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker
+    from streammotp.engine.run_identity import checkpoint_origin
+    from streammotp.evaluation.api import prediction_scope
+    from streammotp.tracking.evaluate import (EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker,
+                                              prediction_classes)
 
     if bool(cfg.ckpt) == bool(cfg.baseline):
         raise ValueError("motp-eval needs exactly one of ckpt=<run id | run folder | checkpoint> or baseline=kalman")
     if cfg.baseline and cfg.baseline != "kalman":
         raise ValueError(f"baseline={cfg.baseline!r}: the only baseline is 'kalman'")
     torch.set_num_threads(max(1, int(OmegaConf.select(cfg, "train.threads", default=1) or 1)))
+    given = _hydra_overrides() if overrides is None else list(overrides)
 
     client = store = None
     if cfg.logger.enabled:
@@ -119,7 +126,7 @@ def run_eval(cfg) -> dict[str, Any]:
         ckpt_path = _resolve_ckpt(str(cfg.ckpt), client)
         model, saved = load_checkpoint_model(ckpt_path)
         train_run_id = saved.get("mlflow_run_id")
-        merged = merge_resume_config(saved["config"], cfg, _hydra_overrides())
+        merged = merge_resume_config(saved["config"], cfg, given)
         merged.eval = cfg.eval
         merged.paths = cfg.paths
         merged.logger = cfg.logger
@@ -130,7 +137,7 @@ def run_eval(cfg) -> dict[str, Any]:
     if knob_file is not None:
         from streammotp.tracking.knobs import apply_knobs, load_knobs
 
-        eval_map = apply_knobs(eval_map, load_knobs(knob_file), _hydra_overrides())
+        eval_map = apply_knobs(eval_map, load_knobs(knob_file), given)
         log.info("tracker knobs from %s (command-line eval.* still win)", knob_file)
     eval_cfg = EvalConfig.from_mapping(eval_map)
     split = eval_cfg.split or str(cfg.data.val_split)
@@ -151,20 +158,20 @@ def run_eval(cfg) -> dict[str, Any]:
     log.info("%s on split %s (%d scenes, setting %s) -> %s", method, split, len(frames.split_scene_ids(split)),
              eval_cfg.setting, out_dir)
 
+    identity = eval_identity(eval_cfg, method, str(cfg.data.dataroot), split, detector)
     run = ms.NullRunLogger()
     if client is not None:
         tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.key, detection_hash=frames.index.get("detections_sha256"),
                                 detector=detector, sweep=cfg.logger.sweep, kind="eval",
                                 velocity_known=frames.index.get("velocity_known"))
-        tags["streammotp.method"] = method
-        tags["streammotp.eval_setting"] = eval_cfg.setting
-        tags["streammotp.eval_split"] = split
+        tags.update(identity.tags())
         if train_run_id:
             tags[ms.TAG_TRAIN_RUN] = train_run_id
         if ckpt_path:
             tags[ms.TAG_CHECKPOINT] = str(ckpt_path)
         exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
-        name = cfg.logger.run_name or f"eval-{method}-{eval_cfg.setting}"
+        name = cfg.logger.run_name or identity.name(given, label=cfg.logger.get("run_label"),
+                                                    origin=checkpoint_origin(train_run_id, ckpt_path))
         run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(cfg.logger.heartbeat_s))
         config_dict = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
         run.log_params(ms.flatten_config(config_dict))
@@ -180,10 +187,24 @@ def run_eval(cfg) -> dict[str, Any]:
         status = "FINISHED"
     finally:
         run.close(status)
-    (out_dir / "metrics.json").write_text(json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v)
-                                                      for k, v in metrics.items()}, indent=1))
+    scope = prediction_scope(prediction_classes(eval_cfg), eval_cfg.tp_recall) if identity.pred_classes else {}
+    (out_dir / "metrics.json").write_text(json.dumps({**{k: (None if isinstance(v, float) and math.isnan(v) else v)
+                                                         for k, v in metrics.items()}, **scope}, indent=1))
     return {"metrics": metrics, "files": {k: str(v) for k, v in files.items()}, "run_id": run.run_id,
-            "train_run_id": train_run_id, "method": method, "split": split, "out_dir": str(out_dir)}
+            "train_run_id": train_run_id, "method": method, "split": split, "out_dir": str(out_dir),
+            "identity": identity, "scope": scope}
+
+
+def eval_identity(eval_cfg, method: str, dataroot: str, split: str, detector: str):
+    """The :class:`RunIdentity` of an evaluation: the prediction scope only where prediction is scored."""
+    from streammotp.engine.run_identity import RunIdentity, dataset_label
+    from streammotp.nusc.classes import class_set_label
+    from streammotp.tracking.evaluate import prediction_classes
+
+    scored = eval_cfg.predictions and eval_cfg.score
+    return RunIdentity("eval", method, dataset_label(dataroot), split, detector, eval_cfg.setting,
+                       class_set_label(prediction_classes(eval_cfg)) if scored else None,
+                       eval_cfg.tp_recall if scored else None)
 
 
 def _log_figures(client, run_id: str, data_cfg, fig_cfg, files: dict[str, Path]) -> None:
@@ -204,7 +225,10 @@ def _log_figures(client, run_id: str, data_cfg, fig_cfg, files: dict[str, Path])
 def format_summary(result: dict[str, Any]) -> str:
     m = result["metrics"]
     rows = [f"{k:>14s}  {m[k]:.4f}" for k in SUMMARY_KEYS if k in m and not math.isnan(float(m[k]))]
-    head = f"{result['method']} on {result['split']}  (files in {result['out_dir']})"
+    scope = result.get("scope") or {}
+    scored = (f", prediction on classes {scope['pred_classes']}, tp_recall "
+              f"{'none' if scope['tp_recall'] is None else scope['tp_recall']}") if scope else ""
+    head = f"{result['method']} on {result['split']}{scored}  (files in {result['out_dir']})"
     tail = f"MLflow eval run {result['run_id']}" + (f", training run {result['train_run_id']}" if result["train_run_id"] else "")
     return "\n".join([head, *rows, tail if result["run_id"] else "MLflow off (logger=none)"])
 

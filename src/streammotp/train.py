@@ -165,6 +165,7 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         raise plan
     used, in_place, run_dir = plan
     run_dir = Path(run_dir)  # made by its claim
+    given = _command_line_overrides() if overrides is None else list(overrides)
     try:
         if used is not None:
             used = Path(used)
@@ -177,20 +178,18 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                     f"same number (launch/ddp.sh {saved_state.get('world_size', 1)} or torchrun "
                     f"--nproc_per_node={saved_state.get('world_size', 1)}), not {ctx.world_size}: each rank's sampler "
                     f"position is restored")
-            cfg = merge_resume_config(saved_state["config"], cfg,
-                                      _command_line_overrides() if overrides is None else list(overrides),
-                                      keep_paths=not in_place)
+            cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not in_place)
             if not in_place:
                 resumed_from = used
-        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init)
+        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init, given)
     finally:
         if ctx.is_main:
             release_run_dir(run_dir)
 
 
 def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
-           resumed_from: Path | None, init=None) -> dict[str, Any]:
-    """:func:`run_training` once the run folder is claimed: build, open the MLflow run, fit."""
+           resumed_from: Path | None, init=None, overrides: list[str] = ()) -> dict[str, Any]:
+    """:func:`run_training` once the run folder is claimed: build, open the MLflow run (named from ``overrides``), fit."""
     from omegaconf import OmegaConf
 
     from streammotp.engine import checkpoint as ckpt
@@ -216,6 +215,8 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
         tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
+        identity = train_identity(cfg, parts)
+        tags.update(identity.tags())
         tags[ms.TAG_CHECKPOINT] = str(run_dir)
         if parts.store.index.get("sources"):
             tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
@@ -235,16 +236,16 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
             new = {k: v for k, v in params.items() if k not in logged}
             if new:
                 run.log_params(new)
-            n = sum(1 for k in client.get_run(run.run_id).data.tags if k.startswith("streammotp.resume.")) + 1
-            run.set_tags({f"streammotp.resume.{n}": json.dumps({"from_epoch": saved_state["epoch"],
+            n = sum(1 for k in client.get_run(run.run_id).data.tags if k.startswith(ms.TAG_RESUME + ".")) + 1
+            run.set_tags({f"{ms.TAG_RESUME}.{n}": json.dumps({"from_epoch": saved_state["epoch"],
                                                                 "from_step": saved_state["step"],
                                                                 "changed": changed})})
             if changed:
                 log.warning("resume with a changed config (recorded in tag streammotp.resume.%d): %s", n, changed)
         else:
             exp = ms.experiment_id(client, store, str(logger_cfg.experiment))
-            run = ms.RunLogger(client, exp, run_name=logger_cfg.run_name, tags=tags,
-                               heartbeat_s=float(logger_cfg.heartbeat_s))
+            name = logger_cfg.run_name or identity.name(overrides, label=logger_cfg.get("run_label"))
+            run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(logger_cfg.heartbeat_s))
             run.log_params(params)
         run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
         log.info("MLflow run %s in %s", run.run_id, store.tracking_uri)
@@ -288,6 +289,24 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
     out.update(run_id=run.run_id, run_dir=str(run_dir), end_reason=result.end_reason, epoch=result.state.epoch,
                step=result.state.step)
     return out
+
+
+def train_identity(cfg, parts):
+    """The :class:`RunIdentity` of a training run: trained on; its validation's prediction scope when it has one."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine.run_identity import RunIdentity, dataset_label
+    from streammotp.nusc.classes import class_set_label
+    from streammotp.tracking.evaluate import EvalConfig, prediction_classes
+
+    sources = parts.store.index.get("sources") or []
+    split = "+".join(dict.fromkeys(str(s["split"]) for s in sources)) or str(cfg.data.train_split)
+    online = OmegaConf.select(cfg, "train.online_eval", default="auto") not in (False, "false", "off", None)
+    ev = EvalConfig.from_mapping(cfg.eval) if online else None
+    scored = ev is not None and ev.predictions and ev.score
+    return RunIdentity("train", "streammotp", dataset_label(str(cfg.data.dataroot), sources), split,
+                       str(parts.detector or "-"), ev.setting if ev else None,
+                       class_set_label(prediction_classes(ev)) if scored else None, ev.tp_recall if scored else None)
 
 
 def _log_curves(run, history: list[dict], run_dir: Path) -> None:

@@ -52,6 +52,14 @@ TAG_TRAIN_RUN = "streammotp.train_run_id"  # on eval runs: the training run eval
 TAG_RESUMED_FROM = "streammotp.resumed_from"  # a new run from a checkpoint: {checkpoint, epoch, step, run_id}
 TAG_INIT_FROM = "streammotp.init_from"  # fine-tuning: {"checkpoint", "run_id", "epoch", "step"} of the start weights
 TAG_SOURCES = "streammotp.sources"  # data.sources: [{"dataroot", "version", "split", "detections", "weight", ...}]
+# What tells runs apart (engine/run_identity.py): shown as motp-runs columns, compared by --best / --group-by
+TAG_METHOD = "streammotp.method"  # streammotp | kalman
+TAG_DATASET = "streammotp.dataset"  # the dataroot's folder name ("a+b" for training sources)
+TAG_SPLIT = "streammotp.split"  # eval: the split scored; train: the split trained on
+TAG_SETTING = "streammotp.setting"  # one_step | multi_step (eval.setting; on train runs: of their validation)
+TAG_PRED_CLASSES = "streammotp.pred_classes"  # the class set the prediction metrics cover: all | vehicle | a,b
+TAG_TP_RECALL = "streammotp.tp_recall"  # eval.tp_recall of the prediction metrics ("none": every matched detection)
+TAG_RESUME = "streammotp.resume"  # streammotp.resume.<n>: {"from_epoch", "from_step", "changed": {key: [first, now]}}
 
 HEARTBEAT_S = 30.0
 DEAD_AFTER_S = 180.0  # a RUNNING run whose heartbeat is older than this is dead (missed >= 3 beats)
