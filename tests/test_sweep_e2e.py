@@ -98,8 +98,11 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
     assert sorted(r.data.params["model.memory_len"] for r in cells) == ["0", "2"]
     assert all(r.info.status == "FINISHED" and r.data.tags[tags.PARENT] == parent_id for r in cells)
     h = first.data.tags[tags.CELL_HASH]
-    trains = client.search_runs([exp_id], filter_string=f"attributes.run_name = 'cell-{h}'")
-    assert len(trains) == 1  # the finished cell was not trained again
+    trains = client.search_runs([exp_id], filter_string=f"attributes.run_name LIKE 'cell-{h} %'")
+    assert len(trains) == 2  # the finished cell was not trained again: its training and its eval run
+    assert {r.info.run_name.split()[1] for r in trains} == {"train", "eval"}
+    assert {r.data.tags[ms.TAG_DATASET] for r in trains} == {synth_dataroot.name}
+    assert first.data.tags[ms.TAG_SPLIT] == "synth_val" and first.data.tags[ms.TAG_METHOD] == "streammotp"
     assert client.get_run(parent_id).info.status == "FINISHED"
 
     rc = subprocess.run([sys.executable, "-m", "streammotp.experiments.runs_cli", "--sweep", "tiny", "--format", "csv"],

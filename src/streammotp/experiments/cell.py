@@ -6,10 +6,12 @@
 1. hash the resolved config (``cellkey.cell_hash``); if the sweep already has a FINISHED cell run
    with this hash, skip it (return its objective);
 2. otherwise open the cell run (a child of the sweep's parent run; an interrupted cell's run is
-   reopened), then train: a training run named ``cell-<hash>`` that FINISHED is reused, one that
-   was interrupted (killed, dead, preempted) is continued with ``resume=<its run id>``;
+   reopened), then train: a training run whose name starts with ``cell-<hash>`` (``logger.run_label``)
+   that FINISHED is reused, one that was interrupted (killed, dead, preempted) is continued with
+   ``resume=<its run id>``;
 3. evaluate the trained model (``motp-eval ckpt=<training run>``, or ``baseline=...``) and copy the
-   evaluation metrics onto the cell run, which links both runs (they are re-parented under it).
+   evaluation metrics and identity tags (method, dataset, split, ...) onto the cell run, which links
+   both runs (they are re-parented under it).
 
 The sweep context comes from environment variables set by the sweep command (they cross every
 launcher: joblib workers, submitit jobs, SLURM): ``STREAMMOTP_SWEEP`` (name),
@@ -89,8 +91,8 @@ def find_cells(client, experiment_id: str, h: str, parent: str | None):
 
 
 def find_training(client, experiment_id: str, h: str):
-    """Training runs of this cell (named ``cell-<hash>``), newest first."""
-    return _search(client, experiment_id, f"attributes.run_name = 'cell-{h}' and tags.`{tags.TAG_KIND}` = 'train'")
+    """Training runs of this cell (named ``cell-<hash> ...``; older stores: exactly ``cell-<hash>``), newest first."""
+    return _search(client, experiment_id, f"attributes.run_name LIKE 'cell-{h}%' and tags.`{tags.TAG_KIND}` = 'train'")
 
 
 def _objective(metrics: dict[str, float], key: str | None) -> float | None:
@@ -115,14 +117,14 @@ def _train_ddp(overrides: list[str], extra: list[str], nproc: int, run_dir: Path
         raise RuntimeError(f"DDP training exited with {proc.returncode}")
 
 
-def _evaluate(cfg) -> tuple[dict[str, float], str | None]:
-    """Run ``motp-eval`` in this process; returns (DESIGN.md metrics, eval run id)."""
+def _evaluate(cfg) -> tuple[dict[str, float], str | None, dict[str, str]]:
+    """Run ``motp-eval`` in this process; returns (DESIGN.md metrics, eval run id, its identity tags)."""
     from streammotp import evaluate
 
     out = evaluate.run_eval(cfg)
     metrics = {k: float(v) for k, v in out["metrics"].items()
                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))}
-    return metrics, out.get("run_id")
+    return metrics, out.get("run_id"), out["identity"].tags()
 
 
 def open_cell_run(client, experiment_id: str, resume_id: str | None, run_name: str, cell_tags: dict[str, str],
@@ -176,7 +178,8 @@ def run_cell(cfg) -> float | None:
     try:
         with open_dict(cfg):
             cfg.logger.sweep = ctx.name
-            cfg.logger.run_name = f"cell-{h}"
+            cfg.logger.run_name = None
+            cfg.logger.run_label = f"cell-{h}"
         train_id = None
         if not cfg.get("baseline"):
             train_id = _train_stage(cfg, client, exp, h, overrides, out_dir, ctx)
@@ -186,11 +189,11 @@ def run_cell(cfg) -> float | None:
         with open_dict(cfg):
             cfg.ckpt = train_id
             cfg.eval.out_dir = str(out_dir / "eval")
-            cfg.logger.run_name = f"cell-{h}-eval"
-        metrics, eval_id = _evaluate(cfg)
+        metrics, eval_id, identity = _evaluate(cfg)
         if eval_id:
             client.set_tag(eval_id, tags.PARENT, cell.run_id)
             cell.set_tags({tags.EVAL_RUN: eval_id})
+        cell.set_tags(identity)
         cell.log_metrics(metrics, step=0)
         cell.set_tags({tags.STAGE: "done"})
         cell.close("FINISHED")
@@ -235,7 +238,7 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
     if resume:
         log.info("cell %s: continuing interrupted training run %s (%s)", h, resume, runs[0].info.status)
     if ctx.nproc > 1:
-        extra = [f"logger.run_name=cell-{h}"] + ([f"logger.sweep={ctx.name}"] if ctx.name else [])
+        extra = ["logger.run_name=null", f"logger.run_label=cell-{h}"] + ([f"logger.sweep={ctx.name}"] if ctx.name else [])
         extra += [f"resume={resume}"] if resume else []
         _train_ddp(overrides, extra, ctx.nproc, out_dir / "train")
     else:
