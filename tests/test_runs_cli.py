@@ -1,4 +1,7 @@
-"""motp-runs on a real local MLflow store whose runs the test creates through the MLflow API."""
+"""motp-runs on a real local MLflow store whose runs the test creates through the MLflow API: tables, status,
+and runs one can tell apart (names and columns from what a run computed on, `--best` / `--group-by` refusing runs
+scored on different things, unknown keys refused with the known ones, a resume's edits shown, the prediction scope
+beside every metric set, no store made where there is none)."""
 
 import json
 import time
@@ -6,6 +9,7 @@ import time
 import pytest
 
 from streammotp.engine import mlflow_store as ms
+from streammotp.engine.run_identity import RunIdentity
 from streammotp.experiments import runs_cli, tags
 
 
@@ -47,8 +51,39 @@ def store(tmp_path_factory):
     client.log_metric(dead.info.run_id, "amota", 0.99)
     alive = ms.RunLogger(client, exp, run_name="live-train", tags={tags.TAG_KIND: "train"}, heartbeat_s=30)
     yield {"uri": st.tracking_uri, "root": root, "dead": dead.info.run_id, "failed": failed.info.run_id,
-           "train": train.info.run_id, "alive": alive.run_id, "parent": parent}
+           "train": train.info.run_id, "alive": alive.run_id, "parent": parent, **_identified_runs(client, exp)}
     alive.close()
+
+
+SYNTH_GT = RunIdentity("eval", "streammotp", "synth", "synth_val", "gt", "multi_step", "vehicle", None)
+EVALS = [  # (identity, overrides, amota, eval.max_age)
+    (SYNTH_GT, ["seed=0"], 0.61, "3"),
+    (SYNTH_GT, ["seed=1"], 0.63, "3"),
+    (RunIdentity("eval", "kalman", "synth", "synth_val", "gt", "multi_step", "vehicle", None), [], 0.58, "3"),
+    (RunIdentity("eval", "streammotp", "synth", "synth_val", "centerpoint", "multi_step", "vehicle", None), [], 0.40, "3"),
+    (RunIdentity("eval", "kalman", "mini", "mini_val", "megvii", "multi_step", "vehicle", 0.6), [], 0.90, "3"),
+]
+
+
+def _identified_runs(client, exp) -> dict:
+    """Finished eval runs named and tagged by RunIdentity, on 3 (dataset, split, setting, detector) combinations,
+    and a training run resumed twice with edited settings."""
+    ids = []
+    for identity, overrides, amota, max_age in EVALS:
+        run = client.create_run(exp, run_name=identity.name(overrides), tags={tags.TAG_KIND: "eval", **identity.tags()})
+        client.log_param(run.info.run_id, "eval.max_age", max_age)
+        client.log_param(run.info.run_id, "model.dim", "64")
+        client.log_metric(run.info.run_id, "amota", amota)
+        client.set_terminated(run.info.run_id, "FINISHED")
+        ids.append(run.info.run_id)
+    train = RunIdentity("train", "streammotp", "synth", "synth_train", "gt")
+    run = client.create_run(exp, run_name=train.name(["train.epochs=3"]), tags={tags.TAG_KIND: "train", **train.tags(),
+        f"{ms.TAG_RESUME}.1": json.dumps({"from_epoch": 1, "changed": {"train.epochs": ["3", "5"], "train.lr": ["1", "2"]}}),
+        f"{ms.TAG_RESUME}.2": json.dumps({"from_epoch": 5, "changed": {"train.epochs": ["3", "8"]}})})
+    client.log_param(run.info.run_id, "train.epochs", "3")
+    client.log_param(run.info.run_id, "train.lr", "1")
+    client.set_terminated(run.info.run_id, "FINISHED")
+    return {"evals": ids, "resumed": run.info.run_id}
 
 
 def run_cli(capsys, store, *argv):
@@ -116,3 +151,76 @@ def test_group_by_any_key(store, capsys):
     assert rc == 0
     assert "| seed | n | amota |" in out
     assert "| 0 | 2 | 0.550 +- 0.071 |" in out
+
+
+def test_names_and_columns_carry_method_dataset_split_detector(store, capsys):
+    assert SYNTH_GT.name(["seed=1", "paths.root=/x", "logger.heartbeat_s=5", "detector=gt", "+model.dim=8"],
+                         origin="ckpt=1a2b3c4d") == "eval streammotp synth/synth_val gt multi_step ckpt=1a2b3c4d seed=1 model.dim=8"
+    rc, out, _ = run_cli(capsys, store, "--kind", "eval", "--format", "csv")
+    assert rc == 0
+    lines = out.strip().splitlines()
+    header = lines[0].split(",")
+    rows = {r[0]: dict(zip(header, r)) for r in (line.split(",") for line in lines[1:])}
+    kalman = rows[store["evals"][4]]
+    assert kalman["name"] == "eval kalman mini/mini_val megvii multi_step"
+    assert (kalman["method"], kalman["dataset"], kalman["split"], kalman["setting"], kalman["detector"],
+            kalman["classes"], kalman["tp_recall"]) == ("kalman", "mini", "mini_val", "multi_step", "megvii", "vehicle", "0.6")
+    assert rows[store["evals"][0]]["name"] != rows[store["evals"][1]]["name"]  # the seed tells them apart
+
+
+def test_best_refuses_mixed_candidates_unless_narrowed_or_all(store, capsys):
+    rc, _, err = run_cli(capsys, store, "--kind", "eval", "--best", "amota")
+    assert rc == 2
+    assert "spans 3 (dataset, split, setting, detector) combinations" in err
+    assert "dataset=synth split=synth_val setting=multi_step detector=gt (3 runs)" in err and "--all" in err
+    rc, out, _ = run_cli(capsys, store, "--best", "amota", "--where", "dataset=synth", "--where", "detector=gt",
+                         "--format", "json")
+    best = json.loads(out)
+    assert rc == 0 and best["run_id"] == store["evals"][1] and best["dataset"] == "synth" and best["classes"] == "vehicle"
+    rc, out, _ = run_cli(capsys, store, "--kind", "eval", "--best", "amota", "--all", "--format", "json")
+    assert rc == 0 and json.loads(out)["run_id"] == store["evals"][4]
+
+
+def test_group_by_refuses_a_row_mixing_trackers(store, capsys):
+    rc, _, err = run_cli(capsys, store, "--group-by", "eval.max_age", "--where", "detector=gt")
+    assert rc == 2 and "--group-by row eval.max_age=3 spans 2 (method, dataset, split, setting, detector)" in err
+    rc, _, err = run_cli(capsys, store, "--group-by", "method", "--where", "detector=gt", "--metrics", "amota")
+    assert rc == 2 and "split=synth_train" in err  # the training run's validation metrics are not an eval's
+    rc, out, _ = run_cli(capsys, store, "--group-by", "method", "--where", "detector=gt", "--metrics", "amota",
+                         "--kind", "eval")
+    assert rc == 0
+    assert "runs on dataset=synth split=synth_val setting=multi_step detector=gt classes=vehicle tp_recall=none" in out
+    assert "0.620 +- 0.014" in out
+
+
+def test_unknown_keys_are_refused_with_the_known_ones(store, capsys):
+    rc, _, err = run_cli(capsys, store, "--kind", "eval", "--group-by", "model.dimm")
+    assert rc == 2 and "no run here has 'model.dimm' (did you mean model.dim" in err
+    assert "known: method, dataset, split, setting, detector, classes, tp_recall, eval.max_age" in err
+    rc, _, err = run_cli(capsys, store, "--metrics", "foo")
+    assert rc == 2 and "--metrics: no run here has 'foo'" in err and "known: amota, minade_k6_3s" in err
+    rc, _, err = run_cli(capsys, store, "--best", "amotaa", "--all")
+    assert rc == 2 and "did you mean amota" in err
+    rc, _, err = run_cli(capsys, store, "--where", "datset=synth")
+    assert rc == 2 and "--where: no run here has 'datset'" in err
+
+
+def test_a_resumed_runs_edits_show_as_its_params(store, capsys):
+    rc, out, _ = run_cli(capsys, store, "--kind", "train", "--format", "json")
+    run = next(r for r in json.loads(out) if r["run_id"] == store["resumed"])
+    assert run["params"]["train.epochs"] == "8" and run["params"]["train.lr"] == "1"  # the newest resume is the state
+    assert run["changed"] == {"train.epochs": ["3", "8"]}
+    rc, out, _ = run_cli(capsys, store, "--kind", "train")
+    assert "train.epochs=8" in out and "resumed_with" in out
+    rc, out, _ = run_cli(capsys, store, "--kind", "train", "--where", "train.epochs=8", "--format", "json")
+    assert [r["run_id"] for r in json.loads(out)] == [store["resumed"]]
+
+
+def test_outside_a_project_refuses_and_creates_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.delenv("STREAMMOTP_HOME", raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert runs_cli.main([]) == 2
+    err = capsys.readouterr().err
+    assert f"no MLflow store here (looked for {tmp_path / 'mlflow.db'})" in err
+    assert list(tmp_path.iterdir()) == []

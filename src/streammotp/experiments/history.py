@@ -4,11 +4,17 @@ MLflow only knows what a process told it: a process killed with SIGKILL (or a lo
 leaves its run RUNNING forever. The training engine refreshes the tag ``streammotp.heartbeat``
 (unix time) at least every 60 s and records ``streammotp.pid`` / ``streammotp.host``; a RUNNING run
 whose heartbeat is stale, or whose process is gone on this host, is reported as ``dead``.
+
+MLflow params cannot change, so a resumed run with edited settings records them in its tags
+``streammotp.resume.<n>`` (``{"changed": {key: [first, now]}}``, each against the first values): a
+record's ``params`` are the values now in force and ``changed`` names the edited ones.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import socket
 import time
 from dataclasses import dataclass, field
@@ -17,7 +23,14 @@ from typing import Any, Iterable
 from streammotp.engine.mlflow_store import DEAD_AFTER_S as DEFAULT_STALE_AFTER_S
 from streammotp.engine.mlflow_store import TAG_HOST as HOST_TAG
 from streammotp.engine.mlflow_store import TAG_PID as PID_TAG
+from streammotp.engine import mlflow_store as ms
 from streammotp.engine.mlflow_store import heartbeat_age_s
+
+IDENTITY = {"method": ms.TAG_METHOD, "dataset": ms.TAG_DATASET, "split": ms.TAG_SPLIT, "setting": ms.TAG_SETTING,
+            "detector": ms.TAG_DETECTOR, "classes": ms.TAG_PRED_CLASSES, "tp_recall": ms.TAG_TP_RECALL}
+"""What a run computed on (``engine/run_identity.py``): short name -> tag; motp-runs columns and keys."""
+
+_RESUME_TAG = re.compile(rf"^{re.escape(ms.TAG_RESUME)}\.(\d+)$")
 
 RESULT_STATUSES = ("finished",)
 """Only these statuses may contribute values to a table: everything else is shown, never averaged."""
@@ -38,16 +51,25 @@ class RunRecord:
     metrics: dict[str, float] = field(default_factory=dict)
     tags: dict[str, str] = field(default_factory=dict)
     artifact_uri: str = ""
+    changed: dict[str, list[str]] = field(default_factory=dict)
 
     def value(self, key: str) -> str | None:
-        """A setting of the run: ``params.X`` / ``tags.X`` explicitly, else a param, else a tag."""
+        """A setting of the run: ``params.X`` / ``tags.X`` explicitly, else a param, else an identity name
+        (``dataset``, ...: :data:`IDENTITY`), else a tag."""
         if key.startswith("params."):
             return self.params.get(key[7:])
         if key.startswith("tags."):
             return self.tags.get(key[5:])
         if key in self.params:
             return self.params[key]
+        if key in IDENTITY:
+            return self.tags.get(IDENTITY[key])
         return self.tags.get(key)
+
+    def keys(self) -> set[str]:
+        """Every key :meth:`value` answers for this run."""
+        return ({*self.params, *(f"params.{k}" for k in self.params), *self.tags, *(f"tags.{k}" for k in self.tags)}
+                | {k for k, tag in IDENTITY.items() if tag in self.tags})
 
     @property
     def is_result(self) -> bool:
@@ -96,9 +118,23 @@ def effective_status(
     return "running"
 
 
+def resume_changes(tags: dict[str, str]) -> dict[str, list[str]]:
+    """``{key: [first value, value now]}`` from the newest ``streammotp.resume.<n>`` tag (each holds every
+    change against the first values, so the newest alone is the state now)."""
+    latest = max((int(m.group(1)) for m in map(_RESUME_TAG.match, tags) if m), default=None)
+    if latest is None:
+        return {}
+    try:
+        changed = json.loads(tags[f"{ms.TAG_RESUME}.{latest}"]).get("changed") or {}
+    except (ValueError, AttributeError):
+        return {}
+    return {str(k): [str(v[0]), str(v[1])] for k, v in changed.items() if isinstance(v, list) and len(v) == 2}
+
+
 def to_record(run: Any, experiment_name: str, **status_kw: Any) -> RunRecord:
-    """A RunRecord from an ``mlflow.entities.Run``."""
+    """A RunRecord from an ``mlflow.entities.Run`` (params as now in force after resumes)."""
     info, data = run.info, run.data
+    changed = resume_changes(data.tags)
     return RunRecord(
         run_id=info.run_id,
         experiment=experiment_name,
@@ -107,10 +143,11 @@ def to_record(run: Any, experiment_name: str, **status_kw: Any) -> RunRecord:
         mlflow_status=info.status,
         start_time=info.start_time / 1000.0 if info.start_time else None,
         end_time=info.end_time / 1000.0 if info.end_time else None,
-        params=dict(data.params),
+        params={**data.params, **{k: now for k, (_, now) in changed.items()}},
         metrics=dict(data.metrics),
         tags=dict(data.tags),
         artifact_uri=info.artifact_uri or "",
+        changed=changed,
     )
 
 

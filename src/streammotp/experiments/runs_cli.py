@@ -7,6 +7,11 @@ Examples::
     motp-runs --sweep ablation                  # that sweep's table, mean +- std over seeds
     motp-runs --group-by model.memory_len,data.slice_len --format markdown
     motp-runs --best minade_k6_3s --sweep slice_memory
+    motp-runs --kind eval --where dataset=synth --where detector=gt --best amota
+
+Runs show what they computed on (method, dataset, split, setting, detector, and the class set and
+tp_recall of their prediction metrics). ``--best`` and ``--group-by`` refuse runs that were scored on
+different things (experiments/selection.py) unless ``--where`` narrows them or ``--all`` is given.
 """
 
 from __future__ import annotations
@@ -18,9 +23,10 @@ import sys
 import time
 from pathlib import Path
 
-from streammotp.experiments import history, tables, tags
+from streammotp.experiments import history, selection, tables, tags
 
 LIST_METRICS = ("amota", "mota", "minade_k6_3s", "minade_k6_6s", "loss")
+LIST_IDENTITY = ("method", "dataset", "split", "setting", "detector", "classes", "tp_recall")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -29,7 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", default=os.environ.get("STREAMMOTP_HOME", "."),
                    help="project folder of the embedded store (default: STREAMMOTP_HOME, else the current folder)")
     p.add_argument("--experiment", action="append", help="experiment name (repeatable; default: all)")
-    p.add_argument("--filter", default="", help="MLflow filter string, e.g. \"params.seed = '0' and metrics.amota > 0.5\"")
+    p.add_argument("--filter", default="", help="MLflow filter string, e.g. \"params.seed = '0' and metrics.amota > 0.5\" "
+                                                "(params as first logged; --where sees a resume's edits)")
+    p.add_argument("--where", action="append", metavar="KEY=VALUE",
+                   help="only runs whose KEY reads VALUE (repeatable): method, dataset, split, setting, detector, "
+                        "classes, tp_recall, or any param or tag")
+    p.add_argument("--all", action="store_true",
+                   help="with --best / --group-by: compare runs of different datasets, splits, settings or detectors")
     p.add_argument("--sweep", help="the table of the named sweep (its latest parent run unless --sweep-run)")
     p.add_argument("--sweep-run", help="a sweep parent run id (with --sweep: which of its runs)")
     p.add_argument("--scale", help="with --sweep: the latest sweep run at this scale (small, paper)")
@@ -51,10 +63,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def connect(args: argparse.Namespace):
+    """The client of an existing store; ValueError where there is none (a query must not create ``mlflow.db``)."""
     from streammotp.engine.mlflow_store import connect as engine_connect
     from streammotp.engine.mlflow_store import resolve_store
 
-    return engine_connect(resolve_store(args.root, args.tracking_uri))
+    store = resolve_store(args.root, args.tracking_uri)
+    if store.is_embedded:
+        db = Path(store.tracking_uri[len("sqlite:///"):])
+        if not db.is_file():
+            raise ValueError(f"no MLflow store here (looked for {db}); run motp-runs in a project folder, or pass "
+                             f"--root DIR, --tracking-uri URI or MLFLOW_TRACKING_URI")
+    return engine_connect(store)
 
 
 def _and(*parts: str) -> str:
@@ -94,6 +113,8 @@ def sweep_table(client, sweep_run: history.RunRecord, *, metrics: list[str] | No
     title = f"sweep {sweep_run.tags.get(tags.TAG_SWEEP)} ({sweep_run.tags.get(tags.SWEEP_SCALE, '?')} scale, run {sweep_run.run_id})"
     if grid.get("table"):
         title += f": {grid['table']}"
+    if selection.scope_line(cells):
+        title += f"; on {selection.scope_line(cells)}"
     return tables.group(cells, rows, cols or tables.default_metrics(cells), row_order=order, title=title)
 
 
@@ -101,19 +122,24 @@ def _fmt_time(t: float | None) -> str:
     return time.strftime("%Y-%m-%d %H:%M", time.localtime(t)) if t else "-"
 
 
+def _clip(text: str, fmt: str, width: int) -> str:
+    return text[:width - 3] + "..." if fmt == "text" and len(text) > width else text
+
+
 def render_list(runs: list[history.RunRecord], metrics: list[str], fmt: str, digits: int) -> str:
-    header = ["run_id", "experiment", "kind", "name", "status", "started", "sweep", *metrics]
+    """One line per run: what it is, what it computed on, the settings a resume edited, its metrics."""
+    header = ["run_id", "experiment", "kind", "name", "status", "started", *LIST_IDENTITY, "sweep", "resumed_with",
+              *metrics]
     body = []
     for r in runs:
         vals = []
         for m in metrics:
             v = r.metrics.get(m)
             vals.append("-" if v is None else (f"{v:.{digits}f}" if r.is_result else f"({v:.{digits}f})"))
-        name = r.name or "-"
-        if fmt == "text" and len(name) > 48:
-            name = name[:45] + "..."
-        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), name, r.status,
-                     _fmt_time(r.start_time), r.tags.get(tags.TAG_SWEEP, "-"), *vals])
+        edits = " ".join(f"{k}={now}" for k, (_, now) in sorted(r.changed.items())) or "-"
+        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), _clip(r.name or "-", fmt, 48), r.status,
+                     _fmt_time(r.start_time), *(r.value(k) or "-" for k in LIST_IDENTITY),
+                     r.tags.get(tags.TAG_SWEEP, "-"), _clip(edits, fmt, 32), *vals])
     if fmt == "csv":
         import csv
         import io
@@ -121,8 +147,9 @@ def render_list(runs: list[history.RunRecord], metrics: list[str], fmt: str, dig
         buf = io.StringIO()
         w = csv.writer(buf)
         w.writerow(header)
+        fixed = len(header) - len(metrics)
         for r, row in zip(runs, body):
-            w.writerow([*row[:7], *(r.metrics.get(m, "") for m in metrics)])
+            w.writerow([*row[:fixed], *(r.metrics.get(m, "") for m in metrics)])
         return buf.getvalue()
     if fmt == "markdown":
         lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -151,12 +178,17 @@ def checkpoint_of(client, run: history.RunRecord) -> tuple[str | None, str | Non
     return train_id, ckpt
 
 
+def candidates(runs: list[history.RunRecord], metric: str) -> list[history.RunRecord]:
+    """The runs ``--best`` ranks: finished, with a value (not NaN) of ``metric``."""
+    return [r for r in runs if r.is_result and metric in r.metrics and r.metrics[metric] == r.metrics[metric]]
+
+
 def best_run(runs: list[history.RunRecord], metric: str, higher_is_better: bool) -> history.RunRecord | None:
     """The finished run with the best value of ``metric`` (failed/killed/dead runs never qualify)."""
-    candidates = [r for r in runs if r.is_result and metric in r.metrics and r.metrics[metric] == r.metrics[metric]]
-    if not candidates:
+    ranked = candidates(runs, metric)
+    if not ranked:
         return None
-    return (max if higher_is_better else min)(candidates, key=lambda r: r.metrics[metric])
+    return (max if higher_is_better else min)(ranked, key=lambda r: r.metrics[metric])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -176,16 +208,21 @@ def _run(args: argparse.Namespace) -> int:
     except TrackingUnreachable as err:
         print(f"motp-runs: {err}", file=sys.stderr)
         return 2
-    metrics = [m.strip() for m in args.metrics.split(",")] if args.metrics else None
+    metrics = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
+    conditions = selection.parse_where(args.where)
     extra = _and(args.filter, f"tags.`{tags.TAG_KIND}` = '{args.kind}'" if args.kind else "")
 
     if args.sweep or args.sweep_run:
         sweep_run = find_sweep_run(client, args.sweep or "", scale=args.scale, run_id=args.sweep_run,
                                    experiments=args.experiment)
+        cells = _narrow(sweep_cells(client, sweep_run, extra_filter=args.filter, experiments=args.experiment),
+                        conditions, metrics, args)
         if args.best:
-            runs = sweep_cells(client, sweep_run, extra_filter=args.filter, experiments=args.experiment)
-            return _print_best(client, runs, args)
+            return _print_best(client, cells, args)
         table = sweep_table(client, sweep_run, metrics=metrics, extra_filter=args.filter, experiments=args.experiment)
+        if conditions:
+            table = tables.group(cells, table.group_by, table.metrics, row_order=[r.key for r in table.rows],
+                                 title=table.title)
         return _print_table(table, args)
 
     try:
@@ -197,12 +234,19 @@ def _run(args: argparse.Namespace) -> int:
         raise
     if args.status:
         runs = [r for r in runs if r.status == args.status]
+    runs = _narrow(runs, conditions, metrics, args)
     if args.best:
         return _print_best(client, runs, args)
     if args.group_by:
         keys = [k.strip() for k in args.group_by.split(",") if k.strip()]
         runs = [r for r in runs if r.tags.get(tags.TAG_KIND) != tags.KIND_SWEEP]
-        table = tables.group(runs, keys, metrics or tables.default_metrics(runs, horizon=args.horizon))
+        selection.check_keys(keys, selection.known_keys(runs), "--group-by")
+        table = tables.group(runs, keys, metrics or tables.default_metrics(runs, horizon=args.horizon),
+                             title=f"runs on {selection.scope_line(runs)}" if selection.scope_line(runs) else "")
+        if not args.all:
+            for row in table.rows:
+                label = ", ".join(f"{k}={v}" for k, v in zip(keys, row.key))
+                selection.check_one_combination(row.runs, selection.AVERAGED, f"--group-by row {label}")
         return _print_table(table, args)
     if args.format == "json":
         print(json.dumps([r.__dict__ for r in runs], indent=1, default=str))
@@ -212,9 +256,22 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _narrow(runs: list[history.RunRecord], conditions, metrics: list[str] | None,
+            args: argparse.Namespace) -> list[history.RunRecord]:
+    """``runs`` kept by ``--where``, after refusing keys and metrics no run has."""
+    selection.check_keys([k for k, _ in conditions], selection.known_keys(runs), "--where")
+    known = selection.known_metrics(runs)
+    selection.check_keys(metrics or [], known, "--metrics")
+    if args.best:
+        selection.check_keys([args.best], known, "--best")
+    return selection.where(runs, conditions)
+
+
 def _print_table(table: tables.Table, args: argparse.Namespace) -> int:
     if args.format == "json":
-        print(json.dumps({"group_by": table.group_by, "metrics": table.metrics, "rows": [
+        runs = [r for row in table.rows for r in row.runs]
+        print(json.dumps({"group_by": table.group_by, "metrics": table.metrics, "scope": selection.scope(runs),
+                          "rows": [
             {"key": list(r.key), "n": r.n_results, "not_finished": [x.run_id for x in r.not_results],
              "mean": {m: (c.mean if c.n else None) for m, c in r.cells.items()},
              "std": {m: (c.std if c.n > 1 else None) for m, c in r.cells.items()}} for r in table.rows]}, indent=1))
@@ -225,6 +282,8 @@ def _print_table(table: tables.Table, args: argparse.Namespace) -> int:
 
 def _print_best(client, runs: list[history.RunRecord], args: argparse.Namespace) -> int:
     higher = args.max or (not args.min and not tables.lower_is_better(args.best))
+    if not args.all:
+        selection.check_one_combination(candidates(runs, args.best), selection.RANKED, f"--best {args.best}")
     best = best_run(runs, args.best, higher)
     if best is None:
         print(f"motp-runs: no finished run has metric {args.best!r}", file=sys.stderr)
@@ -232,12 +291,14 @@ def _print_best(client, runs: list[history.RunRecord], args: argparse.Namespace)
     train_id, ckpt = checkpoint_of(client, best)
     info = {"run_id": best.run_id, "name": best.name, "kind": best.tags.get(tags.TAG_KIND), "metric": args.best,
             "value": best.metrics[args.best], "direction": "max" if higher else "min",
-            "train_run_id": train_id, "checkpoint": ckpt}
+            **{k: best.value(k) for k in LIST_IDENTITY}, "train_run_id": train_id, "checkpoint": ckpt}
     if args.format == "json":
         print(json.dumps(info, indent=1))
         return 0
     print(f"best run by {args.best} ({'higher' if higher else 'lower'} is better): {best.run_id} "
           f"({best.name or '-'}, {info['kind'] or '-'}) {args.best} = {best.metrics[args.best]:.{args.digits}f}")
+    if selection.scope_line([best]):
+        print(f"  on {selection.scope_line([best])}" + (f", method {best.value('method')}" if best.value("method") else ""))
     if train_id:
         print(f"training run: {train_id}")
         print(f"  continue:  motp-train resume={train_id}")
