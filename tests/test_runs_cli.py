@@ -173,6 +173,7 @@ def test_best_refuses_mixed_candidates_unless_narrowed_or_all(store, capsys):
     assert rc == 2
     assert "spans 3 (dataset, split, setting, detector) combinations" in err
     assert "dataset=synth split=synth_val setting=multi_step detector=gt (3 runs)" in err and "--all" in err
+    assert "e.g. --where dataset=synth" in err
     rc, out, _ = run_cli(capsys, store, "--best", "amota", "--where", "dataset=synth", "--where", "detector=gt",
                          "--format", "json")
     best = json.loads(out)
@@ -184,6 +185,7 @@ def test_best_refuses_mixed_candidates_unless_narrowed_or_all(store, capsys):
 def test_group_by_refuses_a_row_mixing_trackers(store, capsys):
     rc, _, err = run_cli(capsys, store, "--group-by", "eval.max_age", "--where", "detector=gt")
     assert rc == 2 and "--group-by row eval.max_age=3 spans 2 (method, dataset, split, setting, detector)" in err
+    assert "e.g. --where method=streammotp" in err
     rc, _, err = run_cli(capsys, store, "--group-by", "method", "--where", "detector=gt", "--metrics", "amota")
     assert rc == 2 and "split=synth_train" in err  # the training run's validation metrics are not an eval's
     rc, out, _ = run_cli(capsys, store, "--group-by", "method", "--where", "detector=gt", "--metrics", "amota",

@@ -76,8 +76,9 @@ def check_one_combination(runs: Sequence[RunRecord], keys: Sequence[str], what: 
     listed = "; ".join(" ".join(f"{k}={v}" for k, v in zip(keys, c)) + f" ({n} run{'s' * (n > 1)})"
                        for c, n in combos.most_common())
     first = combos.most_common(1)[0][0]
+    i = next(i for i in range(len(keys)) if len({c[i] for c in combos}) > 1)  # the first key that tells them apart
     raise ValueError(f"{what} spans {len(combos)} ({', '.join(keys)}) combinations: {listed}. Narrow the runs, e.g. "
-                     f"--where {keys[0]}={first[0]} (or --kind / --filter), or pass --all to compare them anyway")
+                     f"--where {keys[i]}={first[i]} (or --kind / --filter), or pass --all to compare them anyway")
 
 
 def scope(runs: Iterable[RunRecord]) -> dict[str, list[str]]:
