@@ -191,7 +191,7 @@ def test_group_by_refuses_a_row_mixing_trackers(store, capsys):
     rc, out, _ = run_cli(capsys, store, "--group-by", "method", "--where", "detector=gt", "--metrics", "amota",
                          "--kind", "eval")
     assert rc == 0
-    assert "runs on dataset=synth split=synth_val setting=multi_step detector=gt classes=vehicle tp_recall=none" in out
+    assert out.startswith("on dataset=synth split=synth_val setting=multi_step detector=gt classes=vehicle tp_recall=none\n")
     assert "0.620 +- 0.014" in out
 
 

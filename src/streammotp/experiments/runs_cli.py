@@ -113,9 +113,8 @@ def sweep_table(client, sweep_run: history.RunRecord, *, metrics: list[str] | No
     title = f"sweep {sweep_run.tags.get(tags.TAG_SWEEP)} ({sweep_run.tags.get(tags.SWEEP_SCALE, '?')} scale, run {sweep_run.run_id})"
     if grid.get("table"):
         title += f": {grid['table']}"
-    if selection.scope_line(cells):
-        title += f"; on {selection.scope_line(cells)}"
-    return tables.group(cells, rows, cols or tables.default_metrics(cells), row_order=order, title=title)
+    return tables.group(cells, rows, cols or tables.default_metrics(cells), row_order=order, title=title,
+                        scope=selection.scope_line(cells))
 
 
 def _fmt_time(t: float | None) -> str:
@@ -137,7 +136,7 @@ def render_list(runs: list[history.RunRecord], metrics: list[str], fmt: str, dig
             v = r.metrics.get(m)
             vals.append("-" if v is None else (f"{v:.{digits}f}" if r.is_result else f"({v:.{digits}f})"))
         edits = " ".join(f"{k}={now}" for k, (_, now) in sorted(r.changed.items())) or "-"
-        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), _clip(r.name or "-", fmt, 48), r.status,
+        body.append([r.run_id, r.experiment, r.tags.get(tags.TAG_KIND, "-"), _clip(r.name or "-", fmt, 72), r.status,
                      _fmt_time(r.start_time), *(r.value(k) or "-" for k in LIST_IDENTITY),
                      r.tags.get(tags.TAG_SWEEP, "-"), _clip(edits, fmt, 32), *vals])
     if fmt == "csv":
@@ -222,7 +221,7 @@ def _run(args: argparse.Namespace) -> int:
         table = sweep_table(client, sweep_run, metrics=metrics, extra_filter=args.filter, experiments=args.experiment)
         if conditions:
             table = tables.group(cells, table.group_by, table.metrics, row_order=[r.key for r in table.rows],
-                                 title=table.title)
+                                 title=table.title, scope=selection.scope_line(cells))
         return _print_table(table, args)
 
     try:
@@ -242,7 +241,7 @@ def _run(args: argparse.Namespace) -> int:
         runs = [r for r in runs if r.tags.get(tags.TAG_KIND) != tags.KIND_SWEEP]
         selection.check_keys(keys, selection.known_keys(runs), "--group-by")
         table = tables.group(runs, keys, metrics or tables.default_metrics(runs, horizon=args.horizon),
-                             title=f"runs on {selection.scope_line(runs)}" if selection.scope_line(runs) else "")
+                             scope=selection.scope_line(runs))
         if not args.all:
             for row in table.rows:
                 label = ", ".join(f"{k}={v}" for k, v in zip(keys, row.key))

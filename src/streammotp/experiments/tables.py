@@ -89,12 +89,14 @@ class Row:
 
 @dataclass
 class Table:
-    """Rows keyed by the values of ``group_by``; columns = ``metrics``."""
+    """Rows keyed by the values of ``group_by``; columns = ``metrics``; ``scope``: what the runs computed on
+    (``dataset=... classes=...``, a line under the title)."""
 
     group_by: list[str]
     metrics: list[str]
     rows: list[Row]
     title: str = ""
+    scope: str = ""
 
     @property
     def not_results(self) -> list[RunRecord]:
@@ -117,6 +119,7 @@ def group(
     *,
     row_order: list[tuple[str, ...]] | None = None,
     title: str = "",
+    scope: str = "",
 ) -> Table:
     """Group runs into rows by their values of ``group_by`` (params, then tags).
 
@@ -141,7 +144,7 @@ def group(
                 if v is not None and not math.isnan(v):
                     cells[m].values.append(float(v))
         rows.append(Row(key, members, cells, [r for r in members if not r.is_result]))
-    return Table(list(group_by), list(metrics), rows, title)
+    return Table(list(group_by), list(metrics), rows, title, scope)
 
 
 def _fmt(cell: Cell, digits: int) -> str:
@@ -178,6 +181,7 @@ def render_text(table: Table, digits: int = 3) -> str:
     line = lambda cells: "  ".join(c.rjust(w) if i >= len(table.group_by) else c.ljust(w)
                                    for i, (c, w) in enumerate(zip(cells, widths)))
     out = [table.title] if table.title else []
+    out += [f"on {table.scope}"] if table.scope else []
     out += [line(header), "  ".join("-" * w for w in widths), *(line(r) for r in body)]
     out += _not_results_lines(table)
     return "\n".join(out) + "\n"
@@ -186,6 +190,7 @@ def render_text(table: Table, digits: int = 3) -> str:
 def render_markdown(table: Table, digits: int = 3) -> str:
     header, body = _matrix(table, digits)
     out = [f"**{table.title}**", ""] if table.title else []
+    out += [f"on {table.scope}", ""] if table.scope else []
     out.append("| " + " | ".join(header) + " |")
     out.append("|" + "|".join("---" if i < len(table.group_by) else "---:" for i in range(len(header))) + "|")
     out += ["| " + " | ".join(r) + " |" for r in body]
