@@ -153,7 +153,7 @@ def run_eval(cfg) -> dict[str, Any]:
 
     run = ms.NullRunLogger()
     if client is not None:
-        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.key, detection_hash=frames.index.get("detections_sha256"),
+        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.data_hash, detection_hash=frames.index.get("detections_sha256"),
                                 detector=detector, sweep=cfg.logger.sweep, kind="eval",
                                 velocity_known=frames.index.get("velocity_known"))
         tags["streammotp.method"] = method

@@ -149,5 +149,7 @@ def _combined_index(stores: list[FrameStore], sources: Sequence[Source], key: st
                   "key": st.key, "scenes": len(st.scenes), "frames": st.index["num_frames"],
                   "detections_sha256": st.index["detections_sha256"], "velocity_known": st.index["velocity_known"]}
                  for i, (src, st) in enumerate(zip(sources, stores[1:]))]
-    return {**main.index, "key": key, "max_objects": n, "num_frames": row, "scenes": scenes, "samples": samples,
-            "splits": splits, "main_key": main.key, "sources": described}
+    content = json.dumps({"parts": [s.data_hash for s in stores], "max_objects": n}).encode()
+    return {**main.index, "key": key, "data_hash": hashlib.sha256(content).hexdigest()[:20], "max_objects": n,
+            "num_frames": row, "scenes": scenes, "samples": samples, "splits": splits, "main_key": main.key,
+            "sources": described}

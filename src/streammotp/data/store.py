@@ -4,7 +4,9 @@ Cache layout under ``cache_dir`` (``paths.cache``): ``frames/<key>/td/`` is the 
 TensorDict ``[num_frames]`` and ``frames/<key>/index.json`` the sidecar (scenes, sample tokens per
 frame, instance tokens per scene, split membership, drop counters, hashes). ``<key>`` hashes the
 inputs: dataroot identity (resolved path, version, size + mtime of the 13 tables and splits.json),
-the detection file's sha256, the frame-shaping config and the split scene lists. A build writes into
+the detection file's sha256, the frame-shaping config and the split scene lists. ``data_hash`` (the
+runs' ``streammotp.data_hash``) hashes the same inputs by content: the tables' bytes instead of their
+path and mtimes, so two copies of one dataset agree; it is computed once, when the entry is built. A build writes into
 a temporary folder renamed into place under a file lock, so concurrent processes never see a half cache.
 
 The cache holds memmaps and JSON only and is loaded with ``allow_pickle=False``: a cache entry that is not
@@ -39,7 +41,7 @@ from .frames import FrameShape, SceneCounts, build_scene
 from .splits import custom_splits_path, scenes_of_split
 from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
 
-CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label), vel_known
+CACHE_FORMAT = 3  # 2: trk/gt_inst (the tracklet's association label), vel_known; 3: index data_hash
 _WHAT = "frame cache"
 
 
@@ -78,6 +80,11 @@ class FrameStore:
         return self.index["key"]
 
     @property
+    def data_hash(self) -> str:
+        """What the frames were built from, by content (not where the dataroot lies)."""
+        return self.index["data_hash"]
+
+    @property
     def max_objects(self) -> int:
         return int(self.index["max_objects"])
 
@@ -112,11 +119,23 @@ class FrameStore:
         return self.index["scenes"][self.scene_id(scene)]["instances"]
 
 
-def dataroot_identity(dataroot: str | Path, version: str) -> dict[str, Any]:
+def _dataroot_files(dataroot: str | Path, version: str) -> list[Path]:
     check_tables_exist(Path(dataroot), version)
     files = [table_path(Path(dataroot), version, t) for t in DEVKIT_TABLES] + [custom_splits_path(dataroot, version)]
-    stats = {p.name: [p.stat().st_size, p.stat().st_mtime_ns] for p in files if p.exists()}
+    return [p for p in files if p.exists()]
+
+
+def dataroot_identity(dataroot: str | Path, version: str) -> dict[str, Any]:
+    """Where the dataroot is and its tables' size + mtime: cheap to check, so it keys the cache."""
+    stats = {p.name: [p.stat().st_size, p.stat().st_mtime_ns] for p in _dataroot_files(dataroot, version)}
     return {"dataroot": str(Path(dataroot).resolve()), "version": version, "tables": stats}
+
+
+def data_hash(ident: Mapping[str, Any], dataroot: str | Path) -> str:
+    """``ident`` (see :func:`load_frames`) by content: the tables' sha256 instead of the dataroot's path and mtimes."""
+    content = {k: v for k, v in ident.items() if k != "dataroot"}
+    content["tables"] = {p.name: file_sha256(p) for p in _dataroot_files(dataroot, ident["version"])}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:20]
 
 
 def load_frames(
@@ -259,7 +278,8 @@ def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], i
         start += scene.num_frames
     frames = _stack(parts, start)
     index = {
-        "format": CACHE_FORMAT, "key": key, "dataroot": ident["dataroot"], "version": cfg.version,
+        "format": CACHE_FORMAT, "key": key, "data_hash": data_hash(ident, cfg.dataroot),
+        "dataroot": ident["dataroot"], "version": cfg.version,
         "detections": str(det_path.resolve()), "detections_sha256": ident["detections_sha256"],
         "splits_file": str(Path(cfg.splits_file).resolve()) if cfg.splits_file else None,
         "velocity_known": det_counts.velocity_known,

@@ -188,8 +188,8 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     detector = None
     if "detector" in cfg and cfg.detector is not None:
         detector = cfg.detector.get("name", None) if hasattr(cfg.detector, "get") else str(cfg.detector)
-    extra = {"data_hash": store.key, "detection_hash": det_hash}
-    return Components(objective, batches, validate, store, store.key, det_hash, detector, extra)
+    extra = {"data_hash": store.data_hash, "detection_hash": det_hash}
+    return Components(objective, batches, validate, store, store.data_hash, det_hash, detector, extra)
 
 
 def _online_evaluator(cfg, train_cfg: TrainConfig, store, split: str, ctx: DistContext, out_dir: Path | None):
