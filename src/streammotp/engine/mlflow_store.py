@@ -7,7 +7,8 @@ Small API shared by ``motp-train``, ``motp-eval`` and ``motp-runs``:
   path ``<root>/mlflow.db`` plus the artifact folder ``<root>/mlartifacts`` (MLflow 3.18's own
   default is relative to the current directory and its plain folder store is refused).
 - ``connect(store) -> MlflowClient``: turns telemetry off, checks the store answers *now* (a clear
-  ``TrackingUnreachable`` instead of retries that last hours).
+  ``TrackingUnreachable`` instead of retries that last hours), and re-roots an embedded store whose
+  project folder was copied or moved (:func:`reroot_artifacts`).
 - ``experiment_id(client, store, name)``: get or create an experiment (artifacts under the store's folder).
 - ``flatten_config(cfg) -> {dotted.key: str}``: the resolved config as MLflow params.
 - ``standard_tags(...)``: git commit + dirty flag, data/detection hashes, detector, sweep, host.
@@ -21,9 +22,11 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import socket
+import sqlite3
 import subprocess
 import threading
 import time
@@ -46,7 +49,7 @@ TAG_DETECTOR_VELOCITY = "streammotp.detector_velocity"  # known | unknown (a fil
 TAG_SWEEP = "streammotp.sweep"
 TAG_KIND = "streammotp.kind"  # train | eval
 TAG_RESUMABLE = "streammotp.resumable"  # "true" when the run stopped early with a checkpoint to resume
-TAG_CHECKPOINT = "streammotp.checkpoint"  # absolute path of the run's last checkpoint
+TAG_CHECKPOINT = "streammotp.checkpoint"  # the run's checkpoint folder (file), relative to paths.root when inside it
 TAG_END_REASON = "streammotp.end_reason"  # finished | time_limit | signal:SIGTERM | error:<type>
 TAG_TRAIN_RUN = "streammotp.train_run_id"  # on eval runs: the training run evaluated
 TAG_RESUMED_FROM = "streammotp.resumed_from"  # a new run from a checkpoint: {checkpoint, epoch, step, run_id}
@@ -59,6 +62,9 @@ DEAD_AFTER_S = 180.0  # a RUNNING run whose heartbeat is older than this is dead
 _MAX_PARAM_LEN = 6000
 _MAX_TAG_LEN = 8000
 _BATCH = 100
+_ARTIFACT_COLUMNS = (("experiments", "artifact_location"), ("runs", "artifact_uri"), ("logged_models", "artifact_location"))
+
+log = logging.getLogger(__name__)
 
 
 class TrackingUnreachable(RuntimeError):
@@ -143,7 +149,31 @@ def connect(store: TrackingStore, timeout_s: float = 5.0):
             client.search_experiments(max_results=1)
         except Exception as err:  # noqa: BLE001 - any failure here means the store is unusable
             raise TrackingUnreachable(f"MLflow tracking store {uri} does not answer: {err}") from err
+        if store.is_embedded and store.artifact_root:
+            reroot_artifacts(Path(uri[len("sqlite:///"):]), store.artifact_root)
     return client
+
+
+def reroot_artifacts(db: Path, artifact_root: str) -> list[str]:
+    """Point the artifact locations an embedded store recorded in another folder at ``artifact_root``.
+
+    The sqlite store records absolute ``file:`` locations, so after ``cp -a proj proj2`` the runs of
+    ``proj2/mlflow.db`` would log into ``proj/mlartifacts``. An experiment made by :func:`experiment_id`
+    lives at ``<folder>/mlartifacts/<name>``; where ``<folder>/mlartifacts`` is not this store's, that
+    prefix is replaced in the locations of experiments, runs and logged models. Returns the old prefixes.
+    """
+    with contextlib.closing(sqlite3.connect(db, timeout=60)) as con, con:
+        rows = con.execute("SELECT name, artifact_location FROM experiments").fetchall()
+        moved = sorted({loc[:-len(name) - 1] for name, loc in rows
+                        if loc and loc.startswith("file://") and loc.endswith(f"/mlartifacts/{name}")
+                        and loc[:-len(name) - 1] != artifact_root})
+        for old in moved:
+            for table, column in _ARTIFACT_COLUMNS:
+                con.execute(f"UPDATE {table} SET {column} = ? || substr({column}, ?) "
+                            f"WHERE substr({column}, 1, ?) = ?", (artifact_root, len(old) + 1, len(old) + 1, old + "/"))
+            log.info("MLflow store %s was made in another folder: artifact locations under %s now under %s",
+                     db, old, artifact_root)
+    return moved
 
 
 def experiment_id(client, store: TrackingStore, name: str) -> str:
@@ -262,6 +292,11 @@ class RunLogger:
             self.set_tags(tags)
         self.experiment_id = run.info.experiment_id
         self.artifact_uri = run.info.artifact_uri
+        from mlflow.store.artifact.artifact_repository_registry import get_artifact_repository
+
+        # Artifacts go where this store says: MLflow's own client caches a run's artifact folder per process by
+        # run id alone, so after opening a project and then its copy it would log the copy's run into the original.
+        self._artifacts = get_artifact_repository(self.artifact_uri, tracking_uri=client.tracking_uri)
         self._heartbeat_s = heartbeat_s
         self._stop = threading.Event()
         self.set_tags({TAG_PID: str(os.getpid()), TAG_HOST: socket.gethostname(), TAG_RESUMABLE: "false"})
@@ -306,13 +341,19 @@ class RunLogger:
             self.client.log_batch(self.run_id, metrics=items[i:i + 1000])
 
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
-        self.client.log_artifact(self.run_id, str(path), artifact_path)
+        self._artifacts.log_artifact(str(path), artifact_path)
 
     def log_artifacts(self, folder: str | Path, artifact_path: str | None = None) -> None:
-        self.client.log_artifacts(self.run_id, str(folder), artifact_path)
+        self._artifacts.log_artifacts(str(folder), artifact_path)
 
     def log_text(self, text: str, artifact_file: str) -> None:
-        self.client.log_text(self.run_id, text, artifact_file)
+        import posixpath
+        import tempfile
+
+        folder, name = posixpath.split(artifact_file)
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / name).write_text(text, encoding="utf-8")
+            self._artifacts.log_artifact(str(Path(tmp) / name), folder or None)
 
     def close(self, status: str = "FINISHED") -> None:
         """Stop the heartbeat and end the run (FINISHED, FAILED or KILLED)."""
