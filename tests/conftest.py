@@ -68,6 +68,19 @@ def synth_dataroot_factory(tmp_path_factory: pytest.TempPathFactory) -> Callable
     return make
 
 
+@pytest.fixture(scope="session")
+def mlflow_db_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An empty embedded MLflow store, made once per session (its schema takes 5-20 s to create): copy it
+    to ``<project>/mlflow.db`` to start a project's store."""
+    from streammotp.engine import mlflow_store as ms
+
+    root = _session_dir(tmp_path_factory) / "mlflow-template"
+    with FileLock(str(root) + ".lock"):
+        if not (root / "mlflow.db").exists():
+            ms.connect(ms.resolve_store(root))
+    return root / "mlflow.db"
+
+
 @pytest.fixture
 def in_process(monkeypatch):
     """``motp-train`` composed and run inside this process (a resume needs no fresh interpreter);

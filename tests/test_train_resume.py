@@ -80,8 +80,10 @@ def _assert_same_params(a: Path, b: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("train_home")
+def root(tmp_path_factory, mlflow_db_template) -> Path:
+    home = tmp_path_factory.mktemp("train_home")
+    shutil.copy(mlflow_db_template, home / "mlflow.db")
+    return home
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +115,7 @@ def test_run_logs_params_tags_metrics_artifacts(reference, root):
                 ms.TAG_HOST, ms.TAG_HEARTBEAT, ms.TAG_PID):
         assert key in tags, key
     assert tags[ms.TAG_RESUMABLE] == "false" and tags[ms.TAG_END_REASON] == "finished"
-    assert tags[ms.TAG_CHECKPOINT] == str(reference)
+    assert tags[ms.TAG_CHECKPOINT] == "runs/ref"  # relative to paths.root: a copied project finds its own
     for key in ("loss", "loss_track", "loss_pred", "val_loss", "assoc_acc", "mem_keep_prob", "lr"):
         assert key in metrics, key
     assert [m.step for m in client.get_metric_history(run.info.run_id, "loss")] == [1, 2, 3]

@@ -61,13 +61,13 @@ def load_checkpoint_model(path: Path):
     return model.eval(), state
 
 
-def _resolve_ckpt(ref: str, client) -> Path:
+def _resolve_ckpt(ref: str, client, root) -> Path:
     from streammotp.engine import checkpoint as ckpt
 
     try:
-        return ckpt.resolve_checkpoint(ref, which="best", client=client)
+        return ckpt.resolve_checkpoint(ref, which="best", client=client, root=root)
     except ckpt.CheckpointError:
-        return ckpt.resolve_checkpoint(ref, which="last", client=client)
+        return ckpt.resolve_checkpoint(ref, which="last", client=client, root=root)
 
 
 def _knob_file(choice, ckpt_path: Path | None, cfg) -> Path | None:
@@ -97,6 +97,7 @@ def run_eval(cfg) -> dict[str, Any]:
 
     from streammotp.data import load_frames_from_cfg
     from streammotp.engine import mlflow_store as ms
+    from streammotp.engine.rootpath import relative_to_root
     from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker
 
     if bool(cfg.ckpt) == bool(cfg.baseline):
@@ -116,7 +117,7 @@ def run_eval(cfg) -> dict[str, Any]:
     if cfg.ckpt:
         from streammotp.train import merge_resume_config
 
-        ckpt_path = _resolve_ckpt(str(cfg.ckpt), client)
+        ckpt_path = _resolve_ckpt(str(cfg.ckpt), client, cfg.paths.root)
         model, saved = load_checkpoint_model(ckpt_path)
         train_run_id = saved.get("mlflow_run_id")
         merged = merge_resume_config(saved["config"], cfg, _hydra_overrides())
@@ -162,7 +163,7 @@ def run_eval(cfg) -> dict[str, Any]:
         if train_run_id:
             tags[ms.TAG_TRAIN_RUN] = train_run_id
         if ckpt_path:
-            tags[ms.TAG_CHECKPOINT] = str(ckpt_path)
+            tags[ms.TAG_CHECKPOINT] = relative_to_root(ckpt_path, cfg.paths.root)
         exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
         name = cfg.logger.run_name or f"eval-{method}-{eval_cfg.setting}"
         run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(cfg.logger.heartbeat_s))

@@ -65,11 +65,18 @@ def _run_dir(cfg) -> Path:
 
 
 def merge_resume_config(saved: dict, cfg, overrides: list[str], *, keep_paths: bool = False):
-    """The checkpoint's config with this command line's overrides applied (group choices included);
-    ``keep_paths``: with this command's ``paths`` (a checkpoint from elsewhere writes under this root)."""
+    """The checkpoint's config with this command line's overrides applied (group choices included).
+
+    Paths under the checkpoint's ``paths.root`` (data, cache, detections of a project folder) move to
+    this command's root, so a copied or moved project reads and writes its own folder. ``keep_paths``:
+    with this command's ``paths`` (a checkpoint from elsewhere writes under this root)."""
     from omegaconf import OmegaConf
 
-    merged = OmegaConf.create(saved)
+    from streammotp.engine.rootpath import reroot
+
+    saved_root = (saved.get("paths") or {}).get("root")
+    root = OmegaConf.select(cfg, "paths.root", default=None)
+    merged = OmegaConf.create(reroot(saved, saved_root, str(root)) if saved_root and root else saved)
     if keep_paths:
         OmegaConf.update(merged, "paths", OmegaConf.to_container(cfg.paths, resolve=True), merge=False, force_add=True)
     for item in overrides:
@@ -110,7 +117,7 @@ def _init_weights(cfg, ctx, client):
     found = None
     if ctx.is_main:
         try:
-            found = str(resolve_init(str(ref), client))
+            found = str(resolve_init(str(ref), client, root=cfg.paths.root))
         except ckpt.CheckpointError as err:
             found = err
     found = broadcast_object(ctx, found)
@@ -196,6 +203,7 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.distributed import shutdown
+    from streammotp.engine.rootpath import relative_to_root
     from streammotp.engine.signals import StopRequest
     from streammotp.engine.trainer import Trainer, TrainConfig
 
@@ -216,7 +224,7 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
         tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
                                 detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
                                 velocity_known=parts.store.index.get("velocity_known"))
-        tags[ms.TAG_CHECKPOINT] = str(run_dir)
+        tags[ms.TAG_CHECKPOINT] = relative_to_root(run_dir, cfg.paths.root)
         if parts.store.index.get("sources"):
             tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
                                                                   "weight", "scenes", "frames")}

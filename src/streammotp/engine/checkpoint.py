@@ -151,7 +151,7 @@ def plan_resume(ref: str | Path, root: str | Path, *, client=None) -> tuple[dict
     would overwrite later epochs and log MLflow steps twice, so the caller starts a new run folder (and a
     new MLflow run) from it.
     """
-    path = resolve_checkpoint(ref, client=client)
+    path = resolve_checkpoint(ref, client=client, root=root)
     folder = path.parent
     latest = None
     if (folder / LAST).exists() or (folder / PREVIOUS).exists():
@@ -197,13 +197,14 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def resolve_checkpoint(ref: str | Path, *, which: str = "last", client=None, download_dir: str | Path | None = None) -> Path:
+def resolve_checkpoint(ref: str | Path, *, which: str = "last", client=None, download_dir: str | Path | None = None,
+                       root: str | Path | None = None) -> Path:
     """``resume=`` / ``ckpt=`` -> a checkpoint file.
 
     ``ref`` may be a checkpoint file, a run folder (``which``: ``last`` or ``best``; a torn ``last.pt``
     is handled later by ``load_latest``), or an MLflow run id: its ``streammotp.checkpoint`` tag names
-    the local folder; when that folder is gone the file is downloaded from the run's artifacts
-    (``checkpoints/<which>.pt``).
+    the local folder (relative to ``root``, ``paths.root``: a copied project finds its own copy); when
+    that folder is gone the file is downloaded from the run's artifacts (``checkpoints/<which>.pt``).
     """
     if which not in ("last", "best"):
         raise ValueError(f"which must be 'last' or 'best', got {which!r}")
@@ -223,13 +224,15 @@ def resolve_checkpoint(ref: str | Path, *, which: str = "last", client=None, dow
         raise CheckpointError(f"{ref!r} is neither a checkpoint path nor a folder, and no MLflow client was given "
                               f"to look it up as a run id")
     from streammotp.engine.mlflow_store import TAG_CHECKPOINT
+    from streammotp.engine.rootpath import from_root
 
     try:
         run = client.get_run(text)
     except Exception as err:  # noqa: BLE001
         raise CheckpointError(f"{ref!r} is not a checkpoint path and not an MLflow run id of this store ({err})") from err
-    folder = run.data.tags.get(TAG_CHECKPOINT)
-    if folder and Path(folder).is_dir():
+    recorded = run.data.tags.get(TAG_CHECKPOINT)
+    folder = from_root(recorded, root) if recorded else None
+    if folder is not None and folder.is_dir():
         return resolve_checkpoint(folder, which=which)
     target = Path(download_dir or tempfile.mkdtemp(prefix=f"ckpt-{text[:8]}-"))
     try:

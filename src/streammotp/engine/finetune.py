@@ -28,12 +28,12 @@ class InitWeights:
         return json.dumps({"checkpoint": str(self.path), "run_id": self.run_id, "epoch": self.epoch, "step": self.step})
 
 
-def resolve_init(ref: str, client=None) -> Path:
+def resolve_init(ref: str, client=None, root: str | Path | None = None) -> Path:
     """A checkpoint file, a run folder (``best.pt``, else ``last.pt``) or an MLflow run id -> the file."""
     try:
-        return ckpt.resolve_checkpoint(ref, which="best", client=client)
+        return ckpt.resolve_checkpoint(ref, which="best", client=client, root=root)
     except ckpt.CheckpointError:
-        return ckpt.resolve_checkpoint(ref, which="last", client=client)
+        return ckpt.resolve_checkpoint(ref, which="last", client=client, root=root)
 
 
 def model_differences(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "model") -> list[str]:

@@ -211,11 +211,12 @@ def run_cell(cfg) -> float | None:
         return math.nan if ctx.objective else None
 
 
-def _has_checkpoint(run) -> bool:
+def _has_checkpoint(run, root) -> bool:
     from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.rootpath import from_root
 
-    folder = run.data.tags.get(tags.TAG_CHECKPOINT)
-    return bool(folder) and any((Path(folder) / n).exists() for n in (ckpt.LAST, ckpt.PREVIOUS))
+    recorded = run.data.tags.get(tags.TAG_CHECKPOINT)
+    return bool(recorded) and any((from_root(recorded, root) / n).exists() for n in (ckpt.LAST, ckpt.PREVIOUS))
 
 
 def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: Path, ctx: SweepContext) -> str:
@@ -227,7 +228,7 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
         log.info("cell %s: training run %s already finished: reused", h, runs[0].info.run_id)
         return runs[0].info.run_id
     resume = runs[0].info.run_id if runs else None
-    if resume and not _has_checkpoint(runs[0]):
+    if resume and not _has_checkpoint(runs[0], cfg.paths.root):
         log.info("cell %s: interrupted training run %s left no checkpoint: training again", h, resume)
         if runs[0].info.status == "RUNNING":
             client.set_terminated(resume, "KILLED")

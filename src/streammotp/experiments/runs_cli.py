@@ -135,8 +135,11 @@ def render_list(runs: list[history.RunRecord], metrics: list[str], fmt: str, dig
     return "\n".join(lines) + note
 
 
-def checkpoint_of(client, run: history.RunRecord) -> tuple[str | None, str | None]:
-    """(training run id, checkpoint path) behind a run: itself if it trained, else the run it evaluated."""
+def checkpoint_of(client, run: history.RunRecord, root: str | Path) -> tuple[str | None, str | None]:
+    """(training run id, checkpoint path) behind a run: itself if it trained, else the run it evaluated;
+    a recorded path relative to the project ``root`` is given under it."""
+    from streammotp.engine.rootpath import from_root
+
     train_id = run.run_id if run.tags.get(tags.TAG_KIND) == "train" else run.tags.get(tags.TAG_TRAIN_RUN)
     ckpt = run.tags.get(tags.TAG_CHECKPOINT)
     if train_id and train_id != run.run_id:
@@ -144,11 +147,14 @@ def checkpoint_of(client, run: history.RunRecord) -> tuple[str | None, str | Non
             ckpt = client.get_run(train_id).data.tags.get(tags.TAG_CHECKPOINT, ckpt)
         except Exception:  # noqa: BLE001 - the training run may live in another store
             pass
-    if ckpt and Path(ckpt).is_dir():
+    if not ckpt:
+        return train_id, ckpt
+    path = from_root(ckpt, root)
+    if path.is_dir():
         for name in ("best.pt", "last.pt"):
-            if (Path(ckpt) / name).exists():
-                return train_id, str(Path(ckpt) / name)
-    return train_id, ckpt
+            if (path / name).exists():
+                return train_id, str(path / name)
+    return train_id, str(path)
 
 
 def best_run(runs: list[history.RunRecord], metric: str, higher_is_better: bool) -> history.RunRecord | None:
@@ -229,7 +235,7 @@ def _print_best(client, runs: list[history.RunRecord], args: argparse.Namespace)
     if best is None:
         print(f"motp-runs: no finished run has metric {args.best!r}", file=sys.stderr)
         return 1
-    train_id, ckpt = checkpoint_of(client, best)
+    train_id, ckpt = checkpoint_of(client, best, args.root)
     info = {"run_id": best.run_id, "name": best.name, "kind": best.tags.get(tags.TAG_KIND), "metric": args.best,
             "value": best.metrics[args.best], "direction": "max" if higher else "min",
             "train_run_id": train_id, "checkpoint": ckpt}
