@@ -150,3 +150,32 @@ def test_fresh_local_store_opened_by_processes_at_once(tmp_path):
     results = [p.communicate(timeout=180) for p in procs]
     failed = [err[-1500:] for p, (out, err) in zip(procs, results) if p.returncode != 0 or "ok" not in out]
     assert not failed, failed[0]
+
+
+def test_a_copied_store_logs_artifacts_into_its_own_folder(tmp_path, monkeypatch, mlflow_db_template):
+    """``cp -a a b``: b's store points its experiments and runs at b/mlartifacts when opened; a's is untouched."""
+    import shutil
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    shutil.copy(mlflow_db_template, a / "mlflow.db")
+    store_a = ms.resolve_store(a)
+    client_a = ms.connect(store_a)
+    run = ms.RunLogger(client_a, ms.experiment_id(client_a, store_a, "copied"), heartbeat_s=5)
+    run.log_text("x", "config/resolved.yaml")
+    run.close()
+    shutil.copytree(a, b, symlinks=True)
+    before = (a / "mlflow.db").read_bytes()
+
+    store_b = ms.resolve_store(b)
+    client_b = ms.connect(store_b)
+    assert client_b.get_experiment_by_name("copied").artifact_location == f"{store_b.artifact_root}/copied"
+    again = ms.RunLogger(client_b, run_id=run.run_id, heartbeat_s=5)
+    assert again.artifact_uri.startswith(store_b.artifact_root + "/copied/")
+    again.log_text("y", "config/resolved.yaml")
+    again.close()
+    assert (Path(again.artifact_uri.removeprefix("file://")) / "config" / "resolved.yaml").read_text() == "y"
+    assert (a / "mlflow.db").read_bytes() == before
+    assert (Path(run.artifact_uri.removeprefix("file://")) / "config" / "resolved.yaml").read_text() == "x"
+    assert ms.reroot_artifacts(b / "mlflow.db", store_b.artifact_root) == []  # once re-rooted, nothing to do

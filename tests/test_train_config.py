@@ -72,6 +72,18 @@ def test_resume_merges_command_line_over_checkpoint_config():
     assert merged.model.dim == cfg.model.dim  # a group choice replaces the whole group
 
 
+def test_resume_moves_the_checkpoints_project_paths_to_this_root(tmp_path):
+    """A checkpoint written in /old/proj, resumed with paths.root=<here>: what lay in /old/proj lies here."""
+    cfg = _compose([f"paths.root={tmp_path}"])
+    saved = {"paths": {"root": "/old/proj", "cache": "/old/proj/.cache"}, "seed": 1,
+             "data": {"dataroot": "/old/proj/data/synth", "sources": [{"dataroot": "/old/proj-b/data"}]},
+             "detector": {"path": "/detections/megvii.json"}}
+    merged = merge_resume_config(saved, cfg, [])
+    assert merged.paths.root == str(tmp_path) and merged.paths.cache == f"{tmp_path}/.cache"
+    assert merged.data.dataroot == f"{tmp_path}/data/synth"
+    assert merged.data.sources[0].dataroot == "/old/proj-b/data" and merged.detector.path == "/detections/megvii.json"
+
+
 def test_burn_in_fills_the_memory_before_the_window(tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
     from streammotp.engine.components import build_components
     from streammotp.engine.distributed import DistContext

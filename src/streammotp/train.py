@@ -75,8 +75,7 @@ def merge_resume_config(saved: dict, cfg, overrides: list[str], *, keep_paths: b
     from streammotp.engine.rootpath import reroot
 
     saved_root = (saved.get("paths") or {}).get("root")
-    root = OmegaConf.select(cfg, "paths.root", default=None)
-    merged = OmegaConf.create(reroot(saved, saved_root, str(root)) if saved_root and root else saved)
+    merged = OmegaConf.create(reroot(saved, saved_root, str(cfg.paths.root)) if saved_root else saved)
     if keep_paths:
         OmegaConf.update(merged, "paths", OmegaConf.to_container(cfg.paths, resolve=True), merge=False, force_add=True)
     for item in overrides:
