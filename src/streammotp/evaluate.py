@@ -61,13 +61,13 @@ def load_checkpoint_model(path: Path):
     return model.eval(), state
 
 
-def _resolve_ckpt(ref: str, client) -> Path:
+def _resolve_ckpt(ref: str, client, root) -> Path:
     from streammotp.engine import checkpoint as ckpt
 
     try:
-        return ckpt.resolve_checkpoint(ref, which="best", client=client)
+        return ckpt.resolve_checkpoint(ref, which="best", client=client, root=root)
     except ckpt.CheckpointError:
-        return ckpt.resolve_checkpoint(ref, which="last", client=client)
+        return ckpt.resolve_checkpoint(ref, which="last", client=client, root=root)
 
 
 def _knob_file(choice, ckpt_path: Path | None, cfg) -> Path | None:
@@ -100,6 +100,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
 
     from streammotp.data import load_frames_from_cfg
     from streammotp.engine import mlflow_store as ms
+    from streammotp.engine.rootpath import relative_to_root
     from streammotp.engine.run_identity import checkpoint_origin
     from streammotp.evaluation.api import prediction_scope
     from streammotp.tracking.evaluate import (EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker,
@@ -123,7 +124,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     if cfg.ckpt:
         from streammotp.train import merge_resume_config
 
-        ckpt_path = _resolve_ckpt(str(cfg.ckpt), client)
+        ckpt_path = _resolve_ckpt(str(cfg.ckpt), client, cfg.paths.root)
         model, saved = load_checkpoint_model(ckpt_path)
         train_run_id = saved.get("mlflow_run_id")
         merged = merge_resume_config(saved["config"], cfg, given)
@@ -161,14 +162,14 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     identity = eval_identity(eval_cfg, method, str(cfg.data.dataroot), split, detector)
     run = ms.NullRunLogger()
     if client is not None:
-        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.key, detection_hash=frames.index.get("detections_sha256"),
+        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.data_hash, detection_hash=frames.index.get("detections_sha256"),
                                 detector=detector, sweep=cfg.logger.sweep, kind="eval",
                                 velocity_known=frames.index.get("velocity_known"))
         tags.update(identity.tags())
         if train_run_id:
             tags[ms.TAG_TRAIN_RUN] = train_run_id
         if ckpt_path:
-            tags[ms.TAG_CHECKPOINT] = str(ckpt_path)
+            tags[ms.TAG_CHECKPOINT] = relative_to_root(ckpt_path, cfg.paths.root)
         exp = ms.experiment_id(client, store, str(cfg.logger.experiment))
         name = cfg.logger.run_name or identity.name(given, label=cfg.logger.get("run_label"),
                                                     origin=checkpoint_origin(train_run_id, ckpt_path))
