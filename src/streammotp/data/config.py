@@ -6,6 +6,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from streammotp.config_types import check_types
+
 from .errors import DataError
 from .frames import TrackletSim
 
@@ -43,6 +45,7 @@ class DataConfig:
             raise DataError("data.dataroot is not set (pass data.dataroot=/path/to/nuscenes)")
         known = {f.name for f in fields(cls)}
         values = {k: cfg[k] for k in cfg if k in known}
+        check_types(cls, values, "data", DataError)
         if values.get("tracklets") is not None and not isinstance(values["tracklets"], TrackletSim):
             sim = dict(values["tracklets"])
             unknown = sorted(set(sim) - {f.name for f in fields(TrackletSim)})

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from streammotp.cli_errors import InputError
+
 FORMAT_VERSION = 1
 LAST = "last.pt"
 PREVIOUS = "last.prev.pt"
@@ -36,7 +38,7 @@ _DIGEST_KEY = "sha256"
 log = logging.getLogger(__name__)
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(InputError, RuntimeError):
     """A checkpoint file is missing, torn, truncated or not a streammotp checkpoint."""
 
 
@@ -195,6 +197,24 @@ def file_sha256(path: str | Path, chunk: int = 1 << 20) -> str:
         while block := fh.read(chunk):
             h.update(block)
     return h.hexdigest()
+
+
+def check_reference(ref: str | Path, key: str, store=None) -> None:
+    """Refuse a ``resume=`` / ``ckpt=`` value that names nothing, before anything is built: no such file or
+    folder, and no MLflow store (``store``: a ``TrackingStore``, None with ``logger=none``) to look it up in
+    as a run id. A run id of a store that exists is looked up where it is used."""
+    text = str(ref)
+    if Path(text).expanduser().exists():
+        return
+    if "/" in text or text.endswith(".pt"):
+        raise CheckpointError(f"{key}={text}: no such checkpoint file or run folder")
+    if store is None:
+        raise CheckpointError(f"{key}={text}: no checkpoint file or run folder of that name, and with logger=none "
+                              f"no MLflow store to look it up as a run id")
+    if store.db_path is not None and not store.db_path.exists():
+        raise CheckpointError(f"{key}={text}: no checkpoint file or run folder of that name, and no MLflow store "
+                              f"({store.db_path}) to look it up as a run id: run from the project folder (or set "
+                              f"STREAMMOTP_HOME), or give the checkpoint's path")
 
 
 def resolve_checkpoint(ref: str | Path, *, which: str = "last", client=None, download_dir: str | Path | None = None) -> Path:

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from streammotp.cli_errors import InputError
+
 TAG_HEARTBEAT = "streammotp.heartbeat"
 TAG_PID = "streammotp.pid"
 TAG_HOST = "streammotp.host"
@@ -61,7 +63,7 @@ _MAX_TAG_LEN = 8000
 _BATCH = 100
 
 
-class TrackingUnreachable(RuntimeError):
+class TrackingUnreachable(InputError, RuntimeError):
     """The tracking store cannot be used; raised at start, before any training."""
 
 
@@ -75,6 +77,11 @@ class TrackingStore:
     @property
     def is_embedded(self) -> bool:
         return self.tracking_uri.startswith("sqlite:")
+
+    @property
+    def db_path(self) -> Path | None:
+        """The sqlite file of an embedded store; None for a server."""
+        return Path(self.tracking_uri[len("sqlite:///"):]) if self.is_embedded else None
 
 
 def resolve_store(root: str | Path, tracking_uri: str | None = None) -> TrackingStore:

@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+from streammotp.cli_errors import InputError
 from streammotp.engine.checkpoint import BEST, LAST, PREVIOUS
 
 MARKER = ".streammotp-run"
@@ -32,7 +33,7 @@ log = logging.getLogger(__name__)
 _HELD: dict[Path, tuple[str, threading.Event]] = {}  # run folder -> (our marker text, heartbeat stop)
 
 
-class RunDirTaken(RuntimeError):
+class RunDirTaken(InputError, RuntimeError):
     """The run folder already belongs to another training run."""
 
 

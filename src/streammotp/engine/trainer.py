@@ -29,6 +29,7 @@ from typing import Any, Protocol
 import torch
 from torch import nn
 
+from streammotp.config_types import check_types
 from streammotp.engine import checkpoint as ckpt
 from streammotp.engine import mlflow_store as ms
 from streammotp.engine.distributed import DistContext, all_reduce_max, all_reduce_min, all_reduce_sum, gather_objects
@@ -84,6 +85,7 @@ class TrainConfig:
         extra = sorted(set(cfg) - known - {"name"})
         if extra:
             raise ValueError(f"unknown train config key(s) {extra}; known: {sorted(known)}")
+        check_types(cls, cfg, "train")
         values = {k: v for k, v in cfg.items() if k in known}
         if "lr_schedule" in values:
             values["lr_schedule"] = LRSchedule(**dict(values["lr_schedule"]))

@@ -16,6 +16,7 @@ import numpy as np
 
 from streammotp.evaluation.annotation_table import read_split_annotations
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
+from streammotp.cli_errors import InputError
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
 from streammotp.nusc.classes import (
     BICYCLE_RACK_CATEGORY,
@@ -29,7 +30,7 @@ from streammotp.nusc.tables import Annotations, check_annotations, index_records
 _NOT_TRACKED, _RACK = -1, -2  # instance codes besides a tracking class index
 
 
-class DatarootError(ValueError):
+class DatarootError(InputError, ValueError):
     """The dataroot's tables are missing or inconsistent."""
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from streammotp.cli_errors import InputError
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.jsonio import read_json
 from streammotp.nusc.classes import TRACKING_CLASSES
@@ -22,7 +23,7 @@ MAX_BOXES_PER_SAMPLE = 500
 _CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
 
 
-class SubmissionError(ValueError):
+class SubmissionError(InputError, ValueError):
     """A submission the evaluation refuses."""
 
 

@@ -3,6 +3,8 @@
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
+from streammotp.config_types import check_types
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -97,4 +99,5 @@ class ModelConfig:
         extra = sorted(set(cfg) - known - {"name", "_target_"})
         if extra:
             raise ValueError(f"unknown model config key(s) {extra}; known: {sorted(known)}")
+        check_types(cls, cfg, "model")
         return cls(**{k: v for k, v in cfg.items() if k in known})

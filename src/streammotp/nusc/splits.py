@@ -17,6 +17,7 @@ import functools
 import importlib.util
 from pathlib import Path
 
+from streammotp.cli_errors import InputError
 from streammotp.nusc.jsonfile import load_json
 
 PREDEFINED_SPLITS = ("train", "val", "test", "mini_train", "mini_val", "train_detect", "train_track")
@@ -26,7 +27,7 @@ _VERSION_SUFFIX = {
 }
 
 
-class SplitError(ValueError):
+class SplitError(InputError, ValueError):
     """A split that cannot be resolved for this dataroot / version (the message names it and the file)."""
 
 

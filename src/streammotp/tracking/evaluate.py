@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
+from streammotp.config_types import check_types
 from streammotp.evaluation.prediction import check_tp_recall
 from streammotp.evaluation.prediction_sidecar import sidecar_path
 from streammotp.nusc.jsonfile import load_json
@@ -74,6 +75,7 @@ class EvalConfig(OnlineConfig):
         unknown = sorted(set(m) - names)
         if unknown:
             raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")
+        check_types(cls, m, "eval")
         return cls(**{k: (dict(v) if k in ("kalman", "figures", "gate_m") and v is not None else v)
                       for k, v in m.items()})
 

@@ -12,12 +12,13 @@ from typing import Any
 
 import numpy as np
 
+from streammotp.cli_errors import InputError
 from streammotp.data.tables import SceneGT
 from streammotp.nusc.geometry import quaternion_to_yaw
 from streammotp.nusc.jsonfile import load_json
 
 
-class VizInputError(ValueError):
+class VizInputError(InputError, ValueError):
     """A tracking / prediction / detection file the viz cannot draw."""
 
 
