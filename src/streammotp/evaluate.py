@@ -18,6 +18,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from streammotp.cli_errors import ConfigError
+
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.evaluate")
@@ -82,12 +84,50 @@ def _knob_file(choice, ckpt_path: Path | None, cfg) -> Path | None:
     if choice != "auto":
         path = Path(str(choice))
         if not path.is_file():
-            raise FileNotFoundError(f"eval.knobs={choice}: no such tracker knob file")
+            raise ConfigError(f"eval.knobs={choice}: no such tracker knob file (a path, auto or null)")
         return path
     if ckpt_path is None:
         return None
     path = knobs_path(ckpt_path.parent, str(OmegaConf.select(cfg, "detector.name", default="json")))
     return path if path.is_file() else None
+
+
+def _check_request(cfg) -> None:
+    if bool(cfg.ckpt) == bool(cfg.baseline):
+        raise ConfigError("motp-eval needs exactly one of ckpt=<run id | run folder | checkpoint> or baseline=kalman")
+    if cfg.baseline and cfg.baseline != "kalman":
+        raise ConfigError(f"baseline={cfg.baseline!r}: the only baseline is 'kalman'")
+
+
+def _check_setting(eval_cfg, detector: str) -> None:
+    if eval_cfg.setting == "one_step" and detector != "gt":
+        raise ConfigError(f"eval.setting=one_step (paper Setting 1) uses GT detections: add detector=gt "
+                          f"(got detector={detector})")
+
+
+def check_config(cfg) -> None:
+    """What ``motp-eval`` refuses before Hydra makes a run folder or anything loads (``hydra_app``): the
+    request, a value of the wrong type or choice in ``eval.*``, a checkpoint that is not there, and (for
+    the baseline: with ``ckpt=`` data and detector are the training run's) an absent dataset."""
+    from omegaconf import OmegaConf
+
+    _check_request(cfg)
+    eval_map = OmegaConf.to_container(cfg.eval, resolve=True)
+    if not cfg.ckpt:  # the data first: its check needs no torch
+        from streammotp.data.inputs import check_inputs_from_cfg
+
+        check_inputs_from_cfg(cfg, [str(eval_map.get("split") or cfg.data.val_split)])
+    _knob_file(eval_map.get("knobs", "auto"), None, cfg)
+    from streammotp.engine.checkpoint import check_reference
+    from streammotp.engine.mlflow_store import resolve_store
+    from streammotp.tracking.evaluate import EvalConfig
+
+    eval_cfg = EvalConfig.from_mapping(eval_map)
+    if cfg.ckpt:
+        check_reference(cfg.ckpt, "ckpt", resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
+                        if cfg.logger.enabled else None)
+    else:
+        _check_setting(eval_cfg, str(OmegaConf.select(cfg, "detector.name", default="json")))
 
 
 def run_eval(cfg) -> dict[str, Any]:
@@ -99,10 +139,7 @@ def run_eval(cfg) -> dict[str, Any]:
     from streammotp.engine import mlflow_store as ms
     from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker
 
-    if bool(cfg.ckpt) == bool(cfg.baseline):
-        raise ValueError("motp-eval needs exactly one of ckpt=<run id | run folder | checkpoint> or baseline=kalman")
-    if cfg.baseline and cfg.baseline != "kalman":
-        raise ValueError(f"baseline={cfg.baseline!r}: the only baseline is 'kalman'")
+    _check_request(cfg)
     torch.set_num_threads(max(1, int(OmegaConf.select(cfg, "train.threads", default=1) or 1)))
 
     client = store = None
@@ -135,9 +172,7 @@ def run_eval(cfg) -> dict[str, Any]:
     eval_cfg = EvalConfig.from_mapping(eval_map)
     split = eval_cfg.split or str(cfg.data.val_split)
     detector = str(OmegaConf.select(cfg, "detector.name", default="json"))
-    if eval_cfg.setting == "one_step" and detector != "gt":
-        raise ValueError(f"eval.setting=one_step (paper Setting 1) uses GT detections: add detector=gt "
-                         f"(got detector={detector})")
+    _check_setting(eval_cfg, detector)
 
     if eval_cfg.setting == "one_step":  # Setting 1: GT past, i.e. the GT's own tracklets of t-1
         OmegaConf.update(cfg, "data.tracklets.mode", "previous", force_add=True)
@@ -209,17 +244,17 @@ def format_summary(result: dict[str, Any]) -> str:
     return "\n".join([head, *rows, tail if result["run_id"] else "MLflow off (logger=none)"])
 
 
+def _task(cfg):
+    logging.getLogger("streammotp").setLevel(logging.INFO)
+    result = run_eval(cfg)
+    print(format_summary(result), flush=True)
+    return result["metrics"].get("amota")
+
+
 def main() -> None:
-    import hydra
+    from streammotp.hydra_app import run_app
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-    def _app(cfg):
-        logging.getLogger("streammotp").setLevel(logging.INFO)
-        result = run_eval(cfg)
-        print(format_summary(result), flush=True)
-        return result["metrics"].get("amota")
-
-    _app()
+    run_app("motp-eval", __doc__, CONF_DIR, _task, check_config)
 
 
 if __name__ == "__main__":

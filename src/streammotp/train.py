@@ -22,7 +22,6 @@ import json
 import logging
 import os
 import signal
-import sys
 import traceback
 from pathlib import Path
 from typing import Any
@@ -79,6 +78,34 @@ def merge_resume_config(saved: dict, cfg, overrides: list[str], *, keep_paths: b
         value = OmegaConf.select(cfg, key, default=None)
         OmegaConf.update(merged, key, value, merge=False, force_add=True)
     return merged
+
+
+def check_config(cfg) -> None:
+    """What ``motp-train`` refuses before Hydra makes a run folder or anything loads (``hydra_app``): a value
+    of the wrong type or choice, an absent dataset or detection file, a checkpoint that is not there."""
+    from omegaconf import OmegaConf
+
+    from streammotp.engine import mlflow_store as ms
+
+    if not cfg.resume:  # the data first: its check needs no torch (a resume trains on the checkpoint's data)
+        from streammotp.data.inputs import check_inputs_from_cfg
+
+        split = [str(cfg.data.tune_split or cfg.data.val_split)] if cfg.data.get("sources") else None
+        check_inputs_from_cfg(cfg, split)
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.trainer import TrainConfig
+    from streammotp.model import ModelConfig
+    from streammotp.tracking.evaluate import EvalConfig
+
+    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+    store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri) if cfg.logger.enabled else None
+    if cfg.resume:  # the checkpoint's config trains, this command's values only edit it: checked when merged
+        ckpt.check_reference(cfg.resume, "resume", store)
+        return
+    ModelConfig.from_mapping(OmegaConf.to_container(cfg.model, resolve=True))
+    EvalConfig.from_mapping(cfg.eval)
+    if cfg.train.get("init_from"):
+        ckpt.check_reference(cfg.train.init_from, "train.init_from", store)
 
 
 def _seed_everything(seed: int, deterministic: bool) -> None:
@@ -318,26 +345,23 @@ def _log_curves(run, history: list[dict], run_dir: Path) -> None:
     run.log_artifact(path, "plots")
 
 
+def _task(cfg):
+    from streammotp.hydra_app import leave_output_dir
+
+    metrics = run_training(cfg)
+    if os.environ.get("RANK", "0") == "0":  # a resume went on in its own folder: the one Hydra made goes
+        leave_output_dir(Path(str(cfg.paths.root)).resolve(), move_log_to=Path(metrics["run_dir"]))
+    if metrics["end_reason"].startswith("signal:"):
+        # Stopped cleanly with a resumable checkpoint, but not done: schedulers must not count it finished.
+        raise SystemExit(128 + int(getattr(signal, metrics["end_reason"].split(":", 1)[1], signal.SIGTERM)))
+    value = metrics.get(cfg.train.best_metric)
+    return float(value) if value is not None else None
+
+
 def main() -> None:
-    import hydra
+    from streammotp.hydra_app import run_app
 
-    from streammotp.data.errors import DataError
-    from streammotp.engine.checkpoint import CheckpointError
-
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-    def _app(cfg):
-        try:
-            metrics = run_training(cfg)
-        except (DataError, CheckpointError) as err:
-            print(f"motp-train: error: {err}", file=sys.stderr)
-            raise SystemExit(2) from None
-        if metrics["end_reason"].startswith("signal:"):
-            # Stopped cleanly with a resumable checkpoint, but not done: schedulers must not count it finished.
-            raise SystemExit(128 + int(getattr(signal, metrics["end_reason"].split(":", 1)[1], signal.SIGTERM)))
-        value = metrics.get(cfg.train.best_metric)
-        return float(value) if value is not None else None
-
-    _app()
+    run_app("motp-train", __doc__, CONF_DIR, _task, check_config)
 
 
 if __name__ == "__main__":

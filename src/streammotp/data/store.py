@@ -36,7 +36,8 @@ from .config import DataConfig
 from .detections import file_sha256, read_detections
 from .errors import DataError
 from .frames import FrameShape, SceneCounts, build_scene
-from .splits import custom_splits_path, scenes_of_split
+from .inputs import check_inputs, detection_path
+from .splits import custom_splits_path
 from .tables import DEVKIT_TABLES, read_dataroot, table_path, check_tables_exist
 
 CACHE_FORMAT = 2  # 2: trk/gt_inst (the tracklet's association label), vel_known
@@ -134,12 +135,8 @@ def load_frames(
     skipped and counted in ``index['missing_scenes']``; a split with no scene present is an error.
     """
     cfg = data if isinstance(data, DataConfig) else DataConfig.from_mapping(data)
-    default = [cfg.train_split, cfg.val_split, *([cfg.tune_split] if cfg.tune_split else [])]
-    split_names = list(dict.fromkeys(splits if splits is not None else default))
-    split_lists = {s: _split_scenes(s, cfg) for s in split_names}
+    split_lists = check_inputs(cfg, detections, splits)
     det_path = Path(detections)
-    if not det_path.is_file():
-        raise DataError(f"{det_path}: detection file not found (detector.path)")
     ident = {
         "format": CACHE_FORMAT, **dataroot_identity(cfg.dataroot, cfg.version),
         "detections_sha256": file_sha256(det_path), "frames": cfg.frame_key(), "splits": split_lists,
@@ -201,16 +198,6 @@ def _open(final: Path, key: str) -> FrameStore:
         raise
     except Exception as err:  # noqa: BLE001 - any failure to load it as written means a bad entry
         raise _BadCache(f"cannot be loaded ({type(err).__name__}: {err})") from None
-
-
-def _split_scenes(split: str, cfg: DataConfig) -> list[str]:
-    try:
-        return scenes_of_split(split, cfg.dataroot, cfg.version, cfg.splits_file)
-    except DataError as err:
-        if split != cfg.tune_split:
-            raise
-        raise DataError(f"data.tune_split={split!r}: {err} (a synthetic dataroot written before synth_tune existed? "
-                        f"re-run `motp-data synth`, or set data.tune_split=null to validate on data.val_split)") from None
 
 
 def _build(cfg: DataConfig, det_path: Path, split_lists: dict[str, list[str]], ident: dict, key: str):
@@ -283,12 +270,5 @@ def _stack(parts: list[dict], num_frames: int) -> TensorDict:
 
 def load_frames_from_cfg(cfg: Mapping[str, Any], splits: Sequence[str] | None = None) -> FrameStore:
     """``load_frames`` from the root Hydra config: ``cfg.data``, ``cfg.detector.path``, ``cfg.paths.cache``."""
-    try:
-        det = cfg["detector"]["path"]
-    except Exception:
-        raise DataError("detector.path is not set (detector=gt|centerpoint|megvii, or detector=json "
-                        "detector.path=/path/to/results.json)") from None
-    if det in (None, "", "???"):
-        raise DataError("detector.path is not set (detector=json needs detector.path=/path/to/results.json)")
     cache = cfg["paths"]["cache"] if "paths" in cfg else None
-    return load_frames(cfg["data"], det, cache, splits=splits)
+    return load_frames(cfg["data"], detection_path(cfg), cache, splits=splits)
