@@ -12,6 +12,8 @@ import json
 import sys
 from pathlib import Path
 
+from streammotp.cli_errors import report, take_debug_flag
+
 from .errors import DataError
 
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
@@ -79,8 +81,7 @@ def detect(argv: list[str]) -> int:
         gt = read_frames(cfg.dataroot, str(cfg.version))
         points_known = resolve_points(str(cfg.points), gt)
     except ValueError as e:  # DataError is a ValueError
-        print(f"motp-data detect: {e}", file=sys.stderr)
-        return 2
+        return report("motp-data detect", e)
     results = detect_dataroot(gt, Path(str(cfg.profile)).stem, profile, int(cfg.seed), points_known)
     write_detections(out, results)
     n = sum(len(b) for b in results.values())
@@ -101,7 +102,7 @@ def action_help(action: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    argv = take_debug_flag(sys.argv[1:] if argv is None else list(argv))
     if not argv or argv[0] in (*HELP_FLAGS, "help"):
         print(USAGE)
         return 0 if argv else 2
@@ -119,8 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return info(rest)
         except DataError as e:
-            print(f"motp-data info: {e}", file=sys.stderr)
-            return 2
+            return report("motp-data info", e)
     print(f"motp-data: unknown action {action!r}\n{USAGE}", file=sys.stderr)
     return 2
 

@@ -11,6 +11,7 @@ import json
 import math
 import sys
 
+from streammotp.cli_errors import InputError, add_debug_flag, report
 from streammotp.nusc.classes import TRACKING_CLASSES, VEHICLE_CLASSES
 
 _CLASS_SETS = {"all": TRACKING_CLASSES, "vehicle": VEHICLE_CLASSES}
@@ -57,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sidecar", dest="use_sidecar", action="store_false",
                    help="read the prediction JSON even where its binary companion (P.json.sidecar, written by "
                         "motp-eval) is valid: for files of unknown origin (the companion is trusted, not re-checked)")
+    add_debug_flag(p)
     return p
 
 
@@ -90,9 +92,8 @@ def main(argv: list[str] | None = None) -> int:
         metrics = score(args.dataroot, args.version, args.split, args.results, args.predictions,
                         tp_recall=args.tp_recall, classes=args.classes, use_sidecar=args.use_sidecar,
                         splits_file=args.splits_file)
-    except ValueError as e:
-        print(f"motp-score: error: {e}", file=sys.stderr)
-        return 2
+    except (InputError, ValueError) as err:
+        return report("motp-score", err)
     if args.json:
         clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in metrics.items()}
         print(json.dumps(clean, allow_nan=False))

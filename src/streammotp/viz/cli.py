@@ -20,6 +20,7 @@ import os
 import sys
 from pathlib import Path
 
+from streammotp.cli_errors import InputError, add_debug_flag, report
 from streammotp.viz.bev import BevStyle
 from streammotp.viz.inputs import VizInputError
 
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--history", type=int, default=BevStyle.history_frames, help="past keyframes drawn per track")
     p.add_argument("--no-gt-boxes", action="store_true", help="do not draw GT boxes")
     p.add_argument("--dpi", type=int, default=BevStyle.dpi)
+    add_debug_flag(p)
     return p
 
 
@@ -52,8 +54,17 @@ def files_of_run(args: argparse.Namespace) -> None:
     """Fill results/predictions/dataroot/version from an MLflow run's artifacts and params."""
     from streammotp.engine.mlflow_store import TAG_KIND, connect, resolve_store
 
-    client = connect(resolve_store(args.root, args.tracking_uri))
-    run = client.get_run(args.run)
+    store = resolve_store(args.root, args.tracking_uri)
+    if store.db_path is not None and not store.db_path.exists():
+        raise VizInputError(f"--run {args.run}: no MLflow store at {store.db_path} (run from the project folder, "
+                            f"or give --root or --tracking-uri)")
+    from mlflow.exceptions import MlflowException
+
+    client = connect(store)
+    try:
+        run = client.get_run(args.run)
+    except MlflowException as err:
+        raise VizInputError(f"--run {args.run}: no such run in {store.tracking_uri} ({err.message})") from None
     if run.data.tags.get(TAG_KIND) == "train":
         evals = client.search_runs([run.info.experiment_id],
                                    filter_string=f"tags.`streammotp.train_run_id` = '{args.run}'",
@@ -86,23 +97,22 @@ def files_of_run(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from streammotp.data.errors import DataError
-
     try:
+        for flag in ("results", "predictions", "detections"):
+            if getattr(args, flag) and not Path(getattr(args, flag)).is_file():
+                raise VizInputError(f"--{flag} {getattr(args, flag)}: no such file")
         if args.run:
             files_of_run(args)
         missing = [f"--{k}" for k in ("dataroot", "version", "results") if not getattr(args, k)]
         if missing:
-            print(f"motp-viz: missing {', '.join(missing)} (or give --run RUN_ID)", file=sys.stderr)
-            return 2
+            raise VizInputError(f"missing {', '.join(missing)} (or give --run RUN_ID)")
         from streammotp.viz.scene_figures import render_scene
 
         style = BevStyle(view_m=args.view, history_frames=args.history, show_gt_boxes=not args.no_gt_boxes, dpi=args.dpi)
         paths = render_scene(args.dataroot, args.version, args.results, args.out, predictions=args.predictions,
                              detections=args.detections, scene=args.scene, frames=args.frames, gif=args.gif, style=style)
-    except (VizInputError, DataError, ValueError) as err:
-        print(f"motp-viz: {err}", file=sys.stderr)
-        return 2
+    except (InputError, ValueError) as err:
+        return report("motp-viz", err)
     for p in paths:
         print(p)
     return 0
