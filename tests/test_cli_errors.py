@@ -61,9 +61,8 @@ def test_help_of_every_command(command, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.slow  # the typed configs' checks import torch
-def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(command, tmp_path, tiny_dataroot,  # noqa: F811
-                                                                              tiny_gt_det):
+def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(  # noqa: F811
+        command, tmp_path, tiny_dataroot, tiny_gt_det):
     tiny = ["data=nuscenes", f"data.dataroot={tiny_dataroot}", f"data.version={TINY_VERSION}",
             f"data.train_split={TINY_TRAIN}", f"data.val_split={TINY_VAL}", "detector=json",
             f"detector.path={tiny_gt_det}"]
@@ -81,10 +80,26 @@ def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(com
         # no runs/<date>/<time>, mlflow.db, .cache, or anything else
         assert list(folder.iterdir()) == [], (case, sorted(p.name for p in folder.iterdir()))
     synth = tmp_path / "no-dataset" / "data" / "synth"
-    assert f"no dataset at {synth}" in lines["no-dataset"] and f"run `motp-data synth out={synth}`" in lines["no-dataset"]
+    assert f"no dataset at {synth}" in lines["no-dataset"]
+    assert f"run `motp-data synth out={synth}`" in lines["no-dataset"]
     assert "model.dim='abc': expected an integer" in lines["bad-type"]
     assert "ckpt=deadbeef" in lines["no-checkpoint"] and "mlflow.db" in lines["no-checkpoint"]
     assert "eval.setting='two_step'" in lines["bad-setting"] and "'one_step', 'multi_step'" in lines["bad-setting"]
+
+
+def test_a_value_of_the_wrong_type_is_refused_by_its_key():
+    from streammotp.data.config import DataConfig
+    from streammotp.data.errors import DataError
+
+    base = {"dataroot": "/d"}
+    for value in ({"max_objects": None}, {"min_score": 1}, {"tracklets": {"mode": "tracker", "fp_score": 0.5}}):
+        DataConfig.from_mapping({**base, **value})
+    for value, key in (({"slice_len": 3.5}, "data.slice_len=3.5: expected an integer"),
+                       ({"slice_len": True}, "data.slice_len=True: expected an integer"),
+                       ({"max_objects": "8"}, "data.max_objects='8': expected an integer or null"),
+                       ({"tracklets": {"max_age": "x"}}, "data.tracklets.max_age='x': expected an integer")):
+        with pytest.raises(DataError, match=key.replace("(", r"\(").replace(".", r"\.")):
+            DataConfig.from_mapping({**base, **value})
 
 
 def test_viz_names_the_missing_file_or_store(tmp_path, capsys):

@@ -69,9 +69,13 @@ def _check_composed(conf_dir: Path, overrides: list[str], check: Callable[[Any],
             cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
     except Exception:  # noqa: BLE001 - a typo or a sweep value: hydra.main says it in its own words
         return
+    from omegaconf.errors import OmegaConfBaseException
+
     HydraConfig.instance().set_config(cfg)  # ${hydra:runtime.cwd} in paths.root
     try:
         check(cfg)
+    except OmegaConfBaseException:  # a value that does not resolve: hydra.main says it in its own words
+        return
     finally:
         HydraConfig.instance().cfg = None
 

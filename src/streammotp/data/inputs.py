@@ -19,7 +19,8 @@ def check_inputs(cfg: DataConfig, detections: str | Path, splits: Sequence[str] 
     this dataroot, named when it is absent."""
     folder = Path(cfg.dataroot) / cfg.version
     if not folder.is_dir():
-        how = f"run `{make_hint}`" if make_hint else "point data.dataroot and data.version at a nuScenes-format dataroot"
+        how = (f"run `{make_hint}`" if make_hint else "set data.dataroot and data.version to a nuScenes-format "
+               "dataroot")
         raise DataError(f"no dataset at {cfg.dataroot} (no such table folder {folder}): {how}")
     default = [cfg.train_split, cfg.val_split, *([cfg.tune_split] if cfg.tune_split else [])]
     split_names = list(dict.fromkeys(splits if splits is not None else default))
