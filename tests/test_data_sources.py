@@ -86,7 +86,7 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
     """The engine's batches over one epoch: 1 : 3 weights over 4 + 7 windows of k=3 -> 3 and 8 windows."""
     from hydra import compose, initialize_config_dir
 
-    from streammotp.engine.components import build_components
+    from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import DistContext
     from streammotp.engine.trainer import TrainConfig
     from streammotp.train import CONF_DIR
@@ -103,7 +103,7 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
     from omegaconf import OmegaConf
 
     train_cfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
-    parts = build_components(cfg, train_cfg, DistContext(0, 1, 0, torch.device("cpu")), None)
+    parts = build_components(TrainInputs.from_config(cfg), train_cfg, DistContext(0, 1, 0, torch.device("cpu")), None)
     store = parts.store
     names = [s.name for s in store.scenes]
     assert names == ["scene-0002", "source0/scene-0001", "source1/scene-0001"]  # main val scene, then the sources

@@ -85,7 +85,7 @@ def test_resume_moves_the_checkpoints_project_paths_to_this_root(tmp_path):
 
 
 def test_burn_in_fills_the_memory_before_the_window(tmp_path, tiny_dataroot, tiny_gt_det):  # noqa: F811
-    from streammotp.engine.components import build_components
+    from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import DistContext
 
     over = ["data=nuscenes", f"data.dataroot={tiny_dataroot}", f"data.version={TINY_VERSION}",
@@ -100,7 +100,7 @@ def test_burn_in_fills_the_memory_before_the_window(tmp_path, tiny_dataroot, tin
 
         tcfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
         torch.manual_seed(0)
-        parts = build_components(cfg, tcfg, DistContext(), None)
+        parts = build_components(TrainInputs.from_config(cfg), tcfg, DistContext(), None)
         parts.objective.eval()
         window = next(parts.batches.iterate(0, 0))
         with torch.no_grad():

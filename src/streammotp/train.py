@@ -23,8 +23,16 @@ import logging
 import os
 import signal
 import traceback
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # torch and the engine load only once a run starts (a bad command line fails fast)
+    from streammotp.engine.components import Components, TrainInputs
+    from streammotp.engine.distributed import DistContext
+    from streammotp.engine.finetune import InitWeights
+    from streammotp.engine.run_identity import RunIdentity
+    from streammotp.engine.trainer import Trainer
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REPO_DIR = CONF_DIR.parent
@@ -50,8 +58,8 @@ def _command_line_overrides() -> list[str]:
         return []
 
 
-def _run_dir(cfg) -> Path:
-    """Hydra's run folder; composed without the Hydra app (demo, library use): ``paths.runs/<time>``."""
+def _run_dir(runs: str) -> Path:
+    """Hydra's run folder; composed without the Hydra app (demo, library use): ``<paths.runs>/<time>``."""
     try:
         from hydra.core.hydra_config import HydraConfig
 
@@ -60,7 +68,7 @@ def _run_dir(cfg) -> Path:
         from datetime import datetime
 
         now = datetime.now()
-        return Path(str(cfg.paths.runs)) / now.strftime("%Y-%m-%d") / now.strftime("%H-%M-%S-%f")
+        return Path(runs) / now.strftime("%Y-%m-%d") / now.strftime("%H-%M-%S-%f")
 
 
 def merge_resume_config(saved: dict, cfg, overrides: list[str], *, keep_paths: bool = False):
@@ -129,29 +137,45 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
 
 
-def _init_weights(cfg, ctx, client):
-    """``train.init_from``'s model weights (``engine.finetune.InitWeights``), or None when unset."""
-    from omegaconf import OmegaConf
+@dataclass(frozen=True)
+class LoggerConfig:
+    """Typed ``logger.*`` (conf/logger/mlflow.yaml documents every field)."""
 
-    from streammotp.engine import checkpoint as ckpt
-    from streammotp.engine.distributed import broadcast_object
-    from streammotp.engine.finetune import load_init_weights, resolve_init
+    enabled: bool
+    tracking_uri: str | None
+    experiment: str
+    run_name: str | None
+    sweep: str | None
+    heartbeat_s: float
+    connect_timeout_s: float
+    log_checkpoints: bool
+    run_label: str | None = None  # absent from the config of a checkpoint written before it existed
 
-    ref = OmegaConf.select(cfg, "train.init_from", default=None)
-    if not ref:
-        return None
-    found = None
-    if ctx.is_main:
-        try:
-            found = str(resolve_init(str(ref), client, root=cfg.paths.root))
-        except ckpt.CheckpointError as err:
-            found = err
-    found = broadcast_object(ctx, found)
-    if isinstance(found, ckpt.CheckpointError):
-        raise found
-    init = load_init_weights(found, OmegaConf.to_container(cfg.model, resolve=True))
-    log.info("fine-tuning from the model weights of %s (epoch %d, step %d)", init.path, init.epoch, init.step)
-    return init
+    @classmethod
+    def from_mapping(cls, m) -> LoggerConfig:
+        return cls(**{f.name: m[f.name] for f in fields(cls) if f.name in m})
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """Rank 0's MLflow connection (``logger.enabled``); both None on other ranks and without tracking."""
+
+    store: Any = None
+    client: Any = None
+
+
+@dataclass(frozen=True)
+class Claim:
+    """Rank 0's plan, shared with every rank: the run folder it claimed and the checkpoint the run resumes."""
+
+    run_dir: Path
+    checkpoint: Path | None = None  # None: a fresh run
+    in_place: bool = False  # the run goes on in the checkpoint's folder and MLflow run
+
+    @property
+    def resumed_from(self) -> Path | None:
+        """The checkpoint a new run folder (and MLflow run) continues from."""
+        return None if self.in_place else self.checkpoint
 
 
 def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
@@ -162,134 +186,184 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     """
     from omegaconf import OmegaConf
 
-    from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
-    from streammotp.engine.distributed import broadcast_object, init_distributed
-    from streammotp.engine.rundir import RunDirTaken, claim_run_dir, release_run_dir
-    from streammotp.engine.trainer import TrainConfig
+    from streammotp.engine.components import TrainInputs, build_components
+    from streammotp.engine.distributed import init_distributed
+    from streammotp.engine.rundir import release_run_dir
+    from streammotp.engine.trainer import Trainer, TrainConfig
 
     TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))  # fail on bad keys first
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
     _setup_logging(ctx.rank)
-    logger_cfg = cfg.logger
-    client = store = None
-    if ctx.is_main and logger_cfg.enabled:
-        store = ms.resolve_store(cfg.paths.root, logger_cfg.tracking_uri)
-        client = ms.connect(store, timeout_s=float(logger_cfg.connect_timeout_s))  # fails fast and clearly
+    root = cfg.paths.root
+    tracking = _connect(LoggerConfig.from_mapping(cfg.logger), root, ctx)
+    init_ref = None if cfg.resume else OmegaConf.select(cfg, "train.init_from", default=None)
+    init = (_init_weights(str(init_ref), root, OmegaConf.to_container(cfg.model, resolve=True), ctx, tracking.client)
+            if init_ref else None)  # on every rank, before the claim: a refused checkpoint claims no run folder
+    claim, saved_state = _claim_run(cfg.resume, root, _run_dir(str(cfg.paths.runs)), ctx, tracking.client)
+    given = _command_line_overrides() if overrides is None else list(overrides)
+    try:
+        if claim.checkpoint is not None:
+            saved_state = _resume_state(claim, saved_state, ctx)
+            cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not claim.in_place)
+        config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
+        train_cfg = TrainConfig.from_mapping(config["train"])
+        _seed_everything(int(config["seed"]), train_cfg.deterministic)
+        inputs = TrainInputs.from_config(cfg)
+        parts = build_components(inputs, train_cfg, ctx, saved_state, claim.run_dir, init=init)
+        logger = LoggerConfig.from_mapping(config["logger"])
+        if ctx.is_main and tracking.client is not None:
+            identity = train_identity(inputs, parts)
+            tags = _run_tags(logger, identity, parts, claim, saved_state, init, cfg.paths.root)
+            name = logger.run_name or identity.name(given, label=logger.run_label)
+            run = _open_run(tracking, logger, config, tags, name, claim, saved_state)
+        else:
+            run = ms.NullRunLogger(saved_state.get("mlflow_run_id") if claim.in_place else None)
+        trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx,
+                          run_dir=claim.run_dir, run=run, config_dict=config, extra_state=parts.extra_state)
+        if saved_state:
+            trainer.load(saved_state)
+        return _fit(trainer, run, ctx, claim.run_dir, logger.log_checkpoints)
+    finally:
+        if ctx.is_main:
+            release_run_dir(claim.run_dir)
 
-    saved_state = init = None
-    resumed_from = None  # the checkpoint a new run folder (and MLflow run) continues from
-    fresh_dir = _run_dir(cfg)
-    if not cfg.resume:  # on every rank, before the claim: a refused checkpoint claims no run folder
-        init = _init_weights(cfg, ctx, client)
-    plan = None  # rank 0: (checkpoint file or None, continue in its folder, claimed run folder), or the error
+
+def _connect(logger: LoggerConfig, root: str, ctx: DistContext) -> Tracking:
+    """Rank 0 reaches the MLflow store first: an unreachable server fails fast and clearly."""
+    from streammotp.engine import mlflow_store as ms
+
+    if not (ctx.is_main and logger.enabled):
+        return Tracking()
+    store = ms.resolve_store(root, logger.tracking_uri)
+    return Tracking(store, ms.connect(store, timeout_s=float(logger.connect_timeout_s)))
+
+
+def _init_weights(ref: str, root: str, model: dict[str, Any], ctx: DistContext, client) -> InitWeights:
+    """``train.init_from``'s model weights (``engine.finetune.InitWeights``), checked against ``model``."""
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.distributed import broadcast_object
+    from streammotp.engine.finetune import load_init_weights, resolve_init
+
+    found = None
     if ctx.is_main:
         try:
-            if cfg.resume:
-                saved_state, used, in_place = ckpt.plan_resume(cfg.resume, cfg.paths.root, client=client)
-                claimed = claim_run_dir(used.parent if in_place else fresh_dir, resume=in_place)
-                plan = (str(used), in_place, str(claimed))
+            found = str(resolve_init(ref, client, root=root))
+        except ckpt.CheckpointError as err:
+            found = err
+    found = broadcast_object(ctx, found)
+    if isinstance(found, ckpt.CheckpointError):
+        raise found
+    init = load_init_weights(found, model)
+    log.info("fine-tuning from the model weights of %s (epoch %d, step %d)", init.path, init.epoch, init.step)
+    return init
+
+
+def _claim_run(resume: str | None, root: str, fresh_dir: Path, ctx: DistContext,
+               client) -> tuple[Claim, dict | None]:
+    """Rank 0 resolves ``resume`` (``ckpt.plan_resume``) and claims the run folder (``engine/rundir.py``);
+    every rank gets the :class:`Claim` (or its error), rank 0 also the checkpoint it loaded."""
+    from streammotp.engine import checkpoint as ckpt
+    from streammotp.engine.distributed import broadcast_object
+    from streammotp.engine.rundir import RunDirTaken, claim_run_dir
+
+    plan = state = None
+    if ctx.is_main:
+        try:
+            if resume:
+                state, used, in_place = ckpt.plan_resume(resume, root, client=client)
+                plan = Claim(claim_run_dir(used.parent if in_place else fresh_dir, resume=in_place), used, in_place)
             else:
-                plan = (None, False, str(claim_run_dir(fresh_dir)))
+                plan = Claim(claim_run_dir(fresh_dir))
         except (RunDirTaken, ckpt.CheckpointError) as err:
             plan = err
     plan = broadcast_object(ctx, plan)
     if isinstance(plan, Exception):
         raise plan
-    used, in_place, run_dir = plan
-    run_dir = Path(run_dir)  # made by its claim
-    given = _command_line_overrides() if overrides is None else list(overrides)
-    try:
-        if used is not None:
-            used = Path(used)
-            saved_state = saved_state or ckpt.load(used)
-            log.info("resuming from %s (epoch %d, step %d)%s", used, saved_state["epoch"], saved_state["step"],
-                     "" if in_place else f" into the new run folder {run_dir}")
-            if int(saved_state.get("world_size", 1)) != ctx.world_size:
-                raise ckpt.CheckpointError(
-                    f"{used} was written by a run of {saved_state.get('world_size', 1)} processes; resume it with the "
-                    f"same number (launch/ddp.sh {saved_state.get('world_size', 1)} or torchrun "
-                    f"--nproc_per_node={saved_state.get('world_size', 1)}), not {ctx.world_size}: each rank's sampler "
-                    f"position is restored")
-            cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not in_place)
-            if not in_place:
-                resumed_from = used
-        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init, given)
-    finally:
-        if ctx.is_main:
-            release_run_dir(run_dir)
+    return plan, state
 
 
-def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
-           resumed_from: Path | None, init=None, overrides: list[str] = ()) -> dict[str, Any]:
-    """:func:`run_training` once the run folder is claimed: build, open the MLflow run (named from ``overrides``), fit."""
+def _resume_state(claim: Claim, state: dict | None, ctx: DistContext) -> dict:
+    """The checkpoint the run resumes (read here on ranks > 0), refused when written by another number of ranks."""
+    from streammotp.engine import checkpoint as ckpt
+
+    state = state or ckpt.load(claim.checkpoint)
+    log.info("resuming from %s (epoch %d, step %d)%s", claim.checkpoint, state["epoch"], state["step"],
+             "" if claim.in_place else f" into the new run folder {claim.run_dir}")
+    if int(state.get("world_size", 1)) != ctx.world_size:
+        raise ckpt.CheckpointError(
+            f"{claim.checkpoint} was written by a run of {state.get('world_size', 1)} processes; resume it with the "
+            f"same number (launch/ddp.sh {state.get('world_size', 1)} or torchrun "
+            f"--nproc_per_node={state.get('world_size', 1)}), not {ctx.world_size}: each rank's sampler "
+            f"position is restored")
+    return state
+
+
+def _run_tags(logger: LoggerConfig, identity: RunIdentity, parts: Components, claim: Claim, saved_state: dict | None,
+              init: InitWeights | None, root: str) -> dict[str, str]:
+    """The MLflow tags of a training run: standard ones, its identity, run folder, sources and origin."""
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.engine.rootpath import relative_to_root
+
+    tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
+                            detector=parts.detector, sweep=logger.sweep, kind="train",
+                            velocity_known=parts.store.index.get("velocity_known"))
+    tags.update(identity.tags())
+    tags[ms.TAG_CHECKPOINT] = relative_to_root(claim.run_dir, root)
+    if parts.store.index.get("sources"):
+        tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
+                                                              "weight", "scenes", "frames")}
+                                           for s in parts.store.index["sources"]])
+    if init is not None:
+        tags[ms.TAG_INIT_FROM] = init.tag()
+    if claim.resumed_from is not None:
+        tags[ms.TAG_RESUMED_FROM] = json.dumps({"checkpoint": str(claim.resumed_from), "epoch": saved_state["epoch"],
+                                                "step": saved_state["step"],
+                                                "run_id": saved_state.get("mlflow_run_id")})
+    return tags
+
+
+def _open_run(tracking: Tracking, logger: LoggerConfig, config: dict, tags: dict[str, str], name: str, claim: Claim,
+              saved_state: dict | None):
+    """Rank 0's MLflow run: a resume in place goes on in the checkpoint's run (new params logged, changed ones
+    in tag ``streammotp.resume.<n>``), any other run starts one named ``name``; the resolved config as text."""
     from omegaconf import OmegaConf
 
+    from streammotp.engine import mlflow_store as ms
+
+    client = tracking.client
+    params = {k: v for k, v in ms.flatten_config(config).items() if k.split(".")[0] not in _NOT_PARAMS}
+    if saved_state and saved_state.get("mlflow_run_id") and claim.resumed_from is None:
+        run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
+                           heartbeat_s=float(logger.heartbeat_s))
+        logged = run.logged_params()
+        changed = {k: [logged[k], v] for k, v in params.items() if k in logged and logged[k] != v}
+        new = {k: v for k, v in params.items() if k not in logged}
+        if new:
+            run.log_params(new)
+        n = sum(1 for k in client.get_run(run.run_id).data.tags if k.startswith(ms.TAG_RESUME + ".")) + 1
+        run.set_tags({f"{ms.TAG_RESUME}.{n}": json.dumps({"from_epoch": saved_state["epoch"],
+                                                            "from_step": saved_state["step"],
+                                                            "changed": changed})})
+        if changed:
+            log.warning("resume with a changed config (recorded in tag streammotp.resume.%d): %s", n, changed)
+    else:
+        exp = ms.experiment_id(client, tracking.store, str(logger.experiment))
+        run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(logger.heartbeat_s))
+        run.log_params(params)
+    run.log_text(OmegaConf.to_yaml(OmegaConf.create(config)), "config/resolved.yaml")
+    log.info("MLflow run %s in %s", run.run_id, tracking.store.tracking_uri)
+    return run
+
+
+def _fit(trainer: Trainer, run, ctx: DistContext, run_dir: Path, log_checkpoints: bool) -> dict[str, Any]:
+    """``trainer.fit`` until done or stopped by a signal; end reason, checkpoints, curves and val submissions
+    to the run; the last metrics (plus ``run_id``, ``run_dir``, ``end_reason``, ``epoch``, ``step``)."""
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.distributed import shutdown
-    from streammotp.engine.rootpath import relative_to_root
     from streammotp.engine.signals import StopRequest
-    from streammotp.engine.trainer import Trainer, TrainConfig
 
-    logger_cfg = cfg.logger
-
-    config_dict = OmegaConf.to_container(cfg, resolve=True)
-    config_dict = {k: v for k, v in config_dict.items() if k != "hydra"}
-    train_cfg = TrainConfig.from_mapping(config_dict["train"])
-    _seed_everything(int(cfg.seed), train_cfg.deterministic)
-
-    from streammotp.engine.components import build_components
-
-    parts = build_components(cfg, train_cfg, ctx, saved_state, run_dir, init=init)
-
-    run: ms.RunLogger | ms.NullRunLogger = ms.NullRunLogger()
-    if ctx.is_main and client is not None:
-        params = {k: v for k, v in ms.flatten_config(config_dict).items() if k.split(".")[0] not in _NOT_PARAMS}
-        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
-                                detector=parts.detector, sweep=logger_cfg.sweep, kind="train",
-                                velocity_known=parts.store.index.get("velocity_known"))
-        identity = train_identity(cfg, parts)
-        tags.update(identity.tags())
-        tags[ms.TAG_CHECKPOINT] = relative_to_root(run_dir, cfg.paths.root)
-        if parts.store.index.get("sources"):
-            tags[ms.TAG_SOURCES] = json.dumps([{k: s[k] for k in ("dataroot", "version", "split", "detections",
-                                                                  "weight", "scenes", "frames")}
-                                               for s in parts.store.index["sources"]])
-        if init is not None:
-            tags[ms.TAG_INIT_FROM] = init.tag()
-        if resumed_from is not None:
-            tags[ms.TAG_RESUMED_FROM] = json.dumps({"checkpoint": str(resumed_from), "epoch": saved_state["epoch"],
-                                                    "step": saved_state["step"],
-                                                    "run_id": saved_state.get("mlflow_run_id")})
-        if saved_state and saved_state.get("mlflow_run_id") and resumed_from is None:
-            run = ms.RunLogger(client, run_id=saved_state["mlflow_run_id"], tags=tags,
-                               heartbeat_s=float(logger_cfg.heartbeat_s))
-            logged = run.logged_params()
-            changed = {k: [logged[k], v] for k, v in params.items() if k in logged and logged[k] != v}
-            new = {k: v for k, v in params.items() if k not in logged}
-            if new:
-                run.log_params(new)
-            n = sum(1 for k in client.get_run(run.run_id).data.tags if k.startswith(ms.TAG_RESUME + ".")) + 1
-            run.set_tags({f"{ms.TAG_RESUME}.{n}": json.dumps({"from_epoch": saved_state["epoch"],
-                                                                "from_step": saved_state["step"],
-                                                                "changed": changed})})
-            if changed:
-                log.warning("resume with a changed config (recorded in tag streammotp.resume.%d): %s", n, changed)
-        else:
-            exp = ms.experiment_id(client, store, str(logger_cfg.experiment))
-            name = logger_cfg.run_name or identity.name(overrides, label=logger_cfg.get("run_label"))
-            run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(logger_cfg.heartbeat_s))
-            run.log_params(params)
-        run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
-        log.info("MLflow run %s in %s", run.run_id, store.tracking_uri)
-    elif saved_state and resumed_from is None:
-        run = ms.NullRunLogger(saved_state.get("mlflow_run_id"))
-
-    trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx, run_dir=run_dir,
-                      run=run, config_dict=config_dict, extra_state=parts.extra_state)
-    if saved_state:
-        trainer.load(saved_state)
     status, result = "FAILED", None
     try:
         with StopRequest() as stop:
@@ -298,7 +372,7 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
         status = "KILLED" if result.end_reason.startswith("signal") else "FINISHED"
         if ctx.is_main:
             run.set_tags({ms.TAG_END_REASON: result.end_reason, ms.TAG_RESUMABLE: str(resumable).lower()})
-            if logger_cfg.log_checkpoints:
+            if log_checkpoints:
                 for name in (ckpt.BEST, ckpt.LAST):
                     if (run_dir / name).exists():
                         run.log_artifact(run_dir / name, "checkpoints")
@@ -325,20 +399,17 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
     return out
 
 
-def train_identity(cfg, parts):
+def train_identity(inputs: TrainInputs, parts: Components) -> RunIdentity:
     """The :class:`RunIdentity` of a training run: trained on; its validation's prediction scope when it has one."""
-    from omegaconf import OmegaConf
-
     from streammotp.engine.run_identity import RunIdentity, dataset_label
     from streammotp.nusc.classes import class_set_label
-    from streammotp.tracking.evaluate import EvalConfig, prediction_classes
+    from streammotp.tracking.evaluate import prediction_classes
 
     sources = parts.store.index.get("sources") or []
-    split = "+".join(dict.fromkeys(str(s["split"]) for s in sources)) or str(cfg.data.train_split)
-    online = OmegaConf.select(cfg, "train.online_eval", default="auto") not in (False, "false", "off", None)
-    ev = EvalConfig.from_mapping(cfg.eval) if online else None
+    split = "+".join(dict.fromkeys(str(s["split"]) for s in sources)) or inputs.data.train_split
+    ev = inputs.eval
     scored = ev is not None and ev.predictions and ev.score
-    return RunIdentity("train", "streammotp", dataset_label(str(cfg.data.dataroot), sources), split,
+    return RunIdentity("train", "streammotp", dataset_label(inputs.data.dataroot, sources), split,
                        str(parts.detector or "-"), ev.setting if ev else None,
                        class_set_label(prediction_classes(ev)) if scored else None, ev.tp_recall if scored else None)
 

@@ -16,7 +16,7 @@ import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import torch
 from torch import nn
@@ -26,14 +26,90 @@ from streammotp.engine.distributed import DistContext, all_reduce_sum, broadcast
 from streammotp.engine.objective import WindowObjective
 from streammotp.engine.trainer import TrainConfig
 
+if TYPE_CHECKING:
+    from streammotp.data import DataConfig
+    from streammotp.data.sources import Source
+    from streammotp.engine.finetune import InitWeights
+    from streammotp.tracking.evaluate import EvalConfig
+
 log = logging.getLogger("streammotp.train")
+
+
+@dataclass(frozen=True)
+class TrainInputs:
+    """What the components read of the composed config besides ``train.*``, typed (:meth:`from_config`)."""
+
+    data: DataConfig
+    sources: list[Source]  # data.sources (empty: the main dataroot alone)
+    detections: str  # detector.path
+    detector: str | None  # the detector's name (tag streammotp.detector)
+    cache_dir: str  # paths.cache
+    model: dict[str, Any]  # the resolved model section: what build_model reads and a checkpoint records
+    eval: EvalConfig | None  # the online evaluation's; None with train.online_eval off
+    seed: int
+
+    @classmethod
+    def from_config(cls, cfg) -> TrainInputs:
+        """From the composed root config (``data``, ``detector``, ``paths``, ``model``, ``eval``, ``seed``)."""
+        from omegaconf import OmegaConf
+
+        from streammotp.data import DataConfig
+        from streammotp.data.inputs import detection_path
+        from streammotp.data.sources import parse_sources
+        from streammotp.tracking.evaluate import EvalConfig
+
+        data = DataConfig.from_mapping(OmegaConf.to_container(cfg.data, resolve=True))
+        listed = cfg.data.get("sources")
+        sources = parse_sources(OmegaConf.to_container(listed, resolve=True) if listed else [], data,
+                                str(OmegaConf.select(cfg, "detector.path", default="")))
+        detections = detection_path(cfg)
+        detector = None
+        if "detector" in cfg and cfg.detector is not None:
+            detector = cfg.detector.get("name", None) if hasattr(cfg.detector, "get") else str(cfg.detector)
+        online = OmegaConf.select(cfg, "train.online_eval", default="auto") not in (False, "false", "off", None)
+        model = OmegaConf.to_container(cfg.model, resolve=True)
+        return cls(data, sources, detections, detector, cfg.paths.cache, model,
+                   EvalConfig.from_mapping(cfg.eval) if online else None, int(cfg.seed))
+
+
+class Validator:
+    """The trainer's validation: val window losses + association accuracy (summed over ranks), then the
+    online evaluation (``online``: model -> metrics, or None)."""
+
+    def __init__(self, batches: WindowBatches, train_cfg: TrainConfig, ctx: DistContext,
+                 online: Callable[[nn.Module], dict[str, float]] | None):
+        self.batches, self.train_cfg, self.ctx, self.online = batches, train_cfg, ctx, online
+
+    def __call__(self, obj: nn.Module) -> dict[str, float]:
+        n = len(self.batches)
+        if self.train_cfg.val_max_windows:
+            n = min(n, max(1, self.train_cfg.val_max_windows // self.train_cfg.batch_size))
+        sums = {"loss": 0.0, "loss_track": 0.0, "loss_pred": 0.0, "assoc_correct": 0.0, "assoc_total": 0.0, "n": 0.0}
+        it = self.batches.iterate(0, 0)
+        obj.eval()
+        for _ in range(n):
+            window = next(it).to(self.ctx.device)
+            out = obj(window, None)
+            b = float(window.batch_size[0])
+            for key in ("loss", "loss_track", "loss_pred"):
+                sums[key] += float(out[key]) * b
+            sums["assoc_correct"] += float(out["assoc_correct"])
+            sums["assoc_total"] += float(out["assoc_total"])
+            sums["n"] += b
+        sums = all_reduce_sum(self.ctx, sums)
+        count = max(sums["n"], 1.0)
+        metrics = {f"val_{k}": sums[k] / count for k in ("loss", "loss_track", "loss_pred")}
+        metrics["assoc_acc"] = sums["assoc_correct"] / max(sums["assoc_total"], 1.0)
+        if self.online is not None:
+            metrics.update(self.online(obj.model))
+        return metrics
 
 
 @dataclass
 class Components:
     objective: WindowObjective
     batches: WindowBatches
-    validate: Callable[[nn.Module], dict[str, float]]
+    validate: Validator
     store: Any
     data_hash: str
     detection_hash: str
@@ -88,45 +164,36 @@ def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, 
     return torch.cat(parts)
 
 
-def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None,
-                     run_dir: Path | None = None, init=None) -> Components:
-    """``init``: ``engine.finetune.InitWeights`` to start the model from (fine-tuning), else None."""
-    from omegaconf import OmegaConf
-
-    from streammotp.data import DataConfig, load_frames_from_cfg, make_window_buffer
+def build_components(inputs: TrainInputs, train_cfg: TrainConfig, ctx: DistContext, saved_state: dict | None,
+                     run_dir: Path | None = None, init: InitWeights | None = None) -> Components:
+    """``init``: the model weights to start from (fine-tuning, ``train.init_from``), else None."""
+    from streammotp.data import load_frames, make_window_buffer
     from streammotp.data.sampler import make_source_buffer
-    from streammotp.data.sources import load_with_sources, parse_sources
+    from streammotp.data.sources import load_with_sources
     from streammotp.model import build_model
 
-    data_cfg = cfg.data
-    typed = DataConfig.from_mapping(OmegaConf.to_container(data_cfg, resolve=True))
+    data, sources, seed = inputs.data, inputs.sources, inputs.seed
     # validation and model selection never run on the split motp-eval reports (DataConfig.selection_split)
-    select_split = typed.selection_split
-    seed = int(cfg.seed)
-    stride = int(data_cfg.get("window_stride", 1))
-    listed = data_cfg.get("sources")
-    sources = parse_sources(OmegaConf.to_container(listed, resolve=True) if listed else [], typed,
-                            str(OmegaConf.select(cfg, "detector.path", default="")))
+    select_split = data.selection_split
     if sources:  # training windows from the sources at their weights; validation on the main dataroot
-        store = load_with_sources(typed, cfg.detector.path, sources, cfg.paths.cache, [select_split])
+        store = load_with_sources(data, inputs.detections, sources, inputs.cache_dir, [select_split])
         groups = [store.split_scene_ids(s.split_name(i)) for i, s in enumerate(sources)]
         train_ids = [sid for g in groups for sid in g]
-        buffer = make_source_buffer(store, groups, [s.weight for s in sources], slice_len=int(data_cfg.slice_len),
+        buffer = make_source_buffer(store, groups, [s.weight for s in sources], slice_len=data.slice_len,
                                     batch_size=train_cfg.batch_size, seed=seed, rank=ctx.rank,
-                                    world_size=ctx.world_size, stride=stride)
+                                    world_size=ctx.world_size, stride=data.window_stride)
     else:
-        store = load_frames_from_cfg(cfg)
-        train_ids = store.split_scene_ids(str(data_cfg.train_split))
-        buffer = make_window_buffer(store, train_ids, slice_len=int(data_cfg.slice_len),
+        store = load_frames(data, inputs.detections, inputs.cache_dir)
+        train_ids = store.split_scene_ids(data.train_split)
+        buffer = make_window_buffer(store, train_ids, slice_len=data.slice_len,
                                     batch_size=train_cfg.batch_size, seed=seed, rank=ctx.rank,
-                                    world_size=ctx.world_size, stride=stride)
+                                    world_size=ctx.world_size, stride=data.window_stride)
     val_ids = store.split_scene_ids(select_split)
     if not val_ids:
         raise ValueError(f"split {select_split!r} (data.tune_split, else data.val_split) has no scene to validate on")
     batches = WindowBatches(buffer, train_cfg.batch_size)
 
-    model_cfg = OmegaConf.to_container(cfg.model, resolve=True)
-    model = build_model(model_cfg)
+    model = build_model(inputs.model)
     if init is not None:
         from streammotp.engine.checkpoint import CheckpointError
 
@@ -138,8 +205,8 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
     elif saved_state is None:
         anchors = None
         if ctx.is_main:
-            anchors = fit_anchors(store, train_ids, model.cfg, train_cfg, seed, Path(str(cfg.paths.cache)) / "anchors",
-                                  "sources" if sources else str(data_cfg.train_split))
+            anchors = fit_anchors(store, train_ids, model.cfg, train_cfg, seed, Path(inputs.cache_dir) / "anchors",
+                                  "sources" if sources else data.train_split)
             if anchors is None:
                 anchors = model.core.anchors.detach().clone()
         anchors = broadcast_object(ctx, anchors)
@@ -149,52 +216,26 @@ def build_components(cfg, train_cfg: TrainConfig, ctx: DistContext, saved_state:
                                 frames=store.frames if train_cfg.memory_warmup == "burn_in" else None,
                                 own_birth_score=train_cfg.own_assoc.birth_score, own_max_age=train_cfg.own_assoc.max_age)
 
-    val_buffer = make_window_buffer(store, val_ids, slice_len=int(data_cfg.slice_len), batch_size=train_cfg.batch_size,
-                                    seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=stride, shuffle=False)
-    val_batches = WindowBatches(val_buffer, train_cfg.batch_size)
-    online = _online_evaluator(cfg, train_cfg, store, select_split, ctx,
+    val_buffer = make_window_buffer(store, val_ids, slice_len=data.slice_len, batch_size=train_cfg.batch_size,
+                                    seed=seed, rank=ctx.rank, world_size=ctx.world_size, stride=data.window_stride,
+                                    shuffle=False)
+    online = _online_evaluator(inputs.eval, train_cfg, store, select_split, ctx,
                                None if run_dir is None else Path(run_dir) / "val")
-
-    def validate(obj: nn.Module) -> dict[str, float]:
-        """Val window losses + association accuracy (summed over ranks), then the online evaluation."""
-        n = len(val_batches)
-        if train_cfg.val_max_windows:
-            n = min(n, max(1, train_cfg.val_max_windows // train_cfg.batch_size))
-        sums = {"loss": 0.0, "loss_track": 0.0, "loss_pred": 0.0, "assoc_correct": 0.0, "assoc_total": 0.0, "n": 0.0}
-        it = val_batches.iterate(0, 0)
-        obj.eval()
-        for _ in range(n):
-            window = next(it).to(ctx.device)
-            out = obj(window, None)
-            b = float(window.batch_size[0])
-            for key in ("loss", "loss_track", "loss_pred"):
-                sums[key] += float(out[key]) * b
-            sums["assoc_correct"] += float(out["assoc_correct"])
-            sums["assoc_total"] += float(out["assoc_total"])
-            sums["n"] += b
-        sums = all_reduce_sum(ctx, sums)
-        count = max(sums["n"], 1.0)
-        metrics = {f"val_{k}": sums[k] / count for k in ("loss", "loss_track", "loss_pred")}
-        metrics["assoc_acc"] = sums["assoc_correct"] / max(sums["assoc_total"], 1.0)
-        if online is not None:
-            metrics.update(online(obj.model))
-        return metrics
+    validate = Validator(WindowBatches(val_buffer, train_cfg.batch_size), train_cfg, ctx, online)
 
     index = store.index
     det_hash = str(index.get("detections_sha256", ""))
     if sources:  # every detection file the model trains or validates on
         shas = [det_hash, *(s["detections_sha256"] for s in index["sources"])]
         det_hash = hashlib.sha256(json.dumps(shas).encode()).hexdigest()
-    detector = None
-    if "detector" in cfg and cfg.detector is not None:
-        detector = cfg.detector.get("name", None) if hasattr(cfg.detector, "get") else str(cfg.detector)
     extra = {"data_hash": store.data_hash, "detection_hash": det_hash}
-    return Components(objective, batches, validate, store, store.data_hash, det_hash, detector, extra)
+    return Components(objective, batches, validate, store, store.data_hash, det_hash, inputs.detector, extra)
 
 
-def _online_evaluator(cfg, train_cfg: TrainConfig, store, split: str, ctx: DistContext, out_dir: Path | None):
+def _online_evaluator(eval_cfg: EvalConfig | None, train_cfg: TrainConfig, store, split: str, ctx: DistContext,
+                      out_dir: Path | None):
     """``streammotp.tracking.evaluate_model`` over whole val scenes (rank 0; metrics shared), if it exists."""
-    if train_cfg.online_eval in (False, "false", "off", None):
+    if eval_cfg is None:
         return None
     try:
         from streammotp.tracking import evaluate_model  # the tracking engineer's evaluation path
@@ -208,7 +249,7 @@ def _online_evaluator(cfg, train_cfg: TrainConfig, store, split: str, ctx: DistC
     def run(model: nn.Module) -> dict[str, float]:
         metrics = None
         if ctx.is_main:
-            metrics = {k: float(v) for k, v in evaluate_model(model, store, split, cfg.eval,
+            metrics = {k: float(v) for k, v in evaluate_model(model, store, split, eval_cfg,
                                                                  out_dir).items()}
         return broadcast_object(ctx, metrics) or {}
 
