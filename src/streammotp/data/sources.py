@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
@@ -26,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from tensordict import TensorDict
+
+from streammotp.atomic import atomic_dir
 
 from .config import DataConfig
 from .errors import DataError
@@ -104,12 +105,9 @@ def load_with_sources(data: DataConfig, detections: str | Path, sources: Sequenc
     with filelock.FileLock(str(root / f"{key}.lock")):
         if not (final / "index.json").is_file():
             shutil.rmtree(final, ignore_errors=True)
-            tmp = root / f"{key}.tmp-{os.getpid()}"
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp.mkdir()
-            _combined_frames(stores, tmp / "td")
-            (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
-            os.replace(tmp, final)
+            with atomic_dir(final) as tmp:
+                _combined_frames(stores, tmp / "td")
+                (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
     return FrameStore(TensorDict.load_memmap(str(final / "td")), index, final)
 
 

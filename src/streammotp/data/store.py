@@ -32,6 +32,7 @@ import torch
 from tensordict import TensorDict
 
 from streammotp import cachetrust
+from streammotp.atomic import atomic_dir
 from streammotp.nusc.jsonfile import parse_json
 
 from .config import DataConfig
@@ -187,12 +188,9 @@ def load_frames(
                 shutil.rmtree(final)
         except OSError:  # e.g. another user's entry: not ours to replace, so this run goes without the cache
             return FrameStore(frames, index)
-        tmp = root / f"{key}.tmp-{os.getpid()}"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
-        frames.memmap(prefix=str(tmp / "td"))
-        (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
-        os.replace(tmp, final)
+        with atomic_dir(final) as tmp:
+            frames.memmap(prefix=str(tmp / "td"))
+            (tmp / "index.json").write_text(json.dumps(index), encoding="utf-8")
         return _open(final, key)
 
 

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from streammotp.atomic import fsync_dir, write_atomic
 from streammotp.cli_errors import InputError
 
 FORMAT_VERSION = 1
@@ -40,17 +41,6 @@ log = logging.getLogger(__name__)
 
 class CheckpointError(InputError, RuntimeError):
     """A checkpoint file is missing, torn, truncated or not a streammotp checkpoint."""
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _payload_digest(blob: bytes) -> str:
@@ -71,18 +61,8 @@ def save_atomic(state: Mapping[str, Any], path: str | Path) -> Path:
     torch.save(dict(state), buf)
     blob = buf.getvalue()
     wrapped = {_DIGEST_KEY: _payload_digest(blob), "payload": torch.frombuffer(bytearray(blob), dtype=torch.uint8)}
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(wrapped, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)
+    write_atomic(path, lambda fh: torch.save(wrapped, fh), mode=0o600)
+    fsync_dir(path.parent)
     return path
 
 
@@ -124,7 +104,7 @@ def save_last(state: Mapping[str, Any], folder: str | Path) -> Path:
     if last.exists():
         os.replace(last, folder / PREVIOUS)
     os.replace(tmp, last)
-    _fsync_dir(folder)
+    fsync_dir(folder)
     return last
 
 

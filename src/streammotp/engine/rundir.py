@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+from streammotp.atomic import write_text_atomic
 from streammotp.cli_errors import InputError
 from streammotp.engine.checkpoint import BEST, LAST, PREVIOUS
 
@@ -60,9 +61,7 @@ def claim_run_dir(run_dir: str | Path, *, resume: bool = False, heartbeat_s: flo
                               f"{', '.join(checkpoints)}); start this one elsewhere (hydra.run.dir=...) or continue "
                               f"that one (resume=...)")
         text = f"pid {os.getpid()} on {socket.gethostname()} at {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
-        tmp = run_dir / f"{MARKER}.{os.getpid()}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, marker)
+        write_text_atomic(marker, text)
     stop = threading.Event()
     _HELD[run_dir] = (text, stop)
     threading.Thread(target=_beat, args=(marker, text, stop, heartbeat_s), name="run-claim-heartbeat",

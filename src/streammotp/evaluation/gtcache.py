@@ -230,21 +230,12 @@ def _from_arrays(meta: dict, arrays: dict[str, np.ndarray]) -> GroundTruth:
 
 
 def _write_atomic(path: Path, write) -> None:
-    """``write(f)`` into a temp file beside ``path``, fsync, rename over it; a folder that cannot be written
-    (read-only, full) only costs speed."""
-    import tempfile  # only when writing: a cache hit should not pay for its import
+    """:func:`streammotp.atomic.write_atomic`, where a folder that cannot be written (read-only, full) only
+    costs speed."""
+    from streammotp.atomic import write_atomic  # only when writing: a cache hit should not pay for its import
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        write_atomic(path, write, mode=0o600)
     except OSError:
         pass

@@ -35,7 +35,6 @@ from __future__ import annotations
 import hashlib
 import json
 import mmap
-import os
 import sys
 import threading
 from dataclasses import dataclass
@@ -44,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from streammotp.atomic import write_atomic
 from streammotp.evaluation.jsonio import orjson as _orjson
 from streammotp.evaluation.prediction_columns import check_meta, entry_arrays, track_codes
 from streammotp.evaluation.prediction_json import read_cut
@@ -167,28 +167,13 @@ def build_sidecar(data: bytes) -> dict[str, np.ndarray] | None:
             "probs": probs, "modes": modes}
 
 
-def _write_atomic(path: Path, write) -> None:
-    """``write(f)`` into a temp file of its own beside ``path`` (concurrent writers do not share one), fsync,
-    rename over ``path``: readers see the old file or the new one, never a part."""
-    tmp = path.with_name(f"{path.name}.{os.getpid()}-{os.urandom(4).hex()}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def write_prediction_file(path: str | Path, doc: dict[str, Any], *, sidecar: bool = True) -> Path:
     """Write the prediction file ``doc`` as strict JSON at ``path`` and (``sidecar``) its companion beside it,
     each atomically (temp file, fsync, rename). A companion that cannot be built (orjson missing, a doc
     the fast reader refuses) is not written, and an old one at its path is removed."""
     path = Path(path)
     data = json.dumps(doc, allow_nan=False).encode()
-    _write_atomic(path, lambda f: f.write(data))
+    write_atomic(path, lambda f: f.write(data))
     _write_sidecar(path, data if sidecar else None)
     return path
 
@@ -207,7 +192,7 @@ def _write_sidecar(path: Path, data: bytes | None) -> Path | None:
     if arrays is None:
         side.unlink(missing_ok=True)
         return None
-    _write_atomic(side, lambda f: write_records(f, arrays))
+    write_atomic(side, lambda f: write_records(f, arrays))
     return side
 
 

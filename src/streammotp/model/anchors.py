@@ -3,13 +3,13 @@
 import hashlib
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Callable
 
 import torch
 from torch import Tensor
+
+from streammotp.atomic import write_atomic
 
 
 def compute_anchors(endpoints: Tensor, k: int, seed: int, iters: int = 50) -> Tensor:
@@ -59,10 +59,5 @@ def load_or_compute_anchors(cache: str | Path, key: dict, endpoints_fn: Callable
             return blob["anchors"]
     anchors = compute_anchors(endpoints_fn(), k, seed)
     cache.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=cache.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        torch.save({"tag": tag, "anchors": anchors}, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, cache)
+    write_atomic(cache, lambda f: torch.save({"tag": tag, "anchors": anchors}, f), mode=0o600)
     return anchors

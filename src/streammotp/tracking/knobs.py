@@ -8,13 +8,11 @@ given on the command line > the saved knobs > conf/.
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import fields
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from streammotp.atomic import write_json_atomic
 from streammotp.nusc.jsonfile import parse_json
 
 PREFIX = "tracker_knobs-"
@@ -38,13 +36,7 @@ def save_knobs(path: str | Path, knobs: Mapping[str, Any], meta: Mapping[str, An
     if unknown:
         raise ValueError(f"not tracker knobs: {unknown}; known: {sorted(known_knobs())}")
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump({**meta, "knobs": dict(knobs)}, f, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
+    return write_json_atomic(path, {**meta, "knobs": dict(knobs)}, mode=0o600, indent=1)
 
 
 def load_knobs(path: str | Path) -> dict[str, Any]:

@@ -9,13 +9,12 @@ motp-score then skips parsing the modes).
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
+from streammotp.atomic import write_json_atomic
 from streammotp.evaluation.prediction_sidecar import write_prediction_file
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import yaw_to_quaternion
@@ -151,15 +150,7 @@ class ResultsCollector:
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        return (write_json_atomic(out / TRACKING_FILE, self.tracking_json()),
+        return (write_json_atomic(out / TRACKING_FILE, self.tracking_json(), allow_nan=False),
                 write_prediction_file(out / PREDICTION_FILE, self.prediction_json()))
 
 
-def write_json_atomic(path: Path, obj: dict) -> Path:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(json.dumps(obj, allow_nan=False))  # one shot: the C encoder (json.dump streams in pure Python)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path

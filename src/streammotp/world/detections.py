@@ -19,14 +19,13 @@ devkit-style GT velocity.
 
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
+from streammotp.atomic import write_json_atomic
 from streammotp.nusc.classes import DETECTION_CLASSES
 from streammotp.nusc.geometry import wrap_angle, yaw_to_quaternion
 from streammotp.world.config import _build
@@ -392,7 +391,4 @@ def write_detections(path: Path, results: dict[str, list[dict]]) -> None:
     """The submission file: ``meta`` + ``results`` (every sample present, possibly with an empty list)."""
     meta = {"use_camera": False, "use_lidar": True, "use_radar": False, "use_map": False, "use_external": False}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    with open(tmp, "w") as f:
-        f.write(json.dumps({"meta": meta, "results": results}, separators=(",", ":")))
-    os.replace(tmp, path)
+    write_json_atomic(path, {"meta": meta, "results": results}, fsync=False, separators=(",", ":"))

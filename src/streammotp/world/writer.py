@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import json
-import os
 import struct
 import zlib
 from dataclasses import dataclass
@@ -20,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from streammotp.atomic import write_json_atomic
 from streammotp.nusc.classes import category_to_tracking_name
 from streammotp.nusc.geometry import yaw_to_quaternion
 from streammotp.nusc.splits import devkit_literals, predefined_splits
@@ -242,7 +241,4 @@ class DatarootWriter:
 
 
 def _dump(path: Path, obj: object) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(json.dumps(obj, separators=(",", ":")))  # dumps uses the C encoder; dump does not
-    os.replace(tmp, path)
+    write_json_atomic(path, obj, fsync=False, separators=(",", ":"))
