@@ -21,7 +21,7 @@ from pathlib import Path
 
 from streammotp.train import CONF_DIR
 
-# (key, higher is better) in the order the table shows them; DESIGN.md metric names.
+# (key, higher is better) in the order the table shows them; metric names of docs/design.md.
 TABLE = [("amota", True), ("amotp", False), ("mota", True), ("recall", True), ("ids", False), ("frag", False),
          ("minade_k1_3s", False), ("minade_k6_3s", False), ("minfde_k6_3s", False), ("mr_k6_3s", False),
          ("minade_k1_6s", False), ("minade_k6_6s", False), ("minfde_k6_6s", False), ("mr_k6_6s", False),

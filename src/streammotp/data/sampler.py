@@ -3,7 +3,7 @@
 A *window* is ``k = data.slice_len`` consecutive keyframes of one scene; window starts are every
 ``data.window_stride`` frames (1 = the paper's sliding window). :class:`WindowSampler` visits every
 window exactly once per epoch in a seeded random order (no ``SliceSampler``: it samples with
-replacement, and its without-replacement variant takes one slice per scene per pass, see STACK.md).
+replacement, and its without-replacement variant takes one slice per scene per pass, docs/design.md).
 
 Usage (the training engine)::
 

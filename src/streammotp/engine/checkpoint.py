@@ -1,6 +1,6 @@
 """Checkpoints: one file, written atomically, loadable with ``torch.load(weights_only=True)``.
 
-Contents (DESIGN.md "Formats"): ``format_version``, ``model``, ``optimizer``, ``scheduler`` (state
+Contents (docs/design.md, "File formats"): ``format_version``, ``model``, ``optimizer``, ``scheduler`` (state
 dicts), ``scaler`` (AMP, may be None), ``epoch`` (completed epochs), ``step`` (optimizer steps),
 ``rng`` (torch/numpy/python states as tensors), ``sampler`` (per-rank window-sampler state, a list
 indexed by rank), ``world_size``, ``config`` (resolved config, plain dict), ``mlflow_run_id``,

@@ -1,7 +1,7 @@
 """Official-exact nuScenes tracking and prediction metrics (``motp-score``); numpy only, starts fast.
 
 ``score(dataroot, version, split, results, predictions=None, *, tp_recall=None, classes=None)``
-returns DESIGN.md's metric keys; ``load_ground_truth`` reads a split's GT once for reuse.
+returns the metric keys of docs/design.md; ``load_ground_truth`` reads a split's GT once for reuse.
 """
 
 from streammotp.evaluation.api import load_ground_truth, score

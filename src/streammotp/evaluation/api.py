@@ -52,7 +52,7 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
           classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None,
           use_sidecar: bool = True, splits_file: str | Path | None = None) -> dict[str, float]:
     """Tracking metrics of ``results`` (a nuScenes tracking submission: path or parsed dict) and, with
-    ``predictions``, the prediction metrics; keys as DESIGN.md's metric table.
+    ``predictions``, the prediction metrics; keys as in docs/design.md, 'Metric keys'.
 
     ``classes`` restricts the *prediction* metrics (e.g. ``VEHICLE_CLASSES`` for the paper's
     Setting 2; tracking always covers the 7 classes, as the devkit does). ``tp_recall`` (e.g. 0.6)

@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--splits-file", default=None,
                    help="custom splits {name: [scene names]} from this file instead of <dataroot>/<version>/splits.json")
     p.add_argument("--results", required=True, help="tracking submission JSON (nuScenes tracking format)")
-    p.add_argument("--predictions", help="prediction file JSON (DESIGN.md 'Formats')")
+    p.add_argument("--predictions", help="prediction file JSON (docs/design.md, 'File formats')")
     p.add_argument("--tp-recall", type=_parse_tp_recall, default=None,
                    help="prediction metrics only on detections above the score threshold reaching this recall (paper: 0.6)")
     p.add_argument("--classes", type=_parse_classes, default=TRACKING_CLASSES,

@@ -1,6 +1,6 @@
 """Prediction metrics (minADE, minFDE, miss rates, tc) on the detections matched to filtered GT.
 
-Scoring rules (DESIGN.md): GT boxes of the evaluated classes, filtered as the tracking evaluation
+Scoring rules (docs/design.md): GT boxes of the evaluated classes, filtered as the tracking evaluation
 filters them; per sample and class, predicted boxes are visited in descending ``tracking_score``
 (file order among ties) and each takes the nearest unmatched GT box closer than 2 m. A matched pair
 is scored at horizon H when its GT instance has a full future of 2H keyframes (the devkit's
@@ -199,7 +199,7 @@ def _load_predictions(path, gt: GroundTruth, use_sidecar: bool, digest: JsonDige
 
 def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
                       _texts: ModeTexts | None = None) -> PredictionFile:
-    """Validated prediction file (DESIGN.md 'Formats'); the first bad entry is named.
+    """Validated prediction file (docs/design.md, 'File formats'); the first bad entry is named.
 
     With ``_texts`` (:func:`load_predictions` only), ``data`` is a cut document whose entries' ``modes``
     are the references ``0 .. N-1`` in file order (checked by :func:`.prediction_json.ref_shape`)."""
@@ -478,7 +478,7 @@ def check_tp_recall(value: float | None, name: str = "tp_recall") -> float | Non
 def evaluate_prediction(pf: PredictionFile, gt: GroundTruth, classes: tuple[str, ...] = TRACKING_CLASSES,
                         tp_recall: float | None = None, horizons_s: tuple[int, ...] = HORIZONS_S,
                         ks: tuple[int, ...] = TOP_K) -> tuple[dict[str, float], dict[int, list[tuple[PredEntry, str]]]]:
-    """Metric dict (DESIGN.md keys) and, per horizon, the scored (entry, GT annotation) pairs."""
+    """Metric dict (docs/design.md keys) and, per horizon, the scored (entry, GT annotation) pairs."""
     tp_recall = check_tp_recall(tp_recall)
     with paused_gc():
         return _evaluate_prediction(pf, gt, classes, tp_recall, horizons_s, ks)

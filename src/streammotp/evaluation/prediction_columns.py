@@ -1,4 +1,4 @@
-"""Prediction file entries (DESIGN.md 'Formats') as checked arrays: the conversion the JSON reader and the
+"""Prediction file entries (docs/design.md, 'File formats') as checked arrays: the conversion the JSON reader and the
 companion writer share, so a file has the same values whichever of them read it.
 
 Nothing here needs the GT: the split decides only which samples' entries are scored

@@ -1,6 +1,6 @@
 """The binary companion ("side-car") of a prediction file: its entries as arrays, so scoring parses no JSON.
 
-``predictions.json`` stays the canonical file (DESIGN.md 'Formats'); ``predictions.json.sidecar`` beside
+``predictions.json`` stays the canonical file (docs/design.md, 'File formats'); ``predictions.json.sidecar`` beside
 it is an optional accelerator written by :func:`write_prediction_file` (motp-eval's writer). It is
 ``.npy`` records (``numpy.lib.format``, read with ``allow_pickle=False``) back to back, in this order
 (not an ``.npz``: a zip member is read through a CRC check and a copy, a plain record straight into its

@@ -1,6 +1,6 @@
 """A local ``mlflow server`` on 127.0.0.1 that owns the sqlite store while a parallel sweep runs.
 
-Several processes writing one sqlite file hit "database is locked" and migration races (STACK.md):
+Several processes writing one sqlite file hit "database is locked" and migration races (docs/design.md):
 a parallel sweep logs through one server process instead. Started and stopped by the sweep command
 when no tracking server is configured.
 """

@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 from streammotp.experiments.history import RunRecord
 
 PAPER_METRIC_FAMILIES = ("amota", "amotp", "mota", "minade", "minfde", "mr", "tc")
-"""The columns of the paper's tables, in order (DESIGN.md metric keys, resolved per family)."""
+"""The columns of the paper's tables, in order (docs/design.md metric keys, resolved per family)."""
 
 LOWER_IS_BETTER = re.compile(r"^(amotp|motp|faf|ids|frag|fp|fn|ml|minade|minfde|mr|mrfde|tc|loss)")
 
 
 def lower_is_better(metric: str) -> bool:
-    """Direction of a DESIGN.md metric key: errors, counts of mistakes and losses go down."""
+    """Direction of a metric key (docs/design.md): errors, counts of mistakes and losses go down."""
     return bool(LOWER_IS_BETTER.match(metric))
 
 
@@ -31,7 +31,7 @@ def _horizon_of(key: str) -> float:
 
 
 def default_metrics(runs: list[RunRecord], k: int = 6, horizon: float | None = None) -> list[str]:
-    """DESIGN.md keys for the paper's columns, as present in ``runs``.
+    """Metric keys (docs/design.md) for the paper's columns, as present in ``runs``.
 
     Prediction families resolve to ``<family>_k{k}_{H}s`` (``tc_{H}s``) at ``horizon`` or, when
     None, at the shortest horizon any run logged. Families no run has are left out.

@@ -6,7 +6,7 @@ frame t as the observation of step t (detections, ego pose, timestamp, ...). The
 ``done``. Wrapped with ``InitTracker`` (``is_init`` at the scene start) and the policy's primers
 (``TensorDictPrimer`` of the tracker bank and the model state), ``env.rollout(policy=...)`` runs the
 scene online with all state carried in the TensorDict: without the primer torchrl drops the
-``("next", ...)`` state silently (STACK.md), which ``make_env`` guards against.
+``("next", ...)`` state silently (docs/design.md), which ``make_env`` guards against.
 """
 
 from __future__ import annotations

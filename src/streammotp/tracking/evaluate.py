@@ -256,7 +256,7 @@ def evaluate_tracker(tracker, store, split: str, cfg: EvalConfig, out_dir: str |
 @torch.no_grad()
 def evaluate_model(model, store, split: str, eval_cfg: EvalConfig | Mapping[str, Any],
                    out_dir: str | Path | None = None) -> dict[str, float]:
-    """Validation entry for the trainer: DESIGN.md metric keys (+ ``ms_per_frame``) of ``model`` on ``split``."""
+    """Validation entry for the trainer: metric keys (docs/design.md) (+ ``ms_per_frame``) of ``model`` on ``split``."""
     cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
     model = getattr(model, "module", model)  # DDP / compiled wrappers hold the StreamMOTP as .module
     was_training = model.training

@@ -2,7 +2,7 @@
 
 `tracking_results.json`: the nuScenes tracking submission (every sample of the split present, at most
 `max_boxes` per sample by descending tracking_score, tracking_name one of the 7 classes).
-`predictions.json`: DESIGN.md "Formats" (global xy modes K x T x 2 and their probabilities), written with
+`predictions.json`: docs/design.md, "File formats" (global xy modes K x T x 2 and their probabilities), written with
 its binary companion `predictions.json.sidecar` (:mod:`streammotp.evaluation.prediction_sidecar`:
 motp-score then skips parsing the modes).
 """

@@ -1,6 +1,6 @@
 """What a picture is drawn from: a dataroot's GT, a tracking submission and a prediction file.
 
-Only DESIGN.md's file formats are read, so any run's files (ours, the Kalman baseline's, or a
+Only the file formats of docs/design.md are read, so any run's files (ours, the Kalman baseline's, or a
 submission from elsewhere) can be drawn. Errors name the file and the first bad entry.
 """
 
@@ -94,7 +94,7 @@ def load_boxes(path: str | Path, sample_tokens: list[str], *, tracking: bool = T
 
 
 def load_predictions(path: str | Path, sample_tokens: list[str]) -> dict[str, FramePredictions]:
-    """Predicted modes of the given samples (DESIGN.md prediction file)."""
+    """Predicted modes of the given samples (docs/design.md prediction file)."""
     path = Path(path)
     data = _load_json(path, "prediction")
     res = data["results"]
