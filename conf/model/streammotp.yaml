@@ -1,7 +1,7 @@
 # StreamMOTP (paper section III). Fields of streammotp.model.config.ModelConfig; lengths in m, times in s.
-# The paper gives no widths. This default runs one online step at 200 objects within 50 ms on one CPU core
-# (bench/bench_model.py); model=streammotp_deep (D = 128, 8 heads, 16 neighbours, 2 decoder layers) is ~2x
-# slower. 3-epoch A/B on the synthetic default: README, "Model sizes".
+# The paper gives no widths: sized so one online step at 200 objects fits a 50 ms budget on one CPU core
+# (python -m bench bench_model); model=streammotp_deep is the wider, deeper one. Sizes compared: README,
+# "Model sizes".
 name: streammotp
 dim: 96               # D, latent width
 heads: 4
@@ -32,7 +32,7 @@ uncertainty_floor: 0.0  # U >= floor (softplus), so e^-U <= 1: U can only discou
                         # (-bound, bound) as printed; that collapses onto the dustbins (losses.tracking_loss)
 track_loss: nll       # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heteroscedastic: (-A_opt e^-U + U) . A_g / N_m,
                       # the paper's form; its optimum U = log(-A_opt) weighs each entry by 1/NLL, so the hard matches
-                      # starve and the plan drifts onto the dustbins even with the floor (measured: docs in losses.py)
+                      # starve and the plan drifts onto the dustbins even with the floor (docs/tracking.md)
 motion_prior: none    # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
 free_modes: 0         # ... how many of the K modes (the last ones) stay absolute, off the prior
 pred_loss: wta        # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)

@@ -1,6 +1,6 @@
-# The wider and deeper StreamMOTP (`model=streammotp_deep`, the default before 2026-12-13): D = 128, twice the
-# heads and neighbours and a second decoder layer over conf/model/streammotp.yaml; for GPU training. About 2x
-# the default's online step on CPU (bench/bench_model.py --widths); the 3-epoch A/B is in README "Model sizes".
+# The wider and deeper StreamMOTP (`model=streammotp_deep`): D = 128, twice the heads and neighbours and a
+# second decoder layer over conf/model/streammotp.yaml; for GPU training. Its cost and the A/B against the
+# default: README "Model sizes" (python -m bench bench_model --widths measures it here).
 defaults:
   - streammotp
   - _self_

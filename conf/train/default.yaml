@@ -33,7 +33,7 @@ burn_in_frames: 4
 device: auto             # auto | cpu | cuda
 amp: auto                # auto = on with CUDA (bf16 when supported, else fp16 + GradScaler) | true | false
 threads: 1               # CPU threads per process (0 = torch default). 1: these small tensors gain little
-                         # from intra-op threads, and on busy cores OpenMP threads spin-wait (seen: 20x slower)
+                         # from intra-op threads, and on busy cores OpenMP threads spin-wait
 deterministic: true      # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
 max_minutes: null        # wall-clock budget; when spent: checkpoint, final validation, run ends FINISHED
 val_every: 1             # validate every N epochs (and after the last one)

@@ -2,7 +2,7 @@
 # have no velocities): python -m streammotp.tracking.tune --preset legacy --grid @conf/tune/kalman_real.yaml
 # --no-predictions --dataroot ../shared/data/nuscenes-mini-keyframes --version v1.0-mini --split mini_train
 # --detections ../shared/data/nuscenes-mini-keyframes/detections/megvii_mini_train.json
-# (72 points; best AMOTA 0.595 on mini_train, tuned and measured on the same scenes; docs/real_data.md).
+# (72 points; tuned and measured on the same scenes; results: docs/real_data.md).
 defaults:
   - legacy
   - _self_

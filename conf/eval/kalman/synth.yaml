@@ -2,9 +2,9 @@
 # detections): python -m streammotp.tracking.tune --preset legacy --dataroot data/synth --split synth_tune
 # --detections data/synth/detections/centerpoint.json --grid '{"match_scale": [1.0, 1.5], "max_age": [4, 8, 12],
 # "min_hits": [1, 2], "birth_score": [0.3, 0.5], "report_coasted": [false, true], "track_score_hits": [0.0, 3.0]}'
-# (96 points; best AMOTA 0.874 on synth_tune). unknown_velocity_speed (tracks born without a velocity only,
-# so the above is unchanged): of {6, 10, 15} m/s for cars (other classes in proportion) on synth_tune with
-# every velocity of centerpoint.json set to 0, the best (AMOTA 0.800 without, 0.838 with).
+# (96 points). unknown_velocity_speed (tracks born without a velocity only, so the above is unchanged): the
+# best of {6, 10, 15} m/s for cars (other classes in proportion) on synth_tune with every velocity of
+# centerpoint.json set to 0. Results: docs/tracking.md.
 defaults:
   - legacy
   - _self_

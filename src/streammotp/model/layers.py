@@ -9,7 +9,7 @@ NEG = -1e9
 """Logit of a masked entry (finite, so a fully masked row stays NaN-free)."""
 EXP_FLOOR = -80.0
 """Floor of ``x - max`` before ``exp``: torch's CPU ``exp`` leaves its vectorised path for inputs that
-underflow (below about -87 in float32, masked -1e9 included) and runs 50-200x slower there; the floor
+underflow (below about -87 in float32, masked -1e9 included) and runs far slower there; the floor
 keeps it on the fast path, and ``exp(-80)`` (2e-35) vanishes next to the maximum's 1 in any sum."""
 
 
@@ -162,8 +162,8 @@ class MaskedAttention(nn.Module):
 
 def masked_softmax(scores: Tensor, valid: Tensor | None) -> Tensor:
     """Softmax over the last dimension with invalid entries (``valid`` broadcasts, False) at zero weight; a slice with
-    no valid entry is all zeros. Written out because torch's CPU softmax is ~5x slower on the short
-    (6-16 keys) dimensions of neighbour and mode attention."""
+    no valid entry is all zeros. Written out because torch's CPU softmax is slow on the short (6-16 keys)
+    dimensions of neighbour and mode attention (docs/design.md)."""
     if valid is not None:
         scores = scores.masked_fill(~valid, NEG)
     e = torch.exp((scores - scores.amax(-1, keepdim=True)).clamp_min(EXP_FLOOR))

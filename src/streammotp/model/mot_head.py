@@ -108,8 +108,7 @@ def bound_uncertainty(raw: Tensor, floor: float | None, bound: float | None) -> 
     ``floor + softplus`` then a soft tanh cap at ``bound``: U >= 0 keeps the weight e^-U <= 1, so U can
     only discount an entry, never amplify it. Without the floor, U -> -bound on the many easy dustbin
     entries (FP proposals: log A_opt ~ 0) earns -bound per entry and weighs them e^bound (~400x at 6)
-    against the matches, and training collapses onto the dustbin (measured: 98% of a matched
-    tracklet's mass on its dustbin, loss_track < 0).
+    against the matches, and training collapses onto the dustbin (docs/tracking.md, "Model switches").
     """
     if floor is None:
         return raw if bound is None else bound * torch.tanh(raw / bound)
