@@ -7,6 +7,7 @@ from torchrl.envs.utils import step_mdp
 from model_fixtures import make_window, pad_window
 from streammotp.model import ModelConfig, build_model, rollout, window_loss
 from streammotp.model.losses import frame_losses
+from streammotp.model.streaming import final_state
 
 SMALL = dict(dim=32, heads=4, num_layers=1, pred_layers=1, num_modes=3)
 
@@ -31,6 +32,22 @@ def test_loss_at_frame_3_reaches_inputs_of_frame_1(window, memory_len):
     else:
         assert g[:, 0].abs().sum() == 0         # no memory: frames are independent
     assert g[:, 2].abs().sum() > 0
+
+
+def test_final_state_is_the_memory_rollout_carries(window):
+    """A burn-in's state (``final_state`` over the first frames) continues a rollout exactly where the
+    uninterrupted rollout over all frames would be: same outputs at the last frame."""
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(**SMALL, memory_len=2)).eval()
+    with torch.no_grad():
+        whole = rollout(model, window)
+        state = final_state(model, window[:, :2])
+        rest = window[:, 2:].clone(recurse=False)
+        rest.set("state", state.unsqueeze(1))
+        cont = rollout(model, rest)
+    assert state.get("mem_mask").any()  # the burn-in left something in the memory
+    for key in (("out", "log_plan"), ("out", "pred_det"), ("out", "prob_det"), ("out", "pred_trk")):
+        torch.testing.assert_close(cont.get(key)[:, 0], whole.get(key)[:, 2], rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("training", [False, True])

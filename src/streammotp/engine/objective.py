@@ -46,7 +46,7 @@ class WindowObjective(nn.Module):
 
     def _burn_in(self, window: TensorDictBase, keep_prob: float | None) -> TensorDictBase:
         """Window with ``state`` set from a gradient-free pass over the preceding frames."""
-        from streammotp.model import rollout
+        from streammotp.model.streaming import final_state
 
         w = self.burn_in_frames
         row0 = window.get("sample_idx")[:, 0].long().cpu()
@@ -55,7 +55,7 @@ class WindowObjective(nn.Module):
         prefix = self._frames[idx.reshape(-1)].reshape(*idx.shape).to(window.device)
         prefix.set("is_init", (idx == first[:, None]).unsqueeze(-1).to(window.device))
         with torch.no_grad():
-            state = _final_state(self.model, prefix, keep_prob)
+            state = final_state(self.model, prefix, keep_prob)
         window = window.clone(recurse=False)
         is_init = window.get("is_init").clone()
         is_init[:, 0] = (window.get("frame_idx")[:, 0] == 0).reshape(-1, *is_init.shape[2:])
@@ -80,18 +80,3 @@ class WindowObjective(nn.Module):
                 tracklet_labels(out), out.get(("det", "gt_inst")).long())
         return {**losses, "assoc_correct": correct.float(), "assoc_total": total.float()}
 
-
-def _final_state(model, frames: TensorDictBase, keep_prob: float | None) -> TensorDictBase:
-    """State after stepping ``model`` through ``frames [B, w]`` (det/id = GT instance)."""
-    b, w = frames.batch_size[:2]
-    state = None
-    for t in range(w):
-        td = frames[:, t].clone(recurse=False)
-        td.set(("det", "id"), td.get(("det", "gt_inst")))
-        if keep_prob is not None:
-            td.set("mem_keep_prob", torch.full((b,), float(keep_prob), device=td.device))
-        if state is not None:
-            td.set("state", state)
-        td = model.step(td)
-        state = td.get(("next", "state"))
-    return state

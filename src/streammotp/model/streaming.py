@@ -1,5 +1,6 @@
 """Rollout of the step over a window ``[B, k]`` with gradients through all k steps, and its loss."""
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import torch
@@ -24,20 +25,37 @@ def rollout(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | No
     """Run ``model.step`` over ``window [B, k]`` in order, carrying ``("next", "state")`` to the next step
     (what torchrl's ``step_mdp`` does). ``det/id`` defaults to ``det/gt_inst`` (training). The state
     is not detached, so a loss at frame t back-propagates into frames < t. The first step starts from
-    an empty state; ``is_init`` clears it inside the window too. Returns ``[B, k]`` TensorDict: the
-    frames with their ``out/*`` (``state`` left out).
+    the window's ``state`` if it has one, else from an empty state; ``is_init`` clears it inside the
+    window too. Returns ``[B, k]`` TensorDict: the frames with their ``out/*`` (``state`` left out).
 
     ``own_prob``: each row is, with this probability, trained on its own association: from its second
     frame on its tracklets, and in every frame its memory ids, come from the model's association of the
     previous frame instead of the GT's (:mod:`.self_tracking`).
     """
+    steps = [td.exclude("state", "next") for td in _steps(model, window, mem_keep_prob, own_prob, own)]
+    return torch.stack(steps, dim=1)
+
+
+def final_state(model: StreamMOTP, frames: TensorDictBase, mem_keep_prob: float | None = None) -> TensorDictBase:
+    """The ``("next", "state")`` [B] after :func:`rollout` over ``frames [B, w]`` (GT association), e.g. the
+    memory a burn-in over the frames before a training window leaves."""
+    td = None
+    for td in _steps(model, frames, mem_keep_prob):
+        pass
+    if td is None:
+        raise ValueError(f"final_state needs at least one frame; got frames of shape {tuple(frames.batch_size)}")
+    return td.get(("next", "state"))
+
+
+def _steps(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | None = None,
+           own_prob: float = 0.0, own: OwnAssociation | None = None) -> Iterator[TensorDictBase]:
+    """:func:`rollout`'s steps one by one, each frame's TensorDict with its ``out/*`` and ``("next", "state")``."""
     b, k = window.batch_size[:2]
     own_rows = None
     if own_prob > 0 and k > 1:
         own_rows = torch.rand(b) < own_prob
         own = own or OwnAssociation()
     state = prev = prev_ids = None
-    steps = []
     for t in range(k):
         td = window[:, t].clone(recurse=False)
         if own_rows is not None and ("trk", "gt_inst") not in td.keys(True):
@@ -48,7 +66,7 @@ def rollout(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | No
         if ("det", "id") not in td.keys(include_nested=True):
             td.set(("det", "id"), td.get(("det", "gt_inst")))
         if mem_keep_prob is not None:
-            td.set("mem_keep_prob", torch.full((b,), float(mem_keep_prob)))
+            td.set("mem_keep_prob", torch.full((b,), float(mem_keep_prob), device=td.device))
         if state is not None:
             td.set("state", state)
         if own_rows is None:
@@ -60,8 +78,7 @@ def rollout(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | No
             td = model.writer(td)
             prev = td
         state = td.get(("next", "state"))
-        steps.append(td.exclude("state", "next"))
-    return torch.stack(steps, dim=1)
+        yield td
 
 
 def window_loss(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | None = None,
