@@ -72,6 +72,42 @@ def test_one_step_needs_the_challenge_agent_list_and_keeps_only_its_agents(synth
     assert sum(map(len, tracked.values())) > sum(map(len, pred["results"].values()))
 
 
+class _StandStill:
+    """A third tracker, written against ``SceneTracker`` only: every detection a new track, one future
+    standing still."""
+
+    num_modes, future_len = 1, 4
+
+    def reset(self) -> None:
+        self.frames = 0
+
+    def step(self, frame):
+        from streammotp.tracking.boxes import TrackedBoxes, frame_detections
+
+        d = frame_detections(frame)
+        n = len(d)
+        self.frames += 1
+        modes = np.repeat(d.xyz[:, None, None, :2], self.future_len, axis=2)
+        return TrackedBoxes(d.xyz, d.wlh, d.yaw, d.vel, d.cls, d.score, np.arange(n) + 1000 * self.frames, d.slot,
+                            modes=modes, probs=np.ones((n, 1)))
+
+    def counters(self) -> dict[str, float]:
+        return {"stand_still_frames": float(self.frames)}
+
+
+def test_a_third_tracker_needs_only_the_scene_tracker_protocol(synth_dataroot, tmp_path):
+    from streammotp.tracking.evaluate import evaluate_tracker
+
+    store = synth_store(synth_dataroot, "gt", cache=tmp_path / "cache", splits=("synth_val",))
+    metrics, files = evaluate_tracker(_StandStill(), store, "synth_val", EvalConfig(score=False, export_devkit=False),
+                                      tmp_path / "out", method="stand_still")
+    pred = json.loads(files["predictions"].read_text())
+    assert pred["meta"] == {"dt": 0.5, "horizon": 4, "k": 1, "method": "stand_still"}  # cut to its future_len
+    entries = [e for v in pred["results"].values() for e in v]
+    assert entries and all(np.shape(e["modes"]) == (1, 4, 2) for e in entries)
+    assert metrics["stand_still_frames"] > 0  # its counters are reported beside the metrics
+
+
 @pytest.mark.slow
 def test_motp_eval_on_a_trained_checkpoint_end_to_end(synth_dataroot, tmp_path):
     root = tmp_path / "home"

@@ -24,7 +24,7 @@ from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
-from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, run_split
+from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, SceneTracker, run_split
 from streammotp.tracking.writers import ResultsCollector, check_top_mode
 
 log = logging.getLogger(__name__)
@@ -148,13 +148,12 @@ class _AgentFilter:
         return keep
 
 
-def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tuple[ResultsCollector, RunStats, dict]:
+def track_split(tracker: SceneTracker, store, split: str, cfg: EvalConfig,
+                method: str) -> tuple[ResultsCollector, RunStats, dict]:
     """Run ``tracker`` over every scene of ``split``; returns the filled collector, timings, counters."""
-    num_modes = _num_modes(tracker)
-    steps = cfg.horizon_steps
-    if isinstance(tracker, ModelSceneTracker):
-        steps = min(steps, tracker.tracker.model.future_len)  # a model trained for a shorter future
-    collector = ResultsCollector(steps, num_modes, cfg.dt, cfg.max_boxes, method=method, top_mode=cfg.top_mode)
+    steps = min(cfg.horizon_steps, tracker.future_len)  # e.g. a model trained for a shorter future
+    collector = ResultsCollector(steps, tracker.num_modes, cfg.dt, cfg.max_boxes, method=method,
+                                 top_mode=cfg.top_mode)
     keep = None
     extra: dict[str, float] = {}
     if not cfg.predictions:
@@ -165,19 +164,12 @@ def track_split(tracker, store, split: str, cfg: EvalConfig, method: str) -> tup
     if isinstance(keep, _AgentFilter):
         extra["pred_agents"] = float(keep.kept)
     extra["capped_boxes"] = float(collector.capped_boxes)
-    if isinstance(tracker, ModelSceneTracker):
-        extra["dropped_births"] = float(tracker.tracker.dropped_births)
+    extra.update(tracker.counters())
     return collector, stats, extra
 
 
 def _no_futures(scene: int, frame, token: str, boxes: TrackedBoxes) -> np.ndarray:
     return np.zeros(len(boxes), dtype=bool)
-
-
-def _num_modes(tracker) -> int:
-    if isinstance(tracker, KalmanSceneTracker):
-        return len(tracker.tracker.cfg.modes)
-    return tracker.tracker.model.num_modes
 
 
 _GT_CACHE: dict[tuple[str, str, str, str | None], Any] = {}
@@ -224,7 +216,7 @@ def export_devkit(store, split: str, cfg: EvalConfig, prediction_path: Path, out
     return out_path
 
 
-def evaluate_tracker(tracker, store, split: str, cfg: EvalConfig, out_dir: str | Path | None = None,
+def evaluate_tracker(tracker: SceneTracker, store, split: str, cfg: EvalConfig, out_dir: str | Path | None = None,
                      method: str = "streammotp") -> tuple[dict[str, float], dict[str, Path]]:
     """Track, write ``tracking_results.json`` + ``predictions.json`` into ``out_dir``, score."""
     collector, stats, extra = track_split(tracker, store, split, cfg, method)

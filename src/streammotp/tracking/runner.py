@@ -17,10 +17,22 @@ from streammotp.tracking.writers import ResultsCollector
 
 
 class SceneTracker(Protocol):
-    """Anything that tracks one scene at a time."""
+    """Anything that tracks one scene at a time: what :func:`run_split` and ``tracking.evaluate`` need of a
+    tracker, so a new one is a class with these members (the two below are the model's and the Kalman's)."""
 
-    def reset(self) -> None: ...
-    def step(self, frame: TensorDict) -> TrackedBoxes: ...
+    num_modes: int
+    """K, the futures each box carries (``TrackedBoxes.modes [n, K, T, 2]``)."""
+    future_len: int
+    """T, the most future steps a box can carry; the written futures are cut to ``eval.horizon`` within it."""
+
+    def reset(self) -> None:
+        """Forget everything: the next ``step`` is the first frame of a scene."""
+
+    def step(self, frame: TensorDict) -> TrackedBoxes:
+        """The boxes reported for ``frame`` (one frame record, the next in time)."""
+
+    def counters(self) -> dict[str, float]:
+        """Counts to report beside the metrics (e.g. ``dropped_births``), summed over the scenes so far."""
 
 
 def prefilter(frame: TensorDict, score_min: float) -> TensorDict:
@@ -37,12 +49,17 @@ class KalmanSceneTracker:
 
     def __init__(self, tracker: KalmanTracker):
         self.tracker = tracker
+        self.num_modes = len(tracker.cfg.modes)
+        self.future_len = tracker.horizon_steps
 
     def reset(self) -> None:
         self.tracker.reset()
 
     def step(self, frame: TensorDict) -> TrackedBoxes:
         return self.tracker.step(frame_detections(frame), float(frame["timestamp"]))
+
+    def counters(self) -> dict[str, float]:
+        return {}
 
 
 class ModelSceneTracker:
@@ -51,6 +68,8 @@ class ModelSceneTracker:
     def __init__(self, tracker: OnlineTracker, gt_tracklets: bool = False):
         self.tracker = tracker
         self.gt_tracklets = gt_tracklets
+        self.num_modes = tracker.model.num_modes
+        self.future_len = tracker.model.future_len
         self.reset()
 
     def reset(self) -> None:
@@ -70,6 +89,9 @@ class ModelSceneTracker:
         self.bank, td, boxes = self.tracker.step(frame, bank, self.state)
         self.state = td["next", "state"] if ("next", "state") in td.keys(True) else None
         return boxes
+
+    def counters(self) -> dict[str, float]:
+        return {"dropped_births": float(self.tracker.dropped_births)}
 
     def _bank_from_frame(self, frame: TensorDict) -> TensorDict:
         """Setting 1: the tracklets are the frame record's own (GT association up to t-1), confirmed,
