@@ -78,3 +78,28 @@ def test_two_steps_and_two_eval_frames(stores, row):
             boxes = tracker.step(frames[t])
     assert len(boxes) > 0 and len(set(boxes.track_id.tolist())) == len(boxes)
     assert boxes.modes.shape[1:] == (TINY["num_modes"], 12, 2) and torch.isfinite(torch.as_tensor(boxes.modes)).all()
+
+
+@pytest.mark.parametrize("output_coasted", [True, False])
+def test_coasted_boxes_are_reported_only_when_asked(stores, output_coasted):
+    """``eval.output_coasted`` on the model's tracker: a frame whose detections all vanish leaves every
+    track lost; on, each is reported at its coasted box (no detection slot, id kept); off, nothing is."""
+    store = stores["previous"]
+    torch.manual_seed(0)
+    model = build_model(TINY).eval()
+    tracker = make_model_tracker(model, store, EvalConfig(birth_score=0.1, max_age=3, output_coasted=output_coasted))
+    frames = store.scene_frames(store.split_scene_ids("synth_val")[0])
+    blind = frames[2].clone()
+    blind.set(("det", "mask"), torch.zeros_like(blind.get(("det", "mask"))))
+    with torch.no_grad():
+        seen = [tracker.step(frames[t]) for t in range(2)]
+        lost = tracker.step(blind)
+    matched = set(seen[1].track_id[seen[1].slot >= 0].tolist())  # the tracks frame 1's detections kept alive
+    assert matched
+    if output_coasted:
+        assert len(lost) > 0 and (lost.slot == -1).all()
+        ids = set(lost.track_id.tolist())
+        assert matched <= ids <= set(seen[0].track_id.tolist()) | set(seen[1].track_id.tolist())
+        assert lost.modes.shape[1:] == (TINY["num_modes"], 12, 2) and torch.isfinite(torch.as_tensor(lost.modes)).all()
+    else:
+        assert all((b.slot >= 0).all() for b in seen) and len(lost) == 0
