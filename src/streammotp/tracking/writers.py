@@ -2,20 +2,19 @@
 
 `tracking_results.json`: the nuScenes tracking submission (every sample of the split present, at most
 `max_boxes` per sample by descending tracking_score, tracking_name one of the 7 classes).
-`predictions.json`: DESIGN.md "Formats" (global xy modes K x T x 2 and their probabilities), written with
+`predictions.json`: docs/design.md, "File formats" (global xy modes K x T x 2 and their probabilities), written with
 its binary companion `predictions.json.sidecar` (:mod:`streammotp.evaluation.prediction_sidecar`:
 motp-score then skips parsing the modes).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
+from streammotp.atomic import write_json_atomic
 from streammotp.evaluation.prediction_sidecar import write_prediction_file
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import yaw_to_quaternion
@@ -151,15 +150,7 @@ class ResultsCollector:
     def write(self, out_dir: str | Path) -> tuple[Path, Path]:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        return (write_json_atomic(out / TRACKING_FILE, self.tracking_json()),
+        return (write_json_atomic(out / TRACKING_FILE, self.tracking_json(), allow_nan=False),
                 write_prediction_file(out / PREDICTION_FILE, self.prediction_json()))
 
 
-def write_json_atomic(path: Path, obj: dict) -> Path:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(json.dumps(obj, allow_nan=False))  # one shot: the C encoder (json.dump streams in pure Python)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
