@@ -10,7 +10,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from streammotp.experiments import spec as spec_mod
-from streammotp.experiments.cell import CONF_DIR
+from streammotp.experiments.cell import CONF_DIR, SweepContext
 from streammotp.experiments.cellkey import cell_hash
 from streammotp.experiments.history import effective_status
 from streammotp.experiments.sweep import _is_sweep_value, cell_command, parse_args
@@ -106,6 +106,13 @@ def test_sweep_arguments_and_override_merging():
     assert a.seeds == (0, 1, 2) and a.scale == "paper" and a.launcher == "parallel" and a.overrides[-1] == "seed=5"
     with pytest.raises(ValueError, match="unknown sweep argument 'sweep.seed'"):
         parse_args(["ablation", "sweep.seed=1"])
+    for bad, msg in [("sweep.nproc=two", "sweep.nproc=two: Value 'two'"), ("sweep.seeds=[0,x]", "sweep.seeds=\\[0,x\\]: "),
+                     ("sweep.new=maybe", "sweep.new=maybe: "), ("sweep.seeds=[]", "no seeds"), ("sweep.new", "sweep.key=value")]:
+        with pytest.raises(ValueError, match=msg) as err:
+            parse_args(["ablation", bad])
+        assert "\n" not in str(err.value)
+    b = parse_args(["ablation", "sweep.nproc=2", "sweep.new=true", "sweep.dry_run=false", "train.epochs=3"])
+    assert (b.nproc, b.new, b.dry_run, b.seeds, b.scale, b.overrides) == (2, True, False, None, "small", ("train.epochs=3",))
     assert spec_mod.merge_overrides(["a=1", "b=2"], ["a=3", "+c=4"], ["c=5"]) == ["b=2", "a=3", "c=5"]
     assert _is_sweep_value("model.dim=16,32") and not _is_sweep_value("train.betas=[0.9,0.99]")
     assert _is_sweep_value("train.lr=interval(1e-4, 1e-3)")
@@ -120,6 +127,23 @@ def test_cell_hash_ignores_where_and_sees_what():
     assert cell_hash(cfg) == cell_hash(moved) == cell_hash(reordered)
     for key, value in [("model", {"memory_len": 0, "dim": 16}), ("seed", 1), ("eval", {"out_dir": "/o", "setting": "one_step"})]:
         assert cell_hash({**cfg, key: value}) != cell_hash(cfg)
+
+
+def test_sweep_context_is_a_config_node_outside_the_cell_hash():
+    """What the sweep command puts on a cell's command line comes back as the cell's ``sweep`` node, and
+    leaves its hash as it was without the node (cells finished before the node existed are found)."""
+    from omegaconf import OmegaConf
+
+    ctx = SweepContext("tiny, it's", "0123abcd", 2, "amota", ("experiment", "model.memory_len", "seed"))
+    fixed = ["paths.root=/x", "model.memory_len=0"]
+    plain, in_sweep = _compose(fixed), _compose(fixed + ctx.overrides())
+    assert SweepContext.from_config(in_sweep.sweep) == ctx
+    assert SweepContext.from_config(plain.sweep) == SweepContext(None, None, 1, None, ())
+    config = OmegaConf.to_container(in_sweep, resolve=True)
+    without = {k: v for k, v in OmegaConf.to_container(plain, resolve=True).items() if k != "sweep"}
+    assert config["sweep"]["run"] == "0123abcd"
+    assert cell_hash(config) == cell_hash(OmegaConf.to_container(plain, resolve=True)) == cell_hash(without)
+    assert cell_hash(config) != cell_hash(OmegaConf.to_container(_compose(["paths.root=/x"]), resolve=True))
 
 
 def test_dead_by_pid_on_this_host():

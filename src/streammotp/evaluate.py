@@ -210,7 +210,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
                                                     origin=checkpoint_origin(train_run_id, ckpt_path))
         run = ms.RunLogger(client, exp, run_name=name, tags=tags, heartbeat_s=float(cfg.logger.heartbeat_s))
         config_dict = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
-        run.log_params(ms.flatten_config(config_dict))
+        run.log_params(ms.flatten_config(config_dict, skip=("hydra", "sweep")))
         run.log_text(OmegaConf.to_yaml(OmegaConf.create(config_dict)), "config/resolved.yaml")
     status = "FAILED"
     try:

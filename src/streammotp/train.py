@@ -31,7 +31,7 @@ REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.train")
 
 # Config keys that say how to run, not what is trained: never params, never "changes".
-_NOT_PARAMS = ("resume", "ckpt", "baseline")
+_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep")
 
 
 def _setup_logging(rank: int) -> None:

@@ -18,7 +18,7 @@ NAME_OVERRIDES_MAX = 120
 """Characters of a run name given to the overrides (the rest of the name is the identity)."""
 
 # Overrides the name leaves out: where and how a run logs and reports, and what the identity already says.
-_NOT_NAMED_GROUPS = ("hydra", "paths", "logger", "eval.figures")
+_NOT_NAMED_GROUPS = ("hydra", "paths", "logger", "sweep", "eval.figures")
 _NOT_NAMED_KEYS = frozenset({"resume", "ckpt", "baseline", "detector", "data", "data.dataroot", "data.version",
                              "data.train_split", "data.val_split", "data.tune_split", "eval.setting", "eval.split",
                              "eval.out_dir", "eval.export_devkit", "train.progress", "train.threads"})

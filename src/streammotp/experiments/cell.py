@@ -15,17 +15,16 @@
    evaluation metrics and identity tags (method, dataset, split, ...) onto the cell run, which links
    both runs (they are re-parented under it).
 
-The sweep context comes from environment variables set by the sweep command (they cross every
-launcher: joblib workers, submitit jobs, SLURM): ``STREAMMOTP_SWEEP`` (name),
-``STREAMMOTP_SWEEP_RUN`` (parent run id), ``STREAMMOTP_SWEEP_NPROC`` (DDP processes per cell,
-via ``streammotp.engine.spawn``) and ``STREAMMOTP_SWEEP_OBJECTIVE`` (the metric returned to an Optuna sweeper).
+The sweep context is the config node ``sweep`` (conf/config.yaml), set by the sweep command as overrides
+on every cell's command line, so it crosses every launcher (joblib workers, submitit jobs, SLURM): its
+name, parent run id, DDP processes per cell (via ``streammotp.engine.spawn``), the metric returned to an
+Optuna sweeper and the swept keys. It is not part of the cell hash.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -38,11 +37,10 @@ from streammotp.experiments.cellkey import cell_hash
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 log = logging.getLogger("streammotp.experiments.cell")
 
-ENV_SWEEP = "STREAMMOTP_SWEEP"
-ENV_SWEEP_RUN = "STREAMMOTP_SWEEP_RUN"
-ENV_NPROC = "STREAMMOTP_SWEEP_NPROC"
-ENV_OBJECTIVE = "STREAMMOTP_SWEEP_OBJECTIVE"
-ENV_KEYS = "STREAMMOTP_SWEEP_KEYS"
+
+def _quote(value: str | None) -> str:
+    """A Hydra override value: ``null``, or the string quoted (a name may hold ``,``, ``=`` or spaces)."""
+    return "null" if value is None else "'" + value.replace("'", "\\'") + "'"
 
 
 class CellInterrupted(RuntimeError):
@@ -51,25 +49,31 @@ class CellInterrupted(RuntimeError):
 
 @dataclass(frozen=True)
 class SweepContext:
+    """The sweep a cell belongs to (config node ``sweep``): how the cell runs and where it is recorded."""
+
     name: str | None
     parent_run_id: str | None
     nproc: int
     objective: str | None
-    keys: tuple[str, ...] = ()
+    swept: tuple[str, ...] = ()
 
     @staticmethod
-    def from_env() -> "SweepContext":
-        import json
+    def from_config(node) -> "SweepContext":
+        """From the cell's ``sweep`` config node (all null outside a sweep)."""
+        return SweepContext(node.name or None, node.run or None, int(node.nproc), node.objective or None,
+                            tuple(str(k) for k in node.swept))
 
-        return SweepContext(os.environ.get(ENV_SWEEP) or None, os.environ.get(ENV_SWEEP_RUN) or None,
-                            int(os.environ.get(ENV_NPROC, "1") or 1), os.environ.get(ENV_OBJECTIVE) or None,
-                            tuple(json.loads(os.environ.get(ENV_KEYS) or "[]")))
+    def overrides(self) -> list[str]:
+        """This context as the overrides of a cell's command line (read back by :meth:`from_config`)."""
+        quoted = ",".join(_quote(k) for k in self.swept)
+        return [f"sweep.name={_quote(self.name)}", f"sweep.run={_quote(self.parent_run_id)}",
+                f"sweep.nproc={self.nproc}", f"sweep.objective={_quote(self.objective)}", f"sweep.swept=[{quoted}]"]
 
     def label(self, overrides: list[str]) -> str:
         """The cell's swept settings (``key=value`` of the sweep's dimensions), for names and logs."""
         from streammotp.experiments.spec import override_key
 
-        picked = [o for o in overrides if not o.startswith("hydra") and (not self.keys or override_key(o) in self.keys)]
+        picked = [o for o in overrides if not o.startswith("hydra") and (not self.swept or override_key(o) in self.swept)]
         return " ".join(picked)[:200] or "(defaults)"
 
 
@@ -154,9 +158,9 @@ def run_cell(cfg) -> float | None:
     logging.getLogger("alembic").setLevel(logging.WARNING)  # store schema checks, not the cell's news
     if not cfg.logger.enabled:
         raise ValueError("sweep cells are found again through MLflow (skip/resume, tables): logger=none cannot sweep")
-    ctx = SweepContext.from_env()
+    ctx = SweepContext.from_config(cfg.sweep)
     overrides, out_dir, choice = _hydra_job()
-    config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
+    config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k not in ("hydra", "sweep")}
     h = cell_hash(config)
     store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
     client = ms.connect(store, timeout_s=float(cfg.logger.connect_timeout_s))

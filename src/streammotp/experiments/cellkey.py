@@ -3,7 +3,8 @@
 Two cells with the same hash train and evaluate the same thing, so a re-run of a sweep skips a
 finished one and resumes an interrupted one. Keys that say *how* or *where* a cell runs, not *what*
 it computes, are left out: where it logs (``logger``), the project folder (``paths``: a moved
-checkout keeps its cells), the resume/ckpt pointers and the eval output folder.
+checkout keeps its cells), the sweep it belongs to (``sweep``: the parent run, the DDP processes), the
+resume/ckpt pointers and the eval output folder.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import hashlib
 import json
 from typing import Any
 
-NOT_HASHED: tuple[str, ...] = ("hydra", "logger", "paths", "resume", "ckpt", "eval.out_dir", "train.progress",
+NOT_HASHED: tuple[str, ...] = ("hydra", "logger", "paths", "sweep", "resume", "ckpt", "eval.out_dir", "train.progress",
                              "train.progress_every")
 
 

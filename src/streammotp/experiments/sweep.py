@@ -23,12 +23,12 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from streammotp.experiments import spec as spec_mod
 from streammotp.experiments import tags
-from streammotp.experiments.cell import ENV_KEYS, ENV_NPROC, ENV_OBJECTIVE, ENV_SWEEP, ENV_SWEEP_RUN
+from streammotp.experiments.cell import SweepContext
 
 PARALLEL_LAUNCHERS = ("parallel", "joblib", "local_jobs", "submitit_local")
 CLUSTER_LAUNCHERS = ("slurm", "submitit_slurm")
@@ -58,49 +58,46 @@ class SweepArgs:
         return None
 
 
-def _bool(text: str, key: str) -> bool:
-    if text.lower() in ("true", "1", "yes"):
-        return True
-    if text.lower() in ("false", "0", "no"):
-        return False
-    raise ValueError(f"{key}: expected true or false, got {text!r}")
+@dataclass
+class SweepOptions:
+    """Schema of the sweep command's own ``sweep.*`` arguments (OmegaConf checks names and types)."""
+
+    scale: str = "small"
+    seeds: list[int] | None = None
+    nproc: int = 1
+    new: bool = False
+    dry_run: bool = False
 
 
 def parse_args(argv: list[str]) -> SweepArgs:
+    """``<name> [sweep.key=value ...] [cell overrides ...]``; a wrong ``sweep.*`` is one line naming it."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+
     if not argv or argv[0].startswith("-") or "=" in argv[0]:
         known = sorted(p.stem for p in spec_mod.SWEEPS_DIR.glob("*.yaml"))
         raise ValueError(f"usage: python -m streammotp.experiments.sweep <name> [sweep.key=value] [overrides]; "
                          f"sweeps: {known}")
-    out = SweepArgs(argv[0])
+    opts = OmegaConf.structured(SweepOptions)
     rest = []
     for a in argv[1:]:
-        key, eq, value = a.partition("=")
-        if not key.startswith("sweep."):
+        if not a.startswith("sweep."):
             rest.append(a)
             continue
-        if not eq:
+        if "=" not in a:
             raise ValueError(f"{a}: expected sweep.key=value")
-        if key == "sweep.scale":
-            out.scale = value
-        elif key == "sweep.seeds":
-            items = [v for v in value.strip("[]").split(",") if v.strip()]
-            try:
-                out.seeds = tuple(int(v) for v in items)
-            except ValueError:
-                raise ValueError(f"{a}: seeds are integers, e.g. sweep.seeds=[0,1,2]") from None
-            if not out.seeds:
-                raise ValueError(f"{a}: no seeds")
-        elif key == "sweep.nproc":
-            out.nproc = int(value)
-        elif key == "sweep.new":
-            out.new = _bool(value, key)
-        elif key == "sweep.dry_run":
-            out.dry_run = _bool(value, key)
-        else:
-            raise ValueError(f"unknown sweep argument {key!r}; known: sweep.scale, sweep.seeds, sweep.nproc, "
-                             f"sweep.new, sweep.dry_run")
-    out.overrides = tuple(rest)
-    return out
+        try:
+            opts = OmegaConf.merge(opts, OmegaConf.from_dotlist([a[len("sweep."):]]))
+        except ConfigKeyError:
+            known = ", ".join(f"sweep.{f.name}" for f in fields(SweepOptions))
+            raise ValueError(f"unknown sweep argument {a.split('=', 1)[0]!r}; known: {known}") from None
+        except OmegaConfBaseException as err:
+            raise ValueError(f"{a}: {str(err).splitlines()[0]} (e.g. sweep.seeds=[0,1,2], sweep.nproc=2, "
+                             f"sweep.new=true)") from None
+    if opts.seeds is not None and not opts.seeds:
+        raise ValueError("sweep.seeds=[]: no seeds")
+    return SweepArgs(argv[0], opts.scale, None if opts.seeds is None else tuple(opts.seeds), opts.nproc, opts.new,
+                     opts.dry_run, tuple(rest))
 
 
 def project_root() -> Path:
@@ -233,9 +230,9 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
         parent = ms.RunLogger(client, exp, run_name=f"sweep:{spec.name}:{args.scale}", tags=parent_tags)
         print(f"  sweep run {parent.run_id}")
     swept = (["experiment"] if spec.cells else []) + list(spec.grid) + list(spec.search.params if spec.search else []) + ["seed"]
-    env.update({ENV_SWEEP: spec.name, ENV_SWEEP_RUN: parent.run_id, ENV_NPROC: str(args.nproc), ENV_KEYS: json.dumps(swept)})
-    if spec.search:
-        env[ENV_OBJECTIVE] = spec.search.objective
+    context = SweepContext(spec.name, parent.run_id, args.nproc, spec.search.objective if spec.search else None,
+                           tuple(swept))
+    cmd = [*cmd, *context.overrides()]  # config overrides cross every launcher to the cells
     sweep_dir.mkdir(parents=True, exist_ok=True)
     (sweep_dir / "command.txt").write_text(" ".join(cmd) + "\n")
 
