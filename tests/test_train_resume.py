@@ -20,6 +20,8 @@ import torch
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine import checkpoint as ck
 
+PAUSING_TRAIN = Path(__file__).with_name("pausing_train.py")
+
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("train_resume")]  # one worker builds the reference run
 
 TINY_MODEL = ["model.dim=16", "model.heads=2", "model.num_layers=1", "model.pred_layers=1", "model.neighbours=4",
@@ -48,9 +50,10 @@ def _train(args: list[str], **env) -> subprocess.CompletedProcess:
                           env=_env(**env), timeout=240)
 
 
-def _start(args: list[str], **env) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "streammotp.train", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=_env(**env))
+def _start_paused(args: list[str], epoch: int) -> subprocess.Popen:
+    """motp-train that holds after epoch ``epoch``'s checkpoint until a signal (``pausing_train.py``)."""
+    return subprocess.Popen([sys.executable, str(PAUSING_TRAIN), str(epoch), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=_env())
 
 
 def _wait_for_epoch(run_dir: Path, epoch: int, proc: subprocess.Popen, timeout: float = 180) -> None:
@@ -132,7 +135,7 @@ def test_sigkill_after_epoch_1_then_resume_equals_uninterrupted(reference, root,
                                                                 in_process):
     args = _overrides(root, tiny_dataroot, tiny_gt_det, "killed")
     run_dir = root / "runs" / "killed"
-    proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
+    proc = _start_paused(args, 1)
     _wait_for_epoch(run_dir, 1, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
@@ -158,7 +161,7 @@ def test_sigterm_checkpoints_mid_epoch_and_resume_is_exact(reference, root, tiny
 
     args = _overrides(root, tiny_dataroot, tiny_gt_det, "term")
     run_dir = root / "runs" / "term"
-    proc = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="1")
+    proc = _start_paused(args, 1)
     _wait_for_epoch(run_dir, 1, proc)
     proc.send_signal(signal.SIGTERM)
     out = proc.communicate(timeout=300)[0]
@@ -254,7 +257,7 @@ def test_a_second_resume_of_a_run_being_resumed_is_refused(reference, root, in_p
     for name in (ck.LAST, ck.PREVIOUS):
         shutil.copy(reference / name, run / name)
     args = [f"resume={run}", f"paths.root={root}", "train.epochs=4", "logger.enabled=false", "train.progress=false"]
-    first = _start(args, STREAMMOTP_PAUSE_AFTER_EPOCH="4")  # holds its claim after epoch 4's checkpoint
+    first = _start_paused(args, 4)  # holds its claim after epoch 4's checkpoint
     try:
         _wait_for_epoch(run, 4, first)
         before = (run / ck.LAST).read_bytes()

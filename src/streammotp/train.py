@@ -23,8 +23,12 @@ import logging
 import os
 import signal
 import traceback
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the trainer imports torch; this module stays light for --help and config errors
+    from streammotp.engine.trainer import EpochHook
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REPO_DIR = CONF_DIR.parent
@@ -154,11 +158,12 @@ def _init_weights(cfg, ctx, client):
     return init
 
 
-def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
+def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Sequence[EpochHook] = ()) -> dict[str, Any]:
     """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``).
 
     ``overrides``: the ``key=value`` list ``cfg`` was composed with; a resume applies those on top of
     the checkpoint's config. None = read them from the running Hydra app (none outside one).
+    ``on_epoch_end``: called after each epoch's checkpoint (:data:`engine.trainer.EpochHook`).
     """
     from omegaconf import OmegaConf
 
@@ -214,14 +219,15 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
             cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not in_place)
             if not in_place:
                 resumed_from = used
-        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init, given)
+        return _train(cfg, ctx, client, store, run_dir, saved_state, resumed_from, init, given, on_epoch_end)
     finally:
         if ctx.is_main:
             release_run_dir(run_dir)
 
 
 def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
-           resumed_from: Path | None, init=None, overrides: list[str] = ()) -> dict[str, Any]:
+           resumed_from: Path | None, init=None, overrides: list[str] = (),
+           on_epoch_end: Sequence[EpochHook] = ()) -> dict[str, Any]:
     """:func:`run_training` once the run folder is claimed: build, open the MLflow run (named from ``overrides``), fit."""
     from omegaconf import OmegaConf
 
@@ -287,7 +293,7 @@ def _train(cfg, ctx, client, store, run_dir: Path, saved_state: dict | None,
         run = ms.NullRunLogger(saved_state.get("mlflow_run_id"))
 
     trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx, run_dir=run_dir,
-                      run=run, config_dict=config_dict, extra_state=parts.extra_state)
+                      run=run, config_dict=config_dict, extra_state=parts.extra_state, on_epoch_end=on_epoch_end)
     if saved_state:
         trainer.load(saved_state)
     status, result = "FAILED", None
@@ -371,10 +377,11 @@ def _log_curves(run, history: list[dict], run_dir: Path) -> None:
     run.log_artifact(path, "plots")
 
 
-def _task(cfg):
+def task(cfg, on_epoch_end: Sequence[EpochHook] = ()):
+    """The Hydra job of ``motp-train``: train, tidy the run folder, exit 128 + N when stopped by signal N."""
     from streammotp.hydra_app import leave_output_dir
 
-    metrics = run_training(cfg)
+    metrics = run_training(cfg, on_epoch_end=on_epoch_end)
     if os.environ.get("RANK", "0") == "0":  # a resume went on in its own folder: the one Hydra made goes
         leave_output_dir(Path(str(cfg.paths.root)).resolve(), move_log_to=Path(metrics["run_dir"]))
     if metrics["end_reason"].startswith("signal:"):
@@ -387,7 +394,7 @@ def _task(cfg):
 def main() -> None:
     from streammotp.hydra_app import run_app
 
-    run_app("motp-train", __doc__, CONF_DIR, _task, check_config)
+    run_app("motp-train", __doc__, CONF_DIR, task, check_config)
 
 
 if __name__ == "__main__":

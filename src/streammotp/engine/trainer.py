@@ -11,6 +11,9 @@ The loop knows nothing of nuScenes or of the model's insides. It drives three ob
 - ``validate``: ``callable(model) -> dict[str, float]`` (val losses, association accuracy, and the
   online evaluation's metrics once they exist).
 
+``on_epoch_end`` hooks (:data:`EpochHook`) run after each epoch's checkpoint: how a test holds a real
+training process at an exact point before it kills or stops it (``tests/pausing_train.py``).
+
 Resume is exact on CPU: the checkpoint holds model, optimizer, scheduler, scaler, RNG states, the
 per-rank sampler position and the partial sums of the epoch in progress.
 """
@@ -19,9 +22,8 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Protocol
@@ -144,15 +146,8 @@ def _amp_settings(cfg: TrainConfig, device: torch.device) -> tuple[bool, torch.d
     return True, torch.float16, True
 
 
-def _fault_injection_pause(epoch: int, stop: StopRequest | None) -> None:
-    """``STREAMMOTP_PAUSE_AFTER_EPOCH=n``: hold the process after epoch n's checkpoint until a signal
-    arrives (or it is killed), so crash/preemption tests can hit an exact point. Unset: no effect."""
-    wanted = os.environ.get("STREAMMOTP_PAUSE_AFTER_EPOCH")
-    if wanted is None or int(wanted) != epoch:
-        return
-    log.warning("STREAMMOTP_PAUSE_AFTER_EPOCH=%s: holding after the checkpoint of epoch %d", wanted, epoch)
-    while stop is None or not stop.requested:
-        time.sleep(0.05)
+EpochHook = Callable[[int, StopRequest | None], None]
+"""Called by :meth:`Trainer.fit` after each completed epoch's checkpoint with (epochs done, the stop request)."""
 
 
 class Trainer:
@@ -161,8 +156,9 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, objective: nn.Module, batches: WindowBatches, *,
                  validate: Callable[[nn.Module], dict[str, float]] | None, ctx: DistContext,
                  run_dir: str | Path, run: ms.RunLogger | ms.NullRunLogger, config_dict: Mapping[str, Any],
-                 extra_state: Mapping[str, Any] | None = None):
+                 extra_state: Mapping[str, Any] | None = None, on_epoch_end: Sequence[EpochHook] = ()):
         self.cfg = cfg
+        self.on_epoch_end = tuple(on_epoch_end)
         self.ctx = ctx
         self.objective = objective.to(ctx.device)
         self.batches = batches
@@ -399,7 +395,8 @@ class Trainer:
                 self._finish_epoch(time.monotonic() - t0, frames, final=self.state.epoch + 1 == cfg.epochs or
                                    stopped == "time_limit")
                 epoch_bar.update(1)
-                _fault_injection_pause(self.state.epoch, stop)
+                for hook in self.on_epoch_end:
+                    hook(self.state.epoch, stop)
             if stopped is not None:
                 end_reason = stopped
                 if self.state.batch_in_epoch:  # mid-epoch: checkpoint the exact position
