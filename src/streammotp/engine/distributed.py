@@ -2,7 +2,8 @@
 device, and collective helpers.
 
 The launcher sets ``RANK``/``WORLD_SIZE``/``LOCAL_RANK``; without them this is a single process. The ranks
-meet through the file ``engine.spawn`` names (no port), else torchrun's ``env://`` rendezvous.
+meet through the file ``engine.spawn`` names in each rank's process (:func:`meet_at`, no port), else
+torchrun's ``env://`` rendezvous.
 Backend: NCCL when the process owns a CUDA device, gloo on CPU. On CPU each rank gets
 ``threads_per_rank`` threads (0 = torch's default in one process, 1 per rank under DDP) so N ranks
 do not oversubscribe the cores.
@@ -17,7 +18,14 @@ from datetime import timedelta
 import torch
 import torch.distributed as dist
 
-from streammotp.engine.spawn import INIT_ENV
+_rendezvous: str | None = None
+"""The ``init_method`` of this process's group: set by :func:`meet_at`; None = torchrun's ``env://``."""
+
+
+def meet_at(init_method: str) -> None:
+    """Join the other ranks at ``init_method`` (``engine.spawn``'s ``file://`` URL) instead of ``env://``."""
+    global _rendezvous
+    _rendezvous = init_method
 
 
 @dataclass
@@ -53,7 +61,7 @@ def init_distributed(device: str = "auto", threads_per_rank: int = 0, timeout_s:
         if threads > 0:
             torch.set_num_threads(threads)
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if use_cuda else "gloo", init_method=os.environ.get(INIT_ENV) or None,
+        dist.init_process_group("nccl" if use_cuda else "gloo", init_method=_rendezvous,
                                 rank=rank, world_size=world, timeout=timedelta(seconds=timeout_s))
     return DistContext(rank, world, local, dev)
 

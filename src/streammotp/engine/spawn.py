@@ -17,9 +17,6 @@ import signal
 import sys
 import tempfile
 
-INIT_ENV = "STREAMMOTP_DIST_INIT"
-"""The rendezvous URL a rank started here reads (``engine.distributed.init_distributed``)."""
-
 USAGE = "usage: python -m streammotp.engine.spawn NPROC [motp-train overrides ...]"
 GRACE_S = 60.0
 """Once a rank has exited with an error (or after a signal), how long the others get to checkpoint and end
@@ -27,11 +24,14 @@ before they are terminated."""
 
 
 def _rank(local_rank: int, nproc: int, init: str, overrides: list[str]) -> None:
-    """One rank: torchrun's environment variables, then ``motp-train`` with ``overrides``."""
+    """One rank: torchrun's environment variables and the rendezvous file, then ``motp-train`` with ``overrides``."""
     os.environ.update(RANK=str(local_rank), LOCAL_RANK=str(local_rank), WORLD_SIZE=str(nproc),
-                      LOCAL_WORLD_SIZE=str(nproc), **{INIT_ENV: init})
-    sys.argv = ["motp-train", *overrides]
+                      LOCAL_WORLD_SIZE=str(nproc))
+    from streammotp.engine.distributed import meet_at
     from streammotp.train import main
+
+    meet_at(init)
+    sys.argv = ["motp-train", *overrides]
 
     main()
 
