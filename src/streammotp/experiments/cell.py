@@ -245,7 +245,7 @@ def _train_stage(cfg, client, exp: str, h: str, overrides: list[str], out_dir: P
     if resume:
         log.info("cell %s: continuing interrupted training run %s (%s)", h, resume, runs[0].info.status)
     if ctx.nproc > 1:
-        extra = ["logger.run_name=null", f"logger.run_label=cell-{h}"] + ([f"logger.sweep={ctx.name}"] if ctx.name else [])
+        extra = ["logger.run_name=null", f"logger.run_label=cell-{h}"] + ([f"logger.sweep={_quote(ctx.name)}"] if ctx.name else [])
         extra += [f"resume={resume}"] if resume else []
         _train_ddp(overrides, extra, ctx.nproc, out_dir / "train")
     else:
