@@ -124,10 +124,14 @@ def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_data
     with pytest.raises(ck.CheckpointError, match="written by a run of 2 processes"):
         in_process([f"resume={run_dir}", f"paths.root={tmp_path}"])
     # the same world size resumes the same MLflow run, continuing the steps
+    in_repo = sorted((REPO / "runs").glob("*/*"))
     more = _ddp([f"resume={run_dir}", f"paths.root={tmp_path}", "train.epochs=3", "train.progress=false"])
     assert more.returncode == 0, more.stdout[-3000:] + more.stderr[-6000:]
     state = ck.load(run_dir / ck.LAST)
     assert state["epoch"] == 3 and state["step"] == 6 and state["ddp_max_param_diff"] == 0.0
     assert [m.step for m in client.get_metric_history(runs[0].info.run_id, "loss")] == [1, 2, 3]
-    # the resumed launch pins its run folder under paths.root, not under the repository
-    assert list((tmp_path / "runs").glob("*/ddp-*/train.log")), "launch/ddp.sh must honour paths.root"
+    # the resumed launch pins its own folder under paths.root, not under the repository; that folder goes once
+    # the resume continues in the run folder, where its log goes on (hydra_app.leave_output_dir)
+    assert sorted((REPO / "runs").glob("*/*")) == in_repo, "launch/ddp.sh must honour paths.root"
+    assert not list((tmp_path / "runs").glob("*/ddp-*")), "the resumed launch's own folder stayed behind"
+    assert "resuming from" in (run_dir / "train.log").read_text()
