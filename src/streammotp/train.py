@@ -23,6 +23,7 @@ import logging
 import os
 import signal
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,14 +33,14 @@ if TYPE_CHECKING:  # torch and the engine load only once a run starts (a bad com
     from streammotp.engine.distributed import DistContext
     from streammotp.engine.finetune import InitWeights
     from streammotp.engine.run_identity import RunIdentity
-    from streammotp.engine.trainer import Trainer
+    from streammotp.engine.trainer import EpochHook, Trainer
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.train")
 
 # Config keys that say how to run, not what is trained: never params, never "changes".
-_NOT_PARAMS = ("resume", "ckpt", "baseline")
+_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep")
 
 
 def _setup_logging(rank: int) -> None:
@@ -178,11 +179,12 @@ class Claim:
         return None if self.in_place else self.checkpoint
 
 
-def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
+def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Sequence[EpochHook] = ()) -> dict[str, Any]:
     """Train from a composed config; returns the last metrics (plus ``run_id``, ``run_dir``).
 
     ``overrides``: the ``key=value`` list ``cfg`` was composed with; a resume applies those on top of
     the checkpoint's config. None = read them from the running Hydra app (none outside one).
+    ``on_epoch_end``: called after each epoch's checkpoint (:data:`engine.trainer.EpochHook`).
     """
     from omegaconf import OmegaConf
 
@@ -220,7 +222,8 @@ def run_training(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
         else:
             run = ms.NullRunLogger(saved_state.get("mlflow_run_id") if claim.in_place else None)
         trainer = Trainer(train_cfg, parts.objective, parts.batches, validate=parts.validate, ctx=ctx,
-                          run_dir=claim.run_dir, run=run, config_dict=config, extra_state=parts.extra_state)
+                          run_dir=claim.run_dir, run=run, config_dict=config, extra_state=parts.extra_state,
+                          on_epoch_end=on_epoch_end)
         if saved_state:
             trainer.load(saved_state)
         return _fit(trainer, run, ctx, claim.run_dir, logger.log_checkpoints)
@@ -442,10 +445,11 @@ def _log_curves(run, history: list[dict], run_dir: Path) -> None:
     run.log_artifact(path, "plots")
 
 
-def _task(cfg):
+def task(cfg, on_epoch_end: Sequence[EpochHook] = ()):
+    """The Hydra job of ``motp-train``: train, tidy the run folder, exit 128 + N when stopped by signal N."""
     from streammotp.hydra_app import leave_output_dir
 
-    metrics = run_training(cfg)
+    metrics = run_training(cfg, on_epoch_end=on_epoch_end)
     if os.environ.get("RANK", "0") == "0":  # a resume went on in its own folder: the one Hydra made goes
         leave_output_dir(Path(str(cfg.paths.root)).resolve(), move_log_to=Path(metrics["run_dir"]))
     if metrics["end_reason"].startswith("signal:"):
@@ -458,7 +462,7 @@ def _task(cfg):
 def main() -> None:
     from streammotp.hydra_app import run_app
 
-    run_app("motp-train", __doc__, CONF_DIR, _task, check_config)
+    run_app("motp-train", __doc__, CONF_DIR, task, check_config)
 
 
 if __name__ == "__main__":
