@@ -150,7 +150,7 @@ class LoggerConfig:
     heartbeat_s: float
     connect_timeout_s: float
     log_checkpoints: bool
-    run_label: str | None = None  # absent from the config of a checkpoint written before it existed
+    run_label: str | None
 
     @classmethod
     def from_mapping(cls, m) -> LoggerConfig:
@@ -198,7 +198,8 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
     _setup_logging(ctx.rank)
     root = cfg.paths.root
-    tracking = _connect(LoggerConfig.from_mapping(cfg.logger), root, ctx)
+    cfg_logger = cfg.logger
+    tracking = _connect(LoggerConfig.from_mapping(cfg_logger), root, ctx)
     init_ref = None if cfg.resume else OmegaConf.select(cfg, "train.init_from", default=None)
     init = (_init_weights(str(init_ref), root, OmegaConf.to_container(cfg.model, resolve=True), ctx, tracking.client)
             if init_ref else None)  # on every rank, before the claim: a refused checkpoint claims no run folder
@@ -213,7 +214,8 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
         _seed_everything(int(config["seed"]), train_cfg.deterministic)
         inputs = TrainInputs.from_config(cfg)
         parts = build_components(inputs, train_cfg, ctx, saved_state, claim.run_dir, init=init)
-        logger = LoggerConfig.from_mapping(config["logger"])
+        # logger.* says how to record, not what is trained: a key an older checkpoint's config lacks is this command's
+        logger = LoggerConfig.from_mapping({**OmegaConf.to_container(cfg_logger, resolve=True), **config["logger"]})
         if ctx.is_main and tracking.client is not None:
             identity = train_identity(inputs, parts)
             tags = _run_tags(logger, identity, parts, claim, saved_state, init, cfg.paths.root)
