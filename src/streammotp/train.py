@@ -310,7 +310,7 @@ def _run_tags(logger: LoggerConfig, identity: RunIdentity, parts: Components, cl
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.rootpath import relative_to_root
 
-    tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.data_hash, detection_hash=parts.detection_hash,
+    tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.store.data_hash, detection_hash=parts.detection_hash,
                             detector=parts.detector, sweep=logger.sweep, kind="train",
                             velocity_known=parts.store.index.get("velocity_known"))
     tags.update(identity.tags())

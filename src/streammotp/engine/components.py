@@ -111,7 +111,6 @@ class Components:
     batches: WindowBatches
     validate: Validator
     store: Any
-    data_hash: str
     detection_hash: str
     detector: str | None
     extra_state: dict = field(default_factory=dict)
@@ -229,7 +228,7 @@ def build_components(inputs: TrainInputs, train_cfg: TrainConfig, ctx: DistConte
         shas = [det_hash, *(s["detections_sha256"] for s in index["sources"])]
         det_hash = hashlib.sha256(json.dumps(shas).encode()).hexdigest()
     extra = {"data_hash": store.data_hash, "detection_hash": det_hash}
-    return Components(objective, batches, validate, store, store.data_hash, det_hash, inputs.detector, extra)
+    return Components(objective, batches, validate, store, det_hash, inputs.detector, extra)
 
 
 def _online_evaluator(eval_cfg: EvalConfig | None, train_cfg: TrainConfig, store, split: str, ctx: DistContext,
