@@ -81,7 +81,8 @@ def _is_loopback(listen: str) -> bool:
 def _ddp_watching_sockets(args: list[str]) -> tuple[subprocess.CompletedProcess, set[str], int]:
     """``_ddp`` while every listening socket of its process tree is recorded: (result, sockets, most processes)."""
     proc = subprocess.Popen(["bash", str(REPO / "launch" / "ddp.sh"), "2", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=_env(PYTHON=sys.executable), cwd=REPO)
+                            stderr=subprocess.PIPE, text=True, env=_env(PYTHON=sys.executable), cwd=REPO,
+                            start_new_session=True)
     seen: set[str] = set()
     most, tick = 0, 0
     deadline = time.monotonic() + 300
@@ -92,8 +93,8 @@ def _ddp_watching_sockets(args: list[str]) -> tuple[subprocess.CompletedProcess,
         seen |= _listening(pids)
         tick += 1
         time.sleep(0.2)  # a rendezvous store listens for the whole run: a slow watch sees it
-    if proc.poll() is None:
-        proc.kill()
+    if proc.poll() is None:  # the ranks hold the pipes too: end the whole session, not just the launcher
+        os.killpg(proc.pid, 9)
     out, err = proc.communicate(timeout=60)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), seen, most
 

@@ -47,7 +47,7 @@ def _association(model, windows):
     return correct / total, base / total, torch.cat(mass).mean().item()
 
 
-def train_briefly(cfg: ModelConfig, windows, steps: int = 120):
+def train_briefly(cfg: ModelConfig, windows, steps: int = 200):
     """``steps`` AdamW steps cycling over ``windows``; returns (acc before, acc after, dustbin acc, pair mass)."""
     torch.manual_seed(0)
     model = build_model(cfg)
@@ -66,8 +66,8 @@ def train_briefly(cfg: ModelConfig, windows, steps: int = 120):
 @pytest.mark.slow
 def test_short_training_learns_association_on_synthetic_windows(synth_windows):
     """Default loss settings. The symmetric-U heteroscedastic loss of before (uncertainty_floor=None,
-    track_loss_norm=all, lambda 10, stpe_freqs=0) fails it (measured: pair mass 1e-4, accuracy exactly the
-    dustbin-everything 0.33; the defaults reach 0.91 and pair mass 0.58)."""
+    track_loss_norm=all, lambda 10, stpe_freqs=0) fails it: all plan mass goes to the dustbins. 200 steps, not
+    fewer: at 120 the result sits on the threshold and flips between CPUs (float rounding of AVX2 vs AVX-512)."""
     acc0, acc, dustbin_acc, pair_mass = train_briefly(ModelConfig(**TINY), synth_windows)
     assert pair_mass > 0.3, (acc0, acc, dustbin_acc, pair_mass)
     assert acc >= dustbin_acc + 0.6 * (1.0 - dustbin_acc), (acc0, acc, dustbin_acc, pair_mass)

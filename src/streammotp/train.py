@@ -366,7 +366,7 @@ def _fit(trainer: Trainer, run, ctx: DistContext, run_dir: Path, log_checkpoints
     to the run; the last metrics (plus ``run_id``, ``run_dir``, ``end_reason``, ``epoch``, ``step``)."""
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine import mlflow_store as ms
-    from streammotp.engine.distributed import shutdown
+    from streammotp.engine.distributed import barrier, shutdown
     from streammotp.engine.signals import StopRequest
 
     status, result = "FAILED", None
@@ -386,6 +386,7 @@ def _fit(trainer: Trainer, run, ctx: DistContext, run_dir: Path, log_checkpoints
                 run.log_artifacts(run_dir / "val", "submissions/val")
             log.info("%s after epoch %d (step %d); checkpoints in %s; run %s", result.end_reason, result.state.epoch,
                      result.state.step, run_dir, run.run_id)
+        barrier(ctx)  # rank 0 logs artifacts meanwhile; a group torn down by one rank alone can hang the other
     except BaseException as err:
         if ctx.is_main:
             try:
