@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import logging
 
+import numpy as np
+
 from data_fixtures import TINY_TRAIN, TINY_VERSION, tiny_dataroot  # noqa: F401
 from score_fixtures import GTTables, make_submission
 from streammotp.evaluation import score
@@ -42,3 +44,14 @@ def test_amota_zero_is_warned(tiny_dataroot, caplog):  # noqa: F811
     assert m["amota"] == 0.0
     (msg,) = _warnings(caplog)
     assert "AMOTA is 0 (0 boxes in 0 tracks)" in msg
+
+
+def test_reason_without_amota_names_the_one_frame_tracks():
+    """Metrics that hold no AMOTA (a prediction-only score) still get the one-frame reason, not a TypeError."""
+    from streammotp.evaluation.degenerate import degenerate_reason
+    from streammotp.evaluation.submission import SampleBoxes
+
+    one = SampleBoxes(xyz=np.zeros((2, 3)), cls=np.zeros(2, np.int64), score=[0.9, 0.8], track_id=["a", "b"],
+                      num_pts=np.full(2, -1))
+    assert degenerate_reason({"s0": one}, {}) == ("every one of its 2 tracks is one frame long: nothing was "
+                                                  "associated from frame to frame")

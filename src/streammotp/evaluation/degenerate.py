@@ -18,8 +18,9 @@ def degenerate_reason(boxes: Mapping[str, SampleBoxes], metrics: Mapping[str, fl
     lengths = Counter(tid for sample in boxes.values() for tid in sample.track_id)
     amota = metrics.get("amota")
     if lengths and max(lengths.values()) == 1:
-        return (f"every one of its {len(lengths)} tracks is one frame long (AMOTA {amota:.3f}): nothing was "
-                f"associated from frame to frame")
+        scored = "" if amota is None else f" (AMOTA {amota:.3f})"
+        return (f"every one of its {len(lengths)} tracks is one frame long{scored}: nothing was associated from "
+                f"frame to frame")
     if amota == 0.0:
         return f"AMOTA is 0 ({sum(lengths.values())} boxes in {len(lengths)} tracks)"
     return None
