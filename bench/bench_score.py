@@ -12,10 +12,8 @@ GT cache folder of its own, cold (first run: the tables are parsed and the cache
 ``motp-score --results --predictions`` against both devkit processes together.
 
 The prediction file is written as motp-eval writes it: entries rounded by the collector's
-``prediction_entry`` (modes to 1 mm) and written by ``write_prediction_file``, binary companion
-(``predictions.json.sidecar``) included; the JSON-only rows score a copy of the same JSON in a
-folder without companion. Timed processes run with Python's bytecode cache on (as in any install;
-a warm-up import compiles our modules first, the devkit's are compiled by pip).
+``prediction_entry`` (modes to 1 mm), strict JSON. Timed processes run with Python's bytecode cache on
+(as in any install; a warm-up import compiles our modules first, the devkit's are compiled by pip).
 
     python -m bench bench_score [--scenes=10] [--split=synth_val] [--only=prediction]
 
@@ -86,16 +84,13 @@ _OURS_PREDICTION = """
 import json, sys, time
 from streammotp.evaluation import load_ground_truth
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions
-from streammotp.evaluation.prediction_sidecar import digest_ahead
 root, version, split, path = sys.argv[1:5]
-digest = digest_ahead(path)  # as score() does: the JSON hashed while the GT loads
 gt = load_ground_truth(root, version, split)
-pf = load_predictions(path, gt, digest=digest)
+pf = load_predictions(path, gt)
 t0 = time.perf_counter()
 m, _ = evaluate_prediction(pf, gt)
 out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}
 out['scoring_s'] = time.perf_counter() - t0
-out['modes_from'] = 'companion' if type(pf._texts).__name__ == 'ModeArray' else 'json'
 print(json.dumps(out))
 """
 
@@ -172,17 +167,17 @@ def _same(a: dict, b: dict, keys) -> list[tuple[str, float, float]]:
 
 
 def _motp_eval_file(preds: dict, path: Path) -> Path:
-    """``preds`` written as motp-eval writes its prediction file (collector rounding, writer, companion)."""
+    """``preds`` written as motp-eval writes its prediction file (the collector's rounding, strict JSON)."""
     import numpy as np
 
-    from streammotp.evaluation.prediction_sidecar import write_prediction_file
+    from streammotp.atomic import write_json_atomic
     from streammotp.tracking.writers import prediction_entry
 
     doc = {"meta": dict(preds["meta"]), "results": {
         token: [prediction_entry(e["tracking_id"], e["tracking_name"], e["tracking_score"], e["translation"],
                                  np.asarray(e["modes"]), e["probs"]) for e in entries]
         for token, entries in preds["results"].items()}}
-    return write_prediction_file(path, doc)
+    return write_json_atomic(path, doc, allow_nan=False)
 
 
 def main(argv: list[str]) -> int:
@@ -197,7 +192,6 @@ def main(argv: list[str]) -> int:
     from streammotp.evaluation.gt import GroundTruth
     from streammotp.evaluation.prediction import load_predictions
     from streammotp.evaluation.prediction_format import to_devkit
-    from streammotp.evaluation.prediction_sidecar import sidecar_path
     from streammotp.evaluation.splits import scenes_of_split
 
     names = list(scenes_of_split(root, VERSION, split))
@@ -213,13 +207,9 @@ def main(argv: list[str]) -> int:
         res_path.write_text(json.dumps(sub))
         (tmp / "eval").mkdir()
         pred_path = _motp_eval_file(preds, tmp / "eval" / "predictions.json")
-        json_only = tmp / "json-only" / "predictions.json"
-        json_only.parent.mkdir()
-        shutil.copyfile(pred_path, json_only)
-        side = sidecar_path(pred_path)
-        pred_bytes, side_bytes = pred_path.stat().st_size, side.stat().st_size
+        pred_bytes = pred_path.stat().st_size
         gt = GroundTruth.load(root, VERSION, split)  # no cache: the timed processes must not find one of ours
-        pf = load_predictions(json_only, gt)  # the JSON as scoring reads it
+        pf = load_predictions(pred_path, gt)  # the JSON as scoring reads it
         dk_paths, n_pairs = [], {}
         for h in (3, 6):
             p = tmp / f"devkit_{h}s.json"
@@ -245,10 +235,8 @@ def main(argv: list[str]) -> int:
         def cold() -> None:
             shutil.rmtree(tmp / "gt-cache", ignore_errors=True)
 
-        pred_runs = {}
-        for name, path in (("companion", pred_path), ("json", json_only)):
-            pred_runs[name, "cold"] = _median_run(pred_cmd(path), REPEATS, cold, **cache)
-            pred_runs[name, "warm"] = _median_run(pred_cmd(path), REPEATS, **cache)
+        pred_runs = {"cold": _median_run(pred_cmd(pred_path), REPEATS, cold, **cache),
+                     "warm": _median_run(pred_cmd(pred_path), REPEATS, **cache)}
         tp_dk, cp_dk, pdk = _median_run([py, "-c", _DEVKIT_PREDICTION, str(root), VERSION, *dk_paths], DEVKIT_REPEATS)
         if with_tracking:
             t_cold, c_cold, ours_cold = _median_run(ours_cmd, REPEATS, cold, **cache)
@@ -256,8 +244,7 @@ def main(argv: list[str]) -> int:
             tf_ours, cf_ours, full = _median_run(full_cmd, REPEATS, **cache)
             t_dk, c_dk, dk = _timed([py, "-c", _DEVKIT_TRACKING, str(root), VERSION, split, str(res_path)])
     s_dk = pdk.pop("scoring_s")
-    s_ours = pred_runs["companion", "warm"][2]["scoring_s"]
-    read_from = {key: run[2].pop("modes_from") for key, run in pred_runs.items()}
+    s_ours = pred_runs["warm"][2]["scoring_s"]
     for run in pred_runs.values():
         run[2].pop("scoring_s")
     bad_t, bad_p = [], []
@@ -266,21 +253,18 @@ def main(argv: list[str]) -> int:
         bad_p = _same(full, pdk, sorted(pdk))
     for run in pred_runs.values():
         bad_p += _same(run[2], pdk, sorted(pdk))
-    wrong_source = [key for key, src in read_from.items() if src != key[0]]
     rows = [
         ("tracking, GT cache cold", "results.json", t_cold, t_dk, c_cold, c_dk, not bad_t),
         ("tracking, GT cache warm", "results.json", t_ours, t_dk, c_ours, c_dk, not bad_t),
     ] if with_tracking else []
-    for (name, state), (t, c, _) in pred_runs.items():
-        label = "with companion" if name == "companion" else "JSON only"
-        src = f"{'eval' if name == 'companion' else 'json-only'}/predictions.json ({read_from[name, state]})"
-        rows.append((f"prediction, {label}, GT cache {state}", src, t, tp_dk, c, cp_dk, not bad_p))
+    for state, (t, c, _) in pred_runs.items():
+        rows.append((f"prediction, GT cache {state}", "eval/predictions.json", t, tp_dk, c, cp_dk, not bad_p))
     if with_tracking:
         rows.append(("motp-score --predictions, warm (devkit: both)", "eval/predictions.json", tf_ours, t_dk + tp_dk,
                      cf_ours, c_dk + cp_dk, not (bad_t or bad_p)))
     print(f"dataroot: {scenes} synthetic scenes (one 2-core CPU, OMP_NUM_THREADS=1), split {split}: {n_samples} samples, "
-          f"{n_boxes} submitted boxes, {n_entries} prediction entries (K=6, T=12; JSON {pred_bytes / 1e6:.1f} MB, "
-          f"companion {side_bytes / 1e6:.1f} MB); load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
+          f"{n_boxes} submitted boxes, {n_entries} prediction entries (K=6, T=12; JSON {pred_bytes / 1e6:.1f} MB); "
+          f"load average before: {load0:.1f}, after: {os.getloadavg()[0]:.1f}")
     print(f"median of {REPEATS} runs of ours, {DEVKIT_REPEATS} of the devkit's prediction process, 1 of its tracking process")
     print(f"{'task':<48}{'ours read':<38}{'ours wall s':>12}{'devkit wall s':>14}{'wall x':>8}{'ours cpu s':>12}"
           f"{'devkit cpu s':>13}{'cpu x':>8}  identical")
@@ -291,29 +275,25 @@ def main(argv: list[str]) -> int:
           f"{s_dk / s_ours:.1f}x (ours also matches detections to GT and computes tc and MRFDE)")
     if bad_t or bad_p:
         print(f"DIFFERENT VALUES: tracking {bad_t} prediction {bad_p}")
-    if wrong_source:
-        print(f"WRONG MODES SOURCE: {wrong_source} ({read_from})")
-    pred_json = {}
-    for (name, state), (t, c, _) in pred_runs.items():
-        pred_json[f"{name}_{state}"] = {"ours_s": t, "ours_cpu_s": c, "speedup": tp_dk / t, "cpu_speedup": cp_dk / c,
-                                         "modes_from": read_from[name, state]}
+    pred_json = {state: {"ours_s": t, "ours_cpu_s": c, "speedup": tp_dk / t, "cpu_speedup": cp_dk / c}
+                 for state, (t, c, _) in pred_runs.items()}
     if not with_tracking:
         print("(--only=prediction: tracking rows skipped, bench/results/score.json left as it was)")
-        return 0 if not (bad_p or wrong_source) else 1
+        return 0 if not bad_p else 1
     result = {
         "scenes": scenes, "split": split, "samples": n_samples, "boxes": n_boxes, "cpu_threads": 1,
         "repeats": {"ours": REPEATS, "devkit_prediction": DEVKIT_REPEATS, "devkit_tracking": 1},
-        "prediction_entries": n_entries, "prediction_file_bytes": pred_bytes, "companion_bytes": side_bytes,
+        "prediction_entries": n_entries, "prediction_file_bytes": pred_bytes,
         "load_average": [load0, os.getloadavg()[0]],
         "tracking": {"ours_s": t_ours, "devkit_s": t_dk, "speedup": t_dk / t_ours, "ours_cpu_s": c_ours,
                      "devkit_cpu_s": c_dk, "cpu_speedup": c_dk / c_ours, "identical": not bad_t, "amota": ours["amota"],
                      "cold_ours_s": t_cold, "cold_ours_cpu_s": c_cold, "cold_cpu_speedup": c_dk / c_cold},
         "prediction": {"devkit_s": tp_dk, "devkit_cpu_s": cp_dk, "identical": not bad_p, **pred_json,
-                       "ours_s": pred_runs["companion", "warm"][0], "speedup": tp_dk / pred_runs["companion", "warm"][0],
+                       "ours_s": pred_runs["warm"][0], "speedup": tp_dk / pred_runs["warm"][0],
                        "metrics_only_ours_s": s_ours, "metrics_only_devkit_s": s_dk, **n_pairs},
         "motp_score_with_predictions": {"ours_s": tf_ours, "ours_cpu_s": cf_ours, "devkit_s": t_dk + tp_dk,
                                         "devkit_cpu_s": c_dk + cp_dk, "cpu_speedup": (c_dk + cp_dk) / cf_ours},
     }
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "score.json").write_text(json.dumps(result, indent=2))
-    return 0 if not (bad_t or bad_p or wrong_source) else 1
+    return 0 if not (bad_t or bad_p) else 1

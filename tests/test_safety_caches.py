@@ -68,7 +68,7 @@ def _score(root: Path, scored, cache: Path | str) -> subprocess.CompletedProcess
     env = {**os.environ, "STREAMMOTP_SCORE_CACHE": str(cache)}
     return subprocess.run([sys.executable, "-m", "streammotp.evaluation.cli", "--dataroot", str(root), "--version",
                            SYNTH_VERSION, "--split", SYNTH_VAL, "--results", str(results), "--predictions", str(preds),
-                           "--no-sidecar", "--json"], capture_output=True, text=True, env=env, timeout=120)
+                           "--json"], capture_output=True, text=True, env=env, timeout=120)
 
 
 def _cache_file(cache: Path, root: Path) -> Path:

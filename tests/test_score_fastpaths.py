@@ -1,5 +1,5 @@
-"""The two speed paths of motp-score give the plain paths' results: the on-disk GT cache (and its
-invalidation when a table changes) and the prediction-file reader that parses modes on demand."""
+"""motp-score's file paths give the in-memory paths' results: the on-disk GT cache (and its invalidation
+when a table changes) and the prediction-file reader (its modes converted flat, not by ``np.array``)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from score_fixtures import VERSION, GTTables, build_score_root, make_predictions
 from streammotp.evaluation import SubmissionError, gtcache
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
-from streammotp.evaluation.prediction_json import read_prediction_json
 from streammotp.nusc.classes import VEHICLE_CLASSES
 
 pytestmark = [pytest.mark.shared]
@@ -101,13 +100,11 @@ def test_gt_cache_off_writes_nothing(root, plain_gt, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("style", ["default", "compact", "indented"])
-def test_fast_reader_equals_plain_parse(plain_gt, preds, tmp_path, style):
-    """Same metrics and pairs, for json.dumps' default separators, compact ones and an indented file
-    (whitespace after brackets: the mode ends are then checked one by one)."""
+def test_file_reader_equals_plain_parse(plain_gt, preds, tmp_path, style):
+    """Same metrics, pairs and modes, for json.dumps' default separators, compact ones and an indented file."""
     kw = {"default": {}, "compact": {"separators": (",", ":")}, "indented": {"indent": 1}}[style]
     path = tmp_path / "p.json"
     path.write_text(json.dumps(preds, **kw))
-    assert read_prediction_json(path)[1] is not None  # the fast path applied
     plain = parse_predictions(json.loads(path.read_text()), plain_gt)
     for kwargs in ({}, {"classes": VEHICLE_CLASSES, "tp_recall": 0.6}, {"horizons_s": (3,)}):
         fast = load_predictions(path, plain_gt)
@@ -117,7 +114,9 @@ def test_fast_reader_equals_plain_parse(plain_gt, preds, tmp_path, style):
         assert {h: [(e.idx, ann) for e, ann in v] for h, v in pa.items()} == \
             {h: [(e.idx, ann) for e, ann in v] for h, v in pb.items()}
     fast = load_predictions(path, plain_gt)
-    np.testing.assert_array_equal(fast.modes, plain.modes)  # on demand: every row parsed
+    np.testing.assert_array_equal(fast.modes, plain.modes)
+    np.testing.assert_array_equal(fast.modes, np.array([e["modes"] for t in plain_gt.sample_tokens
+                                                        for e in preds["results"][t]]))
     assert fast.entries[5].modes.tolist() == plain.entries[5].modes.tolist()
 
 
@@ -129,12 +128,14 @@ def _first_entry(data: dict) -> dict:
     (lambda e: e["modes"][0][0].__setitem__(0, float("nan")), "modes has NaN"),
     (lambda e: e["modes"][1].pop(), "must be numeric"),
     (lambda e: e["modes"][0][0].append(1.0), "must be numeric"),
+    (lambda e: (e["modes"][0][0].append(1.0), e["modes"][0][1].pop()), "must be numeric"),  # same count of numbers
+    (lambda e: e["modes"][0].__setitem__(0, "12"), "must be numeric"),  # a point of two characters
     (lambda e: e["modes"].pop(), "modes must have shape"),
     (lambda e: e.pop("modes"), "entry 0: missing field 'modes'"),
     (lambda e: e.__setitem__("modes", 3), "modes must have shape"),
     (lambda e: e.__setitem__("tracking_name", "barrier"), "unknown tracking_name 'barrier'"),
 ])
-def test_fast_reader_names_the_bad_entry(plain_gt, small_preds, tmp_path, mutate, message):
+def test_file_reader_names_the_bad_entry(plain_gt, small_preds, tmp_path, mutate, message):
     """The file path refuses what the in-memory parse refuses, with the same message (and file name)."""
     data = json.loads(json.dumps(small_preds))
     mutate(_first_entry(data))
@@ -148,16 +149,15 @@ def test_fast_reader_names_the_bad_entry(plain_gt, small_preds, tmp_path, mutate
     assert str(fast.value) == str(plain.value)
 
 
-def test_malformed_number_in_a_scored_mode_is_named(plain_gt, small_preds, tmp_path):
-    """A number JSON refuses ('1.2.3') where scoring reads it: a clear error naming the entry."""
+def test_malformed_number_names_the_file(plain_gt, small_preds, tmp_path):
+    """A number JSON refuses ('1.2.3'): a clear error naming the file."""
     text = json.dumps(small_preds)
     first = _first_entry(small_preds)["modes"][0][0][0]
     text = text.replace(json.dumps(first), "1.2.3", 1)
     path = tmp_path / "bad.json"
     path.write_text(text)
-    pf = load_predictions(path, plain_gt)
-    with pytest.raises(SubmissionError, match="entry 0: modes has a malformed number"):
-        pf.modes  # noqa: B018
+    with pytest.raises(SubmissionError, match=f"{path}: not valid JSON"):
+        load_predictions(path, plain_gt)
 
 
 def test_box_futures_equal_each_box_future_chain(plain_gt):

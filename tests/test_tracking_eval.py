@@ -177,7 +177,6 @@ def test_motp_eval_on_a_trained_checkpoint_end_to_end(synth_dataroot, tmp_path):
     assert dict(zip(header.split(","), row.split(",")))["classes"] == "vehicle"
     assert run.data.metrics["amota"] == pytest.approx(ours["amota"], abs=1e-9)
     arts = {a.path for a in client.list_artifacts(run.info.run_id, "results")}
-    assert {"results/tracking_results.json", "results/predictions.json",
-            "results/predictions.json.sidecar"} <= arts
+    assert {"results/tracking_results.json", "results/predictions.json"} <= arts
     figures = [a.path for a in client.list_artifacts(run.info.run_id, "figures")]
     assert figures and all(p.endswith(".png") for p in figures), "motp-eval logs BEV figures on its eval run"

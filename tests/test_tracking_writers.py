@@ -54,24 +54,19 @@ def test_a_sample_is_added_once_and_classes_are_checked():
         col.add("s2", "s0", bad)
 
 
-def test_prediction_file_has_a_valid_companion(tmp_path):
-    """motp-eval's writer puts the binary companion beside predictions.json: modes as the JSON's 1 mm numbers."""
-    from streammotp.evaluation.prediction_sidecar import read_sidecar, sidecar_path
-
+def test_prediction_file_holds_every_sample_at_1mm(tmp_path):
+    """motp-eval's writer: the two result files only, every sample present, modes as 1 mm numbers."""
     col = ResultsCollector(horizon_steps=3, num_modes=2)
     col.add("s1", "s0", _boxes(5))
     col.add("s2", "s0", _boxes(4, seed=2))
     col.ensure_samples(["s1", "s2", "s3"])
     _, pred = col.write(tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "predictions.json", "predictions.json.sidecar", "tracking_results.json"]
-    assert sidecar_path(pred).is_file()
-    side = read_sidecar(pred)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["predictions.json", "tracking_results.json"]
     data = json.loads(pred.read_text())
-    assert side.doc["meta"] == data["meta"] and side.tokens == ["s1", "s2", "s3"] and side.counts.tolist() == [5, 4, 0]
+    assert data["meta"]["k"] == 2 and data["meta"]["horizon"] == 3
+    assert [len(data["results"][t]) for t in ("s1", "s2", "s3")] == [5, 4, 0]
     flat = np.array([e["modes"] for v in data["results"].values() for e in v])
     assert flat.shape == (9, 2, 3, 2)
-    np.testing.assert_array_equal(side.modes.modes, flat)
     np.testing.assert_array_equal(flat, np.round(flat, 3))
 
 

@@ -11,7 +11,6 @@ from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.gtcache import load_cached
 from streammotp.evaluation.prediction import check_tp_recall, evaluate_prediction, load_predictions, parse_predictions
-from streammotp.evaluation.prediction_sidecar import digest_ahead
 from streammotp.evaluation.submission import load_json, parse_tracking
 from streammotp.evaluation.tracking import evaluate_tracking
 from streammotp.nusc.classes import TRACKING_CLASSES, class_set_label
@@ -50,7 +49,7 @@ def _as_data(obj: str | Path | dict) -> tuple[Any, str]:
 def score(dataroot: str | Path, version: str, split: str, results: str | Path | dict,
           predictions: str | Path | dict | None = None, *, tp_recall: float | None = None,
           classes: tuple[str, ...] | None = None, gt: GroundTruth | None = None,
-          use_sidecar: bool = True, splits_file: str | Path | None = None) -> dict[str, float]:
+          splits_file: str | Path | None = None) -> dict[str, float]:
     """Tracking metrics of ``results`` (a nuScenes tracking submission: path or parsed dict) and, with
     ``predictions``, the prediction metrics; keys as in docs/design.md, 'Metric keys'.
 
@@ -58,19 +57,15 @@ def score(dataroot: str | Path, version: str, split: str, results: str | Path | 
     Setting 2; tracking always covers the 7 classes, as the devkit does). ``tp_recall`` (e.g. 0.6)
     keeps, for prediction, only detections above the score threshold reaching that recall.
     ``gt`` reuses an already loaded :class:`GroundTruth` of the same split; ``splits_file`` reads a
-    custom split from that file instead of the dataroot's splits.json. ``use_sidecar``: read a
-    prediction file's modes from its valid binary companion (:mod:`.prediction_sidecar`), same values.
+    custom split from that file instead of the dataroot's splits.json.
     Raises ``SubmissionError`` / ``SplitError`` / ``DatarootError`` (all ValueError) on bad input.
     """
     check_tp_recall(tp_recall)
     with paused_gc():
-        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar, splits_file)
+        return _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, splits_file)
 
 
-def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, use_sidecar,
-           splits_file) -> dict[str, float]:
-    from_file = predictions is not None and not isinstance(predictions, dict)
-    digest = digest_ahead(predictions) if from_file and use_sidecar else None  # hashed while the GT loads
+def _score(dataroot, version, split, results, predictions, tp_recall, classes, gt, splits_file) -> dict[str, float]:
     if gt is None:
         gt = load_ground_truth(dataroot, version, split, splits_file=splits_file)
     data, source = _as_data(results)
@@ -81,7 +76,7 @@ def _score(dataroot, version, split, results, predictions, tp_recall, classes, g
         if isinstance(predictions, dict):
             pf = parse_predictions(predictions, gt, "predictions")
         else:
-            pf = load_predictions(predictions, gt, use_sidecar=use_sidecar, digest=digest)
+            pf = load_predictions(predictions, gt)
         pm, _ = evaluate_prediction(pf, gt, classes=tuple(classes or TRACKING_CLASSES), tp_recall=tp_recall)
         out.update(pm)
     return out

@@ -53,9 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--classes", type=_parse_classes, default=TRACKING_CLASSES,
                    help="classes of the prediction metrics: 'all' (default), 'vehicle' (paper Setting 2) or a comma list")
     p.add_argument("--json", action="store_true", help="print one JSON line with the metric keys")
-    p.add_argument("--no-sidecar", dest="use_sidecar", action="store_false",
-                   help="read the prediction JSON even where its binary companion (P.json.sidecar, written by "
-                        "motp-eval) is valid: for files of unknown origin (the companion is trusted, not re-checked)")
     add_debug_flag(p)
     return p
 
@@ -89,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         metrics = score(args.dataroot, args.version, args.split, args.results, args.predictions,
-                        tp_recall=args.tp_recall, classes=args.classes, use_sidecar=args.use_sidecar,
-                        splits_file=args.splits_file)
+                        tp_recall=args.tp_recall, classes=args.classes, splits_file=args.splits_file)
     except (InputError, ValueError) as err:
         return report("motp-score", err)
     scope = prediction_scope(args.classes, args.tp_recall) if args.predictions else None

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
 
-from streammotp.evaluation.annotation_table import read_split_annotations
 from streammotp.evaluation.boxfilter import BikeRacks, keep_mask
 from streammotp.cli_errors import InputError
 from streammotp.evaluation.splits import is_predefined, predefined_splits, scenes_of_split
@@ -271,14 +271,19 @@ def _read_tables(folder: Path) -> dict[str, dict[str, dict]]:
 def _split_annotations(path: Path, in_split: set[str], samples: dict[str, dict], instances: dict[str, int],
                        ) -> tuple[list[dict], Annotations]:
     """The annotations of the split's samples (table order), checked as the data reader checks them, with
-    their numeric fields. Only the split's entries are parsed when the cut vouches that every entry's
-    sample is known; else the whole table is read and checked."""
-    cut = read_split_annotations(path, in_split, samples)
-    if cut is not None:  # a track stays in its scene: the split's links stay among its entries
-        index = index_records(path, "sample_annotation", cut, DatarootError)
-        return cut, check_annotations(path, index, samples, instances, DatarootError)
-    index = index_records(path, "sample_annotation", read_table(path, "sample_annotation", DatarootError),
-                          DatarootError)
+    their numeric fields. When every record names a known sample, only the split's records are checked (a
+    track stays in its scene: the split's links stay among them); else the whole table, to name the record."""
+    records = read_table(path, "sample_annotation", DatarootError)
+    try:
+        tokens = list(map(itemgetter("sample_token"), records))
+        known = set(tokens) <= samples.keys()
+    except (TypeError, KeyError):  # a record that is no object, has no sample_token or an unhashable one
+        known = False
+    if known:
+        split = [r for r, t in zip(records, tokens) if t in in_split]
+        index = index_records(path, "sample_annotation", split, DatarootError)
+        return split, check_annotations(path, index, samples, instances, DatarootError)
+    index = index_records(path, "sample_annotation", records, DatarootError)
     every = check_annotations(path, index, samples, instances, DatarootError)
     records = list(index.values())
     rows = [i for i, a in enumerate(records) if a["sample_token"] in in_split]

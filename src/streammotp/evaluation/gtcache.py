@@ -5,7 +5,9 @@ process; the GT it yields is small. The cache file is keyed by the resolved data
 split, and is valid only while the *identity* of every input it was built from is unchanged: for
 each table read (and ``splits.json`` / the devkit's ``splits.py``, and this package's GT-building
 sources) the path, size and ``mtime_ns``. Any change rebuilds it. Writes are atomic (temp file in
-the same folder, fsync, then ``os.replace``), so concurrent scorers never read a half-written file.
+the same folder, then ``os.replace``), so concurrent scorers never read a half-written file; not
+fsynced: a file a power loss left empty or torn fails its checks and is rebuilt, and waiting for the
+disk would cost a cold scoring more than building the GT.
 
 Location: ``$STREAMMOTP_SCORE_CACHE`` if set (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/streammotp/score`` (default ``~/.cache/streammotp/score``). A file is ``.npy`` records
@@ -25,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from streammotp import cachetrust
-from streammotp.evaluation import annotation_table, boxfilter, gt as gt_module, splits
+from streammotp.evaluation import boxfilter, gt as gt_module, splits
 from streammotp.evaluation.boxfilter import BikeRacks
 from streammotp.evaluation.gt import GroundTruth, SampleGT, SceneGT, table_paths
 from streammotp.nusc import classes as nusc_classes
@@ -59,8 +61,7 @@ def _identity(dataroot: Path, version: str, split: str, splits_file: Path | None
             files.append(splits.devkit_source("nuscenes.utils.splits"))
         except splits.SplitError:
             pass
-    files += [Path(m.__file__) for m in (gt_module, annotation_table, boxfilter, splits, nusc_splits, nusc_classes,
-                                         nusc_tables, jsonfile)]
+    files += [Path(m.__file__) for m in (gt_module, boxfilter, splits, nusc_splits, nusc_classes, nusc_tables, jsonfile)]
     files.append(Path(__file__))
     out = []
     for f in files:
@@ -236,6 +237,6 @@ def _write_atomic(path: Path, write) -> None:
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        write_atomic(path, write, mode=0o600)
+        write_atomic(path, write, mode=0o600, fsync=False)
     except OSError:
         pass

@@ -12,17 +12,16 @@ least the threshold where the matched-detection recall first reaches ``tp_recall
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import chain
+from operator import itemgetter
 
 import numpy as np
 
 from streammotp.evaluation.gcpause import paused_gc
 from streammotp.evaluation.gt import GroundTruth
-from streammotp.evaluation.prediction_columns import DT_S, check_meta, entry_arrays, track_codes
-from streammotp.evaluation.prediction_json import ModeTexts, read_prediction_json
-from streammotp.evaluation.prediction_sidecar import Companion, JsonDigest, ModeArray, read_sidecar
 from streammotp.evaluation.submission import MAX_BOXES_PER_SAMPLE, SubmissionError, check_sample_tokens, load_json
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import MATCH_DIST_M
@@ -30,6 +29,11 @@ from streammotp.nusc.geometry import MATCH_DIST_M
 HORIZONS_S = (3, 6)
 TOP_K = (1, 6)
 MISS_TOLERANCE_M = 2.0
+DT_S = 0.5
+_FIELDS = ("tracking_id", "tracking_name", "tracking_score", "translation", "probs", "modes")
+_COLUMNS = tuple(map(itemgetter, _FIELDS))
+_CLASS_INDEX = {c: i for i, c in enumerate(TRACKING_CLASSES)}
+_ID_TYPES = frozenset((str, int))
 
 
 class PredEntry:
@@ -50,10 +54,7 @@ class PredEntry:
     xy = property(lambda self: (float(self.file.xy[self.idx, 0]), float(self.file.xy[self.idx, 1])))
     probs = property(lambda self: self.file.probs[self.idx], doc="[K]")
 
-    @property
-    def modes(self) -> np.ndarray:
-        """[K, T, 2] global xy (parses every entry's modes of a lazily read file)."""
-        return self.file.modes[self.idx]
+    modes = property(lambda self: self.file.modes[self.idx], doc="[K, T, 2] global xy")
 
     def __eq__(self, other) -> bool:
         return isinstance(other, PredEntry) and other.file is self.file and other.idx == self.idx
@@ -85,13 +86,12 @@ class _Entries(Sequence):
 
 @dataclass
 class PredictionFile:
-    """A validated prediction file. Modes are parsed on demand when read by :func:`load_predictions`:
-    :meth:`modes_of` / :meth:`top_mode_of` parse just the rows asked for; :attr:`modes` all of them."""
+    """A validated prediction file as arrays, entries in split-sample order (file order within a sample)."""
 
     dt: float
     horizon: int  # T steps
     k: int
-    _modes: np.ndarray | None  # [N, K, T, 2] once every row is parsed
+    modes: np.ndarray  # [N, K, T, 2] global xy
     probs: np.ndarray  # [N, K]
     score: np.ndarray  # [N] tracking_score
     cls: np.ndarray  # [N] int64 class index
@@ -102,12 +102,6 @@ class PredictionFile:
     track: np.ndarray  # [N] int64 code of tracking_id (equal ids, equal codes; "1" and 1 differ)
     ids: list  # [N] tracking_id as in the file
     tokens: list[str]  # gt.sample_tokens (sample_pos indexes it)
-    _texts: ModeTexts | ModeArray | None = field(default=None, repr=False)
-    _refs: np.ndarray | None = field(default=None, repr=False)  # [N] row -> reference into _texts
-    _buf: np.ndarray | None = field(default=None, repr=False)  # [N, K, T, 2] rows parsed so far
-    _have: np.ndarray | None = field(default=None, repr=False)  # [N] bool
-    _top_buf: np.ndarray | None = field(default=None, repr=False)  # [N, T, 2] top modes parsed so far
-    _have_top: np.ndarray | None = field(default=None, repr=False)  # [N] bool
     _top: np.ndarray | None = field(default=None, repr=False)  # [N] top_mode_index of every row, once asked
 
     @property
@@ -115,94 +109,30 @@ class PredictionFile:
         """Every entry (views), in split-sample order, file order within a sample."""
         return _Entries(self)
 
-    @property
-    def modes(self) -> np.ndarray:
-        """[N, K, T, 2] every entry's modes."""
-        if self._modes is None:
-            self._modes = self.modes_of(np.arange(len(self.score)))
-            self._texts = self._buf = self._top_buf = None
-        return self._modes
-
     def top_mode_index(self, rows: np.ndarray) -> np.ndarray:
         """The devkit's top-1 mode of each row (``np.flip(argsort(p))``: ties go to the highest index); [n]."""
         if self._top is None:
             self._top = np.flip(self.probs.argsort(axis=-1), axis=-1)[:, 0]
         return self._top[rows]
 
-    def _lazy(self) -> None:
-        if self._buf is None:
-            n = len(self.score)
-            self._buf = np.empty((n, self.k, self.horizon, 2))
-            self._top_buf = np.empty((n, self.horizon, 2))
-            self._have = np.zeros(n, dtype=bool)
-            self._have_top = np.zeros(n, dtype=bool)
-
     def modes_of(self, rows) -> np.ndarray:
         """[n, K, T, 2] modes of the given rows."""
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
-        if self._modes is not None:
-            return self._modes[rows]
-        if isinstance(self._texts, ModeArray):
-            return self._texts.parse(self._refs[rows])
-        self._lazy()
-        todo = np.unique(rows[~self._have[rows]])
-        if len(todo):
-            self._buf[todo] = self._texts.parse(self._refs[todo].tolist())
-            self._have[todo] = True
-        return self._buf[rows]
+        return self.modes[np.asarray(rows, dtype=np.int64).reshape(-1)]
 
     def top_mode_of(self, rows) -> np.ndarray:
         """[n, T, 2] the top-1 mode (:meth:`top_mode_index`) of the given rows."""
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
-        top = self.top_mode_index(rows)
-        if self._modes is not None:
-            return self._modes[rows, top]
-        if isinstance(self._texts, ModeArray):
-            return self._texts.parse_mode(self._refs[rows], top)
-        self._lazy()
-        todo = np.unique(rows[~(self._have[rows] | self._have_top[rows])])
-        if len(todo):
-            best = self.top_mode_index(todo)
-            self._top_buf[todo] = self._texts.parse_mode(self._refs[todo].tolist(), best.tolist())
-            self._have_top[todo] = True
-        full = self._have[rows]
-        out = self._top_buf[rows]
-        out[full] = self._buf[rows[full], top[full]]
-        return out
+        return self.modes[rows, self.top_mode_index(rows)]
 
 
-def load_predictions(path, gt: GroundTruth, *, use_sidecar: bool = True,
-                     digest: JsonDigest | None = None) -> PredictionFile:
-    """:func:`parse_predictions` of the file at ``path``: its modes from its binary companion when that is
-    valid (:mod:`.prediction_sidecar`; ``use_sidecar``; ``digest``: its :func:`.digest_ahead`, if
-    started), else read with the fast ``modes`` reader (:mod:`.prediction_json`: modes parsed on demand).
-    Same values and errors either way."""
+def load_predictions(path, gt: GroundTruth) -> PredictionFile:
+    """:func:`parse_predictions` of the JSON file at ``path`` (parsed once, orjson when installed)."""
     with paused_gc():
-        return _load_predictions(path, gt, use_sidecar, digest)
+        return parse_predictions(load_json(path), gt, str(path))
 
 
-def _load_predictions(path, gt: GroundTruth, use_sidecar: bool, digest: JsonDigest | None) -> PredictionFile:
-    side = read_sidecar(path, digest) if use_sidecar else None
-    if side is not None:
-        try:
-            return _from_companion(side, gt, str(path))
-        except SubmissionError:
-            return parse_predictions(load_json(path), gt, str(path))  # the plain parse names the first bad entry
-    data, texts = read_prediction_json(path)
-    if texts is not None:
-        try:
-            return parse_predictions(data, gt, str(path), _texts=texts)
-        except SubmissionError:
-            data = load_json(path)  # the plain parse names the first bad entry
-    return parse_predictions(data, gt, str(path))
-
-
-def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions", *,
-                      _texts: ModeTexts | None = None) -> PredictionFile:
-    """Validated prediction file (docs/design.md, 'File formats'); the first bad entry is named.
-
-    With ``_texts`` (:func:`load_predictions` only), ``data`` is a cut document whose entries' ``modes``
-    are the references ``0 .. N-1`` in file order (checked by :func:`.prediction_json.ref_shape`)."""
+def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions") -> PredictionFile:
+    """Validated prediction file (docs/design.md, 'File formats'); the first bad entry is named."""
     dt, T, K = check_meta(data, source)
     results = data["results"]
     check_sample_tokens(results, gt, source)
@@ -216,42 +146,98 @@ def parse_predictions(data: object, gt: GroundTruth, source: str = "predictions"
     counts = np.fromiter(map(len, groups), dtype=np.int64, count=len(groups))
     flat = list(chain.from_iterable(groups))
     sample_pos = np.repeat(np.arange(len(tokens), dtype=np.int64), counts)
-    if _texts is not None and (_texts.k, _texts.horizon) != (K, T):
-        _texts = None
     try:
-        refs = _file_order_rows(results, tokens, counts) if _texts is not None else None
-        modes, probs, xy, cls, score, ids = entry_arrays(flat, K, T, read_modes=_texts is None)
+        modes, probs, xy, cls, score, ids = entry_arrays(flat, K, T)
         track = track_codes(ids, sample_pos)
     except (ValueError, TypeError, KeyError, AttributeError):
-        if _texts is not None:  # load_predictions re-reads the file plainly to name the bad entry
-            raise SubmissionError(f"{source}: malformed entries")
         _find_bad_entry(results, gt, K, T, source)
         raise SubmissionError(f"{source}: malformed entries") from None
     scene_of, frame_of = _positions(gt)
     return PredictionFile(dt, T, K, modes, probs, score, cls, xy, sample_pos, scene_of[sample_pos],
-                          frame_of[sample_pos], track, ids, tokens, _texts=_texts, _refs=refs)
+                          frame_of[sample_pos], track, ids, tokens)
 
 
-def _from_companion(c: Companion, gt: GroundTruth, source: str) -> PredictionFile:
-    """:func:`parse_predictions` of a file read from its companion (file-order columns, checked when it was
-    written): the split's samples' rows picked out. A :class:`SubmissionError` (the plain parse then names
-    the problem) where the file does not fit the split."""
-    dt, T, K = check_meta(c.doc, source)
-    file_counts = dict(zip(c.tokens, c.counts.tolist()))
-    check_sample_tokens(file_counts, gt, source)
-    tokens = gt.sample_tokens
-    counts = np.fromiter(map(file_counts.__getitem__, tokens), dtype=np.int64, count=len(tokens))
-    if (counts > MAX_BOXES_PER_SAMPLE).any():
-        raise SubmissionError(f"{source}: a sample with more than {MAX_BOXES_PER_SAMPLE} entries")
-    start = dict(zip(c.tokens, (np.cumsum(c.counts) - c.counts).tolist()))
-    first = np.fromiter(map(start.__getitem__, tokens), dtype=np.int64, count=len(tokens))
-    rows = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(int(counts.sum()), dtype=np.int64)
-    sample_pos = np.repeat(np.arange(len(tokens), dtype=np.int64), counts)
-    ids = list(map(c.ids.__getitem__, rows.tolist()))
-    scene_of, frame_of = _positions(gt)
-    return PredictionFile(dt, T, K, None, c.probs[rows], c.score[rows], c.cls[rows], c.xy[rows], sample_pos,
-                          scene_of[sample_pos], frame_of[sample_pos], track_codes(ids, sample_pos), ids, tokens,
-                          _texts=c.modes, _refs=rows)
+def check_meta(data: object, source: str) -> tuple[float, int, int]:
+    """``(dt, horizon T, k K)`` of a prediction document; a :class:`SubmissionError` for a bad shape or meta."""
+    if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or not isinstance(data.get("results"), dict):
+        raise SubmissionError(f"{source}: expected {{'meta': {{'dt', 'horizon', 'k'}}, 'results': {{sample_token: [...]}}}}")
+    meta = data["meta"]
+    for key in ("dt", "horizon", "k"):
+        if key not in meta:
+            raise SubmissionError(f"{source}: meta has no {key!r}")
+    if not math.isclose(float(meta["dt"]), DT_S):
+        raise SubmissionError(f"{source}: meta.dt must be {DT_S} (keyframe spacing), got {meta['dt']!r}")
+    T, K = meta["horizon"], meta["k"]
+    if not isinstance(T, int) or T < 1 or not isinstance(K, int) or K < 1:
+        raise SubmissionError(f"{source}: meta.horizon and meta.k must be positive integers, got {T!r}, {K!r}")
+    return float(meta["dt"]), T, K
+
+
+def entry_arrays(flat: list, K: int, T: int):
+    """The entries ``flat`` converted at once: (modes [n, K, T, 2], probs [n, K], xy [n, 2], class index [n] int64,
+    tracking_score [n], tracking_id list). Raises ValueError (or TypeError, KeyError, AttributeError) on anything
+    :func:`_find_bad_entry` names."""
+    n = len(flat)
+    # KeyError for a missing field, TypeError for an entry that is not an object
+    ids, names, scores, trans, probs, modes = (list(map(get, flat)) for get in _COLUMNS)
+    modes = _modes(modes, n, K, T)
+    probs = _rows(probs, n, K)
+    try:
+        xyz = _rows(trans, n, 3)
+        xy = xyz[:, :2]
+    except ValueError:  # some translations have 2 numbers
+        if any(len(t) not in (2, 3) for t in trans):
+            raise
+        xy = _rows([t[:2] for t in trans], n, 2)
+        xyz = np.array([t for t in trans if len(t) == 3], dtype=np.float64)
+    score = np.array(scores, dtype=np.float64)
+    if score.shape != (n,):
+        raise ValueError
+    for arr in (modes, probs, xyz, xy, score):
+        if not np.isfinite(arr).all():
+            raise ValueError
+    cls = np.fromiter(map(_CLASS_INDEX.__getitem__, names), dtype=np.int64, count=n)
+    if not set(map(type, ids)) <= _ID_TYPES:
+        raise ValueError
+    return modes, probs, np.ascontiguousarray(xy), cls, score, ids
+
+
+def _modes(modes: list, n: int, K: int, T: int) -> np.ndarray:
+    """[n, K, T, 2] float64 of ``n`` nested ``[K][T][2]`` modes; ValueError (or TypeError) on any other shape.
+    Nested lists (what a JSON parse gives) are checked level by level and their numbers read flat, about twice
+    as fast as ``np.array`` rediscovering the shape of every innermost list; other sequences take ``np.array``."""
+    level = modes
+    for width in (K, T, 2):
+        if not (set(map(type, level)) <= {list} and set(map(len, level)) <= {width}):
+            break
+        if width != 2:
+            level = list(chain.from_iterable(level))
+    else:
+        return np.fromiter(chain.from_iterable(level), dtype=np.float64, count=2 * len(level)).reshape(n, K, T, 2)
+    arr = np.array(modes, dtype=np.float64)
+    if arr.shape != (n, K, T, 2):
+        if n or arr.size:
+            raise ValueError
+        arr = arr.reshape(n, K, T, 2)
+    return arr
+
+
+def track_codes(ids: list, sample_pos: np.ndarray) -> np.ndarray:
+    """[n] int64 code of each tracking_id, numbered by first appearance (equal ids, equal codes; "1" and 1
+    differ); ValueError when an id appears twice in one sample (``sample_pos`` [n])."""
+    code = {t: i for i, t in enumerate(dict.fromkeys(ids))}
+    track = np.fromiter(map(code.__getitem__, ids), dtype=np.int64, count=len(ids))
+    if len(np.unique(sample_pos * max(len(code), 1) + track)) != len(ids):
+        raise ValueError
+    return track
+
+
+def _rows(values: list, n: int, width: int) -> np.ndarray:
+    """[n, width] float64 of ``n`` lists of ``width`` numbers; ValueError on any other shape."""
+    arr = np.array(values, dtype=np.float64)
+    if arr.shape != (n, width) and not (n == 0 and arr.size == 0):
+        raise ValueError
+    return arr.reshape(n, width)
 
 
 def _positions(gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
@@ -259,18 +245,6 @@ def _positions(gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
     pos = {s.token: (si, fi) for si, sc in enumerate(gt.scenes) for fi, s in enumerate(sc.samples)}
     arr = np.array([pos[t] for t in gt.sample_tokens], dtype=np.int64).reshape(-1, 2)
     return arr[:, 0], arr[:, 1]
-
-
-def _file_order_rows(results: dict, tokens: list[str], counts: np.ndarray) -> np.ndarray:
-    """[N] reference (file-order index among the entries with ``modes``) of each entry in split-sample order."""
-    split = set(tokens)
-    start, n = {}, 0
-    for token, items in results.items():
-        start[token] = n
-        n += len(items) if token in split else sum(1 for e in items if isinstance(e, dict) and "modes" in e)
-    first = np.array([start[t] for t in tokens], dtype=np.int64)
-    offset = np.cumsum(counts) - counts  # where each sample's entries begin in split order
-    return np.repeat(first - offset, counts) + np.arange(int(counts.sum()), dtype=np.int64)
 
 
 def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str) -> None:

@@ -19,7 +19,6 @@ import torch
 
 from streammotp.config_types import check_types
 from streammotp.evaluation.prediction import check_tp_recall
-from streammotp.evaluation.prediction_sidecar import sidecar_path
 from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
@@ -209,7 +208,7 @@ def export_devkit(store, split: str, cfg: EvalConfig, prediction_path: Path, out
     from streammotp.evaluation.prediction_format import to_devkit
 
     gt = ground_truth(store, split)
-    pf = load_predictions(prediction_path, gt)  # the companion written beside it: same values, no re-parse
+    pf = load_predictions(prediction_path, gt)
     entries = to_devkit(pf, gt, int(round(cfg.horizon)), prediction_classes(cfg), cfg.tp_recall)
     with open(out_path, "w") as f:
         json.dump(entries, f)
@@ -227,8 +226,6 @@ def evaluate_tracker(tracker: SceneTracker, store, split: str, cfg: EvalConfig, 
     out = Path(out_dir)
     trk_path, pred_path = collector.write(out)
     files = {"tracking": trk_path, "predictions": pred_path} if cfg.predictions else {"tracking": trk_path}
-    if cfg.predictions and sidecar_path(pred_path).exists():  # logged with the JSON, so downloaded artifacts score as fast
-        files["predictions_sidecar"] = sidecar_path(pred_path)
     metrics: dict[str, float] = {"ms_per_frame": stats.ms_per_frame, **extra}
     try:
         if cfg.export_devkit and cfg.predictions:

@@ -2,9 +2,7 @@
 
 `tracking_results.json`: the nuScenes tracking submission (every sample of the split present, at most
 `max_boxes` per sample by descending tracking_score, tracking_name one of the 7 classes).
-`predictions.json`: docs/design.md, "File formats" (global xy modes K x T x 2 and their probabilities), written with
-its binary companion `predictions.json.sidecar` (:mod:`streammotp.evaluation.prediction_sidecar`:
-motp-score then skips parsing the modes).
+`predictions.json`: docs/design.md, "File formats" (global xy modes K x T x 2 and their probabilities).
 """
 
 from __future__ import annotations
@@ -15,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from streammotp.atomic import write_json_atomic
-from streammotp.evaluation.prediction_sidecar import write_prediction_file
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import yaw_to_quaternion
 from streammotp.tracking.boxes import TrackedBoxes
@@ -151,6 +148,6 @@ class ResultsCollector:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         return (write_json_atomic(out / TRACKING_FILE, self.tracking_json(), allow_nan=False),
-                write_prediction_file(out / PREDICTION_FILE, self.prediction_json()))
+                write_json_atomic(out / PREDICTION_FILE, self.prediction_json(), allow_nan=False))
 
 
