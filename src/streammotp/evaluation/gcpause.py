@@ -1,8 +1,8 @@
 """Cyclic garbage collection paused while scoring builds its many small objects.
 
-Parsing a prediction file or a GT cache makes ~10^5-10^6 dicts, lists and floats, none of them in
+Parsing a prediction file or the tables makes millions of dicts, lists and floats, none of them in
 reference cycles; each of them counts towards the collector's thresholds, so it runs over and over on a
-growing heap while the objects are made (about half the time of a skeleton parse). Pausing it there
+growing heap while the objects are made, for longer than the parse itself takes. Pausing it there
 changes no result: the objects are freed by reference counting as before, and any cycle is collected
 at the next collection after the pause.
 """

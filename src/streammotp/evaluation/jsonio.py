@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from streammotp.nusc.jsonfile import orjson, parse_json
+from streammotp.nusc.jsonfile import parse_json
 
-__all__ = ["orjson", "read_json"]
+__all__ = ["read_json"]
 
 
 def read_json(path: str | Path) -> Any:

@@ -53,7 +53,6 @@ class PredEntry:
     score = property(lambda self: float(self.file.score[self.idx]))
     xy = property(lambda self: (float(self.file.xy[self.idx, 0]), float(self.file.xy[self.idx, 1])))
     probs = property(lambda self: self.file.probs[self.idx], doc="[K]")
-
     modes = property(lambda self: self.file.modes[self.idx], doc="[K, T, 2] global xy")
 
     def __eq__(self, other) -> bool:

@@ -13,7 +13,7 @@ from typing import Any
 
 try:  # the one optional import of it, shared by the readers built on it (None when absent)
     import orjson
-except ImportError:  # optional: without it the fast readers step aside
+except ImportError:  # optional: without it json parses (slower, same values)
     orjson = None
 
 
