@@ -13,10 +13,65 @@ MINI_DATAROOT = SHARED / "data" / "nuscenes-mini-keyframes"
 SYNTH_VERSION = "v1.0-trainval"
 
 
+def have_mini() -> bool:
+    return (MINI_DATAROOT / "v1.0-mini" / "scene.json").exists()
+
+
+REAL_VARIANT = (pytest.mark.shared, pytest.mark.synthetic_twin)
+"""The marks of a real-data parameter of a test whose other parameters run on synthesized data."""
+_TWINS = pytest.StashKey[int]()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Without ../shared, deselect (not skip) each real-data variant marked ``synthetic_twin`` whose twin
+    on synthesized data was collected: the same check runs there. ``synthetic_twin("name")`` names the
+    twin test function of the module; bare, the twin is the same function's unmarked parameters. A
+    variant whose twin is not collected (a ``-k`` or node-id selection) stays, and skips."""
+    if have_mini():
+        return
+    marked = [item for item in items if item.get_closest_marker("synthetic_twin")]
+    if not marked:
+        return
+    unmarked = {(item.module.__name__, item.originalname) for item in items
+                if not item.get_closest_marker("synthetic_twin")}
+    twinned = []
+    for item in marked:
+        args = item.get_closest_marker("synthetic_twin").args
+        twin = args[0] if args else item.originalname
+        if not callable(getattr(item.module, twin, None)):
+            raise pytest.UsageError(f"{item.nodeid}: its synthetic_twin {twin!r} is no function of the module")
+        if (item.module.__name__, twin) in unmarked:
+            twinned.append(item)
+    if twinned:
+        config.hook.pytest_deselected(items=twinned)
+        gone = set(twinned)
+        items[:] = [item for item in items if item not in gone]
+        config.stash[_TWINS] = len(twinned)
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    """An xdist worker hands its count of deselected variants to the controller, which prints it."""
+    out = getattr(session.config, "workeroutput", None)
+    if out is not None:
+        out["synthetic_twins"] = session.config.stash.get(_TWINS, 0)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error) -> None:
+    n = getattr(node, "workeroutput", {}).get("synthetic_twins", 0)
+    node.config.stash[_TWINS] = max(node.config.stash.get(_TWINS, 0), n)
+
+
+def pytest_terminal_summary(terminalreporter, config: pytest.Config) -> None:
+    if config.stash.get(_TWINS, 0):
+        terminalreporter.write_line(f"{config.stash[_TWINS]} real-data variants deselected ({MINI_DATAROOT} is "
+                                    "absent): their twins on synthesized data stand in for them")
+
+
 @pytest.fixture(scope="session")
 def mini_dataroot() -> Path:
     """The nine real nuScenes-mini keyframe scenes in ../shared; skips when absent (a user's clone)."""
-    if not (MINI_DATAROOT / "v1.0-mini" / "scene.json").exists():
+    if not have_mini():
         pytest.skip("../shared/data/nuscenes-mini-keyframes is absent")
     return MINI_DATAROOT
 

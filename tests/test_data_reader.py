@@ -73,6 +73,7 @@ def test_reader_equals_devkit_on_synthetic_dataroot(synth_dataroot):
 
 
 @pytest.mark.shared
+@pytest.mark.synthetic_twin("test_reader_equals_devkit_on_synthetic_dataroot")
 def test_reader_equals_devkit_on_real_mini(mini_nusc, mini_dataroot):
     assert_matches_devkit(mini_nusc, mini_dataroot, "v1.0-mini")
 

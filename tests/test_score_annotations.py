@@ -26,6 +26,7 @@ def _check_table(folder, fraction: int) -> None:
 
 
 @pytest.mark.shared
+@pytest.mark.synthetic_twin("test_synthetic_table")
 def test_real_mini_table(mini_dataroot):
     _check_table(mini_dataroot / "v1.0-mini", 3)
 

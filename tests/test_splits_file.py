@@ -88,6 +88,8 @@ def test_bad_splits_files_are_named(tiny_dataroot, tiny_gt_det, tmp_path, capsys
     assert rc == 2 and message in text and str(f) in text
 
 
+@pytest.mark.shared
+@pytest.mark.synthetic_twin("test_reader_and_scorer_read_the_same_splits_file")
 def test_real_mini_splits_file(mini_dataroot, tmp_path, capsys):
     """The real keyframes (read-only) with a fold of one mini_train scene and the real MEGVII detections."""
     if not MEGVII.is_file():

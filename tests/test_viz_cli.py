@@ -7,17 +7,19 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import REAL_VARIANT
 from streammotp.data.tables import read_dataroot
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import yaw_to_quaternion
 from streammotp.viz import cli, scene_figures
 
 
-@pytest.fixture(scope="module", params=[("mini_dataroot", "v1.0-mini"), ("synth_dataroot", "v1.0-trainval")],
-                ids=["nuscenes-mini", "synthetic"])
+@pytest.fixture(scope="module", params=[
+    pytest.param(("mini_dataroot", "v1.0-mini"), marks=REAL_VARIANT, id="nuscenes-mini"),
+    pytest.param(("synth_dataroot", "v1.0-trainval"), id="synthetic")])
 def run_files(request, tmp_path_factory):
     """A submission of one scene made from its GT (ids = instances) and K=3 constant-velocity futures,
-    on the real nuScenes-mini keyframes (skipped when absent) and on a synthetic dataroot."""
+    on the real nuScenes-mini keyframes (deselected when absent) and on a synthetic dataroot."""
     fixture, version = request.param
     dataroot = request.getfixturevalue(fixture)
     root = read_dataroot(dataroot, version)

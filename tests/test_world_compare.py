@@ -134,6 +134,7 @@ def test_a_profile_passes_against_its_own_draw(synth_dataroot: Path):
 
 
 @pytest.mark.shared
+@pytest.mark.synthetic_twin("test_a_profile_passes_against_its_own_draw")
 @pytest.mark.parametrize("profile,real", [("centerpoint", "centerpoint_mini_train_0553_0796.json"),
                                           ("megvii", "megvii_mini_train.json")])
 def test_calibrated_profiles_pass_against_the_real_detectors(mini_dataroot: Path, tmp_path: Path, profile: str,
