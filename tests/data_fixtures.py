@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import SYNTH_VERSION
 from streammotp.nusc.classes import category_to_tracking_name
 from streammotp.nusc.geometry import yaw_to_quaternion
 
@@ -157,6 +158,13 @@ def mini_det(mini_dataroot, tmp_path_factory) -> Path:
                       gt_detections(mini_dataroot, "v1.0-mini", noise_m=0.3))
 
 
+@pytest.fixture(scope="session")
+def synth_det(synth_dataroot, tmp_path_factory) -> Path:
+    """``mini_det``'s twin: perturbed GT detections on the synthetic dataroot (0.3 m xy noise)."""
+    return write_json(tmp_path_factory.mktemp("synthdet") / "det.json",
+                      gt_detections(synth_dataroot, SYNTH_VERSION, noise_m=0.3))
+
+
 def copy_dataroot(src: Path, dst: Path) -> Path:
     """A writable copy of a dataroot's tables (tests then break one thing)."""
     shutil.copytree(src, dst)
@@ -168,6 +176,13 @@ def mini_nusc(mini_dataroot):
     from nuscenes.nuscenes import NuScenes
 
     return NuScenes("v1.0-mini", str(mini_dataroot), verbose=False)
+
+
+@pytest.fixture(scope="session")
+def synth_nusc(synth_dataroot):
+    from nuscenes.nuscenes import NuScenes
+
+    return NuScenes(SYNTH_VERSION, str(synth_dataroot), verbose=False)
 
 
 @pytest.fixture(scope="session")

@@ -1,16 +1,20 @@
 """``motp-data info`` as a real process: its JSON counts equal the devkit's, errors name the input."""
 
 import json
+import re
 import subprocess
 import sys
 from collections import Counter
+from pathlib import Path
 
 import pytest
 
 from streammotp.data.cli import main
 from streammotp.nusc.classes import TRACKING_CLASSES, category_to_tracking_name
 
-from data_fixtures import TINY_VERSION, mini_det, mini_nusc, tiny_dataroot, tiny_gt_det, tiny_nusc  # noqa: F401
+from conftest import REAL_VARIANT, SYNTH_VERSION
+from data_fixtures import (TINY_VERSION, mini_det, mini_nusc, synth_det, synth_nusc, tiny_dataroot,  # noqa: F401
+                           tiny_gt_det, tiny_nusc)
 
 
 def motp_data(*args):
@@ -24,34 +28,55 @@ def devkit_counts(nusc):
             "annotations": {c: ann.get(c, 0) for c in TRACKING_CLASSES}}
 
 
+@pytest.mark.slow
 def test_info_json_counts_equal_devkit_tiny(tiny_dataroot, tiny_nusc):
     r = motp_data("info", f"dataroot={tiny_dataroot}", f"version={TINY_VERSION}", "format=json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout.strip().splitlines()[-1]) == devkit_counts(tiny_nusc)
 
 
-@pytest.mark.shared
-def test_info_json_counts_equal_devkit_mini_with_detections(mini_dataroot, mini_nusc, mini_det):
-    r = motp_data("info", f"dataroot={mini_dataroot}", "version=v1.0-mini", f"detections={mini_det}", "format=json")
+@pytest.fixture(scope="module", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
+                                        pytest.param("synth", id="synthetic")])
+def info_root(request):
+    """(dataroot, version, devkit NuScenes, GT detections with 0.3 m noise): the real mini keyframes or
+    the synthetic dataroot."""
+    name = request.param
+    version = "v1.0-mini" if name == "mini" else SYNTH_VERSION
+    return (request.getfixturevalue(f"{name}_dataroot"), version, request.getfixturevalue(f"{name}_nusc"),
+            request.getfixturevalue(f"{name}_det"))
+
+
+@pytest.mark.slow
+def test_info_json_counts_equal_devkit_with_detections(info_root):
+    dataroot, version, nusc, det_file = info_root
+    r = motp_data("info", f"dataroot={dataroot}", f"version={version}", f"detections={det_file}", "format=json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     det = out.pop("detections")
-    assert out == devkit_counts(mini_nusc)
+    assert out == devkit_counts(nusc)
     kept = sum(d["kept"] for d in det["per_class"].values())
     matched = sum(d["matched"] for d in det["per_class"].values())
     assert kept == det["counters"]["kept"] == sum(out["annotations"].values())  # GT-derived boxes
     assert 0.99 * kept <= matched <= kept  # 0.3 m noise: nearly all match within 2 m
 
 
-@pytest.mark.shared
-def test_info_text_lists_splits_and_classes(mini_dataroot):
-    r = motp_data("info", f"dataroot={mini_dataroot}", "version=v1.0-mini")
+@pytest.mark.slow
+def test_info_text_lists_splits_and_classes(info_root):
+    dataroot, version, nusc, _ = info_root
+    r = motp_data("info", f"dataroot={dataroot}", f"version={version}")
     assert r.returncode == 0, r.stderr
-    assert "mini_train          7        284  (1 listed scenes absent)" in r.stdout
-    assert "mini_val            2         81" in r.stdout
+    if version == "v1.0-mini":
+        assert "mini_train          7        284  (1 listed scenes absent)" in r.stdout
+        assert "mini_val            2         81" in r.stdout
+    else:  # the dataroot's own splits.json: every listed scene is there
+        splits = json.loads((Path(dataroot) / version / "splits.json").read_text())
+        keyframes = {s["name"]: s["nbr_samples"] for s in nusc.scene}
+        for name, scenes in splits.items():
+            assert re.search(rf"^{name} +{len(scenes)} +{sum(keyframes[s] for s in scenes)}$", r.stdout, re.M), name
     assert all(c in r.stdout for c in TRACKING_CLASSES)
 
 
+@pytest.mark.slow
 def test_info_errors(tmp_path):
     r = motp_data("info", "version=v1.0-mini")
     assert r.returncode == 2 and "missing dataroot=" in r.stderr

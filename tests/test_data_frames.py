@@ -12,8 +12,9 @@ import streammotp.data.store as store_mod
 from streammotp.data import DataConfig, load_frames
 from streammotp.nusc.classes import TRACKING_CLASSES
 
-from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, mini_det, mini_nusc, tiny_dataroot,  # noqa: F401
-                           tiny_gt_det, tok, write_json, check_tracklets)
+from conftest import REAL_VARIANT, SYNTH_VERSION
+from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, mini_det, mini_nusc, synth_det,  # noqa: F401
+                           synth_nusc, tiny_dataroot, tiny_gt_det, tok, write_json, check_tracklets)
 
 
 def tiny_cfg(root, **kw):
@@ -24,9 +25,20 @@ def mini_cfg(root, **kw):
     return DataConfig(dataroot=str(root), version="v1.0-mini", train_split="mini_train", val_split="mini_val", **kw)
 
 
-@pytest.fixture(scope="module")
-def mini_store(mini_dataroot, mini_det, tmp_path_factory):
-    return load_frames(mini_cfg(mini_dataroot), mini_det, tmp_path_factory.mktemp("cache"))
+@pytest.fixture(scope="module", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
+                                        pytest.param("synth", id="synthetic")])
+def gt_store(request, tmp_path_factory):
+    """(frame store of perturbed GT detections, devkit NuScenes, two scene names): the real mini
+    keyframes (mini_val's scenes) or the synthetic dataroot (its val and train scenes)."""
+    name = request.param
+    root, det = request.getfixturevalue(f"{name}_dataroot"), request.getfixturevalue(f"{name}_det")
+    if name == "mini":
+        cfg, scenes = mini_cfg(root), ("scene-0103", "scene-0916")
+    else:
+        cfg = DataConfig(dataroot=str(root), version=SYNTH_VERSION, train_split="synth_train", val_split="synth_val")
+        splits = json.loads((root / SYNTH_VERSION / "splits.json").read_text())
+        scenes = (splits["synth_val"][0], splits["synth_train"][0])
+    return load_frames(cfg, det, tmp_path_factory.mktemp("cache")), request.getfixturevalue(f"{name}_nusc"), scenes
 
 
 def box(sample, name, x, y, score, z=1.0):
@@ -65,22 +77,22 @@ def test_tracklets_are_matched_detections_of_previous_frame_tiny(tiny_dataroot, 
     assert sum(check_tracklets(store, s) for s in range(len(store.scenes))) > 10
 
 
-@pytest.mark.shared
-def test_tracklets_are_matched_detections_of_previous_frame_mini(mini_store):
-    assert check_tracklets(mini_store, "scene-0103") > 500
+def test_tracklets_are_matched_detections_of_previous_frame(gt_store):
+    store, _, scenes = gt_store
+    assert check_tracklets(store, scenes[0]) > 500
 
 
-@pytest.mark.shared
-def test_gt_future_and_past_equal_devkit_annotations(mini_store, mini_nusc):
+def test_gt_future_and_past_equal_devkit_annotations(gt_store):
+    store, nusc, scenes = gt_store
     Th, Tf = 4, 12
-    for name in ("scene-0103", "scene-0916"):
-        sid = mini_store.scene_id(name)
-        fr, samples, inst = mini_store.scene_frames(sid), mini_store.sample_tokens(sid), mini_store.instance_tokens(sid)
+    for name in scenes:
+        sid = store.scene_id(name)
+        fr, samples, inst = store.scene_frames(sid), store.sample_tokens(sid), store.instance_tokens(sid)
         T = len(samples)
         pos = {}  # (instance token, frame) -> xy, from the devkit's sample['anns']
         for f, s in enumerate(samples):
-            for a in mini_nusc.get("sample", s)["anns"]:
-                ann = mini_nusc.get("sample_annotation", a)
+            for a in nusc.get("sample", s)["anns"]:
+                ann = nusc.get("sample_annotation", a)
                 pos[(ann["instance_token"], f)] = ann["translation"][:2]
         for t in range(0, T, 3):
             for j in torch.nonzero(fr["det", "gt_inst"][t] >= 0).flatten().tolist():

@@ -69,6 +69,7 @@ def test_synth_info_counts_equal_devkit(synth_dataroot):
     assert sum(d["matched"] for d in per.values()) < sum(d["kept"] for d in per.values())
 
 
+@pytest.mark.slow  # a subprocess: its imports take most of it
 def test_motp_data_synth_dispatches_to_the_world():
     r = subprocess.run([sys.executable, "-m", "streammotp.data.cli", "synth"], capture_output=True, text=True,
                        timeout=120)

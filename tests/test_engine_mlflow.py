@@ -119,6 +119,7 @@ def test_local_store_run_roundtrip(tmp_path, monkeypatch):
     assert (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.slow  # a real tracking server process
 def test_server_store_run_roundtrip(mlflow_server, tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
     store = ms.resolve_store(tmp_path)
@@ -139,6 +140,7 @@ print("ok")
 """
 
 
+@pytest.mark.slow  # four interpreters importing mlflow
 def test_fresh_local_store_opened_by_processes_at_once(tmp_path):
     """Four real processes open a fresh sqlite store at the same instant (two trainings started
     together, a parallel sweep): schema creation is serialised, so every one of them succeeds."""

@@ -1,23 +1,31 @@
-"""The model on the data package's real window batches ``[B, k]`` (nuScenes-mini keyframes, real
-global coordinates in the thousands of metres): finite losses and gradients, pose invariance."""
+"""The model on the data package's window batches ``[B, k]`` of a dataroot (the real nuScenes-mini
+keyframes and a synthetic twin, global coordinates in the hundreds to thousands of metres): finite losses
+and gradients, pose invariance."""
 
 import pytest
 import torch
 
-from data_fixtures import mini_det  # noqa: F401
+from conftest import REAL_VARIANT, SYNTH_VERSION
+from data_fixtures import mini_det, synth_det  # noqa: F401
 from model_fixtures import transform_window
 from streammotp.data import DataConfig, load_frames, make_window_buffer
 from streammotp.model import ModelConfig, build_model, rollout, window_loss
 
-pytestmark = pytest.mark.shared
 SMALL = dict(dim=32, heads=4, num_layers=1, pred_layers=1, num_modes=3)
 
 
-@pytest.fixture(scope="module")
-def batch(mini_dataroot, mini_det):
-    cfg = DataConfig(dataroot=str(mini_dataroot), version="v1.0-mini", train_split="mini_train",
-                     val_split="mini_val", slice_len=3)
-    store = load_frames(cfg, mini_det, splits=["mini_val"])
+@pytest.fixture(scope="module", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
+                                        pytest.param("synth", id="synthetic")])
+def batch(request):
+    """Two windows of 3 frames of the validation split's perturbed GT detections."""
+    root, det = request.getfixturevalue(f"{request.param}_dataroot"), request.getfixturevalue(f"{request.param}_det")
+    if request.param == "mini":
+        cfg = DataConfig(dataroot=str(root), version="v1.0-mini", train_split="mini_train", val_split="mini_val",
+                         slice_len=3)
+    else:
+        cfg = DataConfig(dataroot=str(root), version=SYNTH_VERSION, train_split="synth_train", val_split="synth_val",
+                         slice_len=3)
+    store = load_frames(cfg, det, splits=[cfg.val_split])
     rb = make_window_buffer(store, list(range(len(store.scenes))), slice_len=3, batch_size=2, seed=0)
     return next(iter(rb))
 
