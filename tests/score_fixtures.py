@@ -1,5 +1,5 @@
-"""Test data for the motp-score tests: a modified copy of the real mini keyframes and submissions
-made from its GT, plus runners for the real nuscenes-devkit to compare against.
+"""Test data for the motp-score tests: a modified copy of the real mini keyframes (or of a synthetic
+dataroot) and submissions made from its GT, plus runners for the real nuscenes-devkit to compare against.
 
 The copy (in the session's temp folder, never in the repo: the data is CC BY-NC-SA) adds what the
 mini keyframes lack: annotations with 0 lidar+radar points (some with radar points only), bicycle
@@ -25,12 +25,14 @@ CUSTOM_SPLITS = {"one": [ONE_SCENE], "two": [ONE_SCENE, "scene-0916"]}
 SUMMARY_KEYS = ("amota", "amotp", "mota", "motar", "motp", "recall", "faf", "ids", "frag", "tp", "fp", "fn", "mt", "ml")
 
 
-def build_score_root(src: Path, dst: Path) -> Path:
-    """Copy ``src`` (the mini keyframes) to ``dst`` with 0-point boxes, bike racks and splits.json."""
-    tables = dst / VERSION
+def build_score_root(src: Path, dst: Path, version: str = VERSION, scene: str = ONE_SCENE,
+                     splits: dict[str, list[str]] = CUSTOM_SPLITS) -> Path:
+    """Copy ``src`` (the mini keyframes by default) to ``dst`` with 0-point boxes and bike racks in
+    ``scene``, and ``splits`` as its splits.json."""
+    tables = dst / version
     tables.mkdir(parents=True)
     shutil.copytree(src / "maps", dst / "maps")
-    for f in (src / VERSION).glob("*.json"):
+    for f in (src / version).glob("*.json"):
         shutil.copy(f, tables / f.name)
     anns = json.loads((tables / "sample_annotation.json").read_text())
     scenes = json.loads((tables / "scene.json").read_text())
@@ -39,7 +41,7 @@ def build_score_root(src: Path, dst: Path) -> Path:
     cats = json.loads((tables / "category.json").read_text())
     cat_name = {c["token"]: c["name"] for c in cats}
     inst_cat = {i["token"]: cat_name[i["category_token"]] for i in instances}
-    scene_tok = {s["name"]: s["token"] for s in scenes}[ONE_SCENE]
+    scene_tok = {s["name"]: s["token"] for s in scenes}[scene]
     in_scene = {s["token"] for s in samples if s["scene_token"] == scene_tok}
     rng = random.Random(7)
     for a in anns:
@@ -72,7 +74,7 @@ def build_score_root(src: Path, dst: Path) -> Path:
                           "first_annotation_token": new[0]["token"], "last_annotation_token": new[-1]["token"]})
     (tables / "sample_annotation.json").write_text(json.dumps(anns))
     (tables / "instance.json").write_text(json.dumps(instances))
-    (tables / "splits.json").write_text(json.dumps(CUSTOM_SPLITS))
+    (tables / "splits.json").write_text(json.dumps(splits))
     return dst
 
 

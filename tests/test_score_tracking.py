@@ -1,14 +1,18 @@
 """motp-score tracking metrics against the real nuscenes-devkit TrackingEval on submissions made from
-real mini GT (with 0-point boxes and bike racks added), and its documented behaviour where the devkit
-crashes. Devkit runs are kept small (one or two scenes, few distinct scores): the devkit is slow."""
+GT (with 0-point boxes and bike racks added) of the real mini keyframes and of a synthetic dataroot,
+and its documented behaviour where the devkit crashes. Devkit runs are kept small (one or two scenes,
+few distinct scores): the devkit is slow."""
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
+from conftest import REAL_VARIANT, SYNTH_VERSION
 from score_fixtures import (
     ONE_SCENE,
     SUMMARY_KEYS,
@@ -21,19 +25,43 @@ from score_fixtures import (
 from streammotp.evaluation import SubmissionError, load_ground_truth, score
 from streammotp.nusc.classes import TRACKING_CLASSES
 
-pytestmark = [pytest.mark.shared, pytest.mark.xdist_group("score_devkit")]
+pytestmark = pytest.mark.xdist_group("score_devkit")
 
 COUNTS = ("ids", "frag", "tp", "fp", "fn", "mt", "ml")
 
 
-@pytest.fixture(scope="session")
-def score_root(mini_dataroot, tmp_path_factory):
-    return build_score_root(mini_dataroot, tmp_path_factory.mktemp("score") / "root")
+@dataclass(frozen=True)
+class ScoreRoot:
+    """``build_score_root``'s copy of a source dataroot, and the names the tests use on it."""
+    root: Path
+    source: Path
+    version: str
+    one: str                     # the scene with 0-point boxes and bike racks: split "one"
+    predefined: str              # a predefined split of the version
+    predefined_scenes: list[str]  # its scenes the copy holds
+    source_split: str            # a split of the source dataroot holding ``one``
+
+
+@pytest.fixture(scope="session", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
+                                         pytest.param("synth", id="synthetic")])
+def case(request, tmp_path_factory) -> ScoreRoot:
+    """The real mini keyframes (mini_val: scene-0103 and scene-0916), or the synthetic dataroot with
+    its tune scene as "one" (seed 0: it has bicycles) and "two" adding its val scene."""
+    if request.param == "mini":
+        src = request.getfixturevalue("mini_dataroot")
+        root = build_score_root(src, tmp_path_factory.mktemp("score") / "root")
+        return ScoreRoot(root, src, VERSION, ONE_SCENE, "mini_val", ["scene-0103", "scene-0916"], "mini_val")
+    src = request.getfixturevalue("synth_dataroot")
+    splits = json.loads((src / SYNTH_VERSION / "splits.json").read_text())
+    one, val = splits["synth_tune"][0], splits["synth_val"][0]
+    root = build_score_root(src, tmp_path_factory.mktemp("score_synth") / "root", SYNTH_VERSION, one,
+                            {**splits, "one": [one], "two": [one, val]})
+    return ScoreRoot(root, src, SYNTH_VERSION, one, "val", [val], "synth_tune")
 
 
 @pytest.fixture(scope="session")
-def gt_tables(score_root):
-    return GTTables(score_root)
+def gt_tables(case):
+    return GTTables(case.root, case.version)
 
 
 def assert_same(ours: dict, dk: dict) -> None:
@@ -53,32 +81,33 @@ def assert_same(ours: dict, dk: dict) -> None:
 
 
 VARIANTS = {
-    # name: (split, scenes, make_submission kwargs)
+    # name: (split: "one" or the predefined one, make_submission kwargs)
     # Distinct per-track scores: all 40 recall thresholds differ (the devkit's slowest case, so 3 classes only).
-    "perfect_track_scores": ("one", [ONE_SCENE], dict(score="track", classes={"car", "bicycle", "truck"})),
-    "noisy_switches_dups_far_levels": ("one", [ONE_SCENE],
-                                       dict(seed=1, noise=0.35, drop=0.05, switch=0.03, dup=0.12, far=15, score="levels")),
-    "one_class_gaps": ("one", [ONE_SCENE], dict(seed=2, noise=0.2, classes={"car"}, gap_every=3, score="levels")),
-    "predefined_mini_val_switches": ("mini_val", ["scene-0103", "scene-0916"],
-                                     dict(seed=3, noise=0.5, switch=0.05, dup=0.05, drop=0.1, score="const")),
+    "perfect_track_scores": ("one", dict(score="track", classes={"car", "bicycle", "truck"})),
+    "noisy_switches_dups_far_levels": ("one", dict(seed=1, noise=0.35, drop=0.05, switch=0.03, dup=0.12, far=15,
+                                                   score="levels")),
+    "one_class_gaps": ("one", dict(seed=2, noise=0.2, classes={"car"}, gap_every=3, score="levels")),
+    "predefined_split_switches": ("predefined", dict(seed=3, noise=0.5, switch=0.05, dup=0.05, drop=0.1,
+                                                     score="const")),
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
-def test_equals_devkit(variant, score_root, gt_tables):
-    split, scenes, kw = VARIANTS[variant]
+def test_equals_devkit(variant, case, gt_tables):
+    split, kw = VARIANTS[variant]
+    split, scenes = (case.predefined, case.predefined_scenes) if split == "predefined" else ("one", [case.one])
     sub = make_submission(gt_tables, scenes, **kw)
-    ours = score(score_root, VERSION, split, sub)
-    dk = devkit_tracking(score_root, split, sub)
+    ours = score(case.root, case.version, split, sub)
+    dk = devkit_tracking(case.root, split, sub, version=case.version)
     assert_same(ours, dk)
     if variant.startswith("perfect"):
         assert ours["ids"] == 0 and ours["fp"] > 0  # 0-point GT copied into the submission become FPs
 
 
-def test_perfect_submission_of_filtered_gt(score_root):
+def test_perfect_submission_of_filtered_gt(case):
     """GT that survives the filter, re-submitted with per-track scores, scores perfectly."""
-    gt = load_ground_truth(score_root, VERSION, "one")
+    gt = load_ground_truth(case.root, case.version, "one")
     res = {s.token: [] for sc in gt.scenes for s in sc.samples}
     for sc in gt.scenes:
         for s in sc.samples:
@@ -86,47 +115,47 @@ def test_perfect_submission_of_filtered_gt(score_root):
                 res[s.token].append({"sample_token": s.token, "translation": xyz, "size": [1, 1, 1],
                                      "rotation": [1, 0, 0, 0], "velocity": [0, 0], "tracking_id": inst,
                                      "tracking_name": TRACKING_CLASSES[c], "tracking_score": 0.9})
-    m = score(score_root, VERSION, "one", {"meta": {}, "results": res})
+    m = score(case.root, case.version, "one", {"meta": {}, "results": res})
     assert m["amota"] == pytest.approx(1.0) and m["mota"] == pytest.approx(1.0)
     assert m["ids"] == 0 and m["fp"] == 0 and m["fn"] == 0 and m["motp"] == pytest.approx(0.0, abs=1e-4)
 
 
-def test_no_box_at_all_is_scored_devkit_crashes(score_root, gt_tables):
+def test_no_box_at_all_is_scored_devkit_crashes(case, gt_tables):
     """The devkit crashes on a submission without any box ('Invalid box type: None'); we score it:
     every class with GT gets AMOTA 0, AMOTP 2, MOTA 0, recall 0, all GT boxes missed."""
-    sub = make_submission(gt_tables, [ONE_SCENE], classes={"nothing"})
+    sub = make_submission(gt_tables, [case.one], classes={"nothing"})
     assert all(v == [] for v in sub["results"].values())
-    m = score(score_root, VERSION, "one", sub)
-    gt = load_ground_truth(score_root, VERSION, "one")
+    m = score(case.root, case.version, "one", sub)
+    gt = load_ground_truth(case.root, case.version, "one")
     assert m["amota"] == 0.0 and m["amotp"] == 2.0 and m["mota"] == 0.0 and m["recall"] == 0.0
     assert m["tp"] == 0 and m["fp"] == 0 and m["ids"] == 0
     assert m["fn"] >= gt.num_boxes()  # interpolation can only add GT
     with pytest.raises(Exception, match="Invalid box type"):
-        devkit_tracking(score_root, "one", sub)
+        devkit_tracking(case.root, "one", sub, version=case.version)
 
 
-def test_duplicate_id_in_one_frame_is_refused(score_root, gt_tables):
+def test_duplicate_id_in_one_frame_is_refused(case, gt_tables):
     """Two boxes with one tracking_id in one sample: the devkit asserts or silently miscounts; we refuse
     the submission naming the sample, box and id."""
-    sub = make_submission(gt_tables, [ONE_SCENE], score="const")
+    sub = make_submission(gt_tables, [case.one], score="const")
     token = next(t for t, boxes in sub["results"].items() if len(boxes) >= 2)
     sub["results"][token][1]["tracking_id"] = sub["results"][token][0]["tracking_id"]
     with pytest.raises(SubmissionError, match=rf"{token}.*box 1.*appears twice"):
-        score(score_root, VERSION, "one", sub)
+        score(case.root, case.version, "one", sub)
 
 
-def test_ground_truth_is_loaded_once_and_reused(score_root, gt_tables):
-    gt1 = load_ground_truth(score_root, VERSION, "one")
-    assert load_ground_truth(score_root, VERSION, "one") is gt1
-    sub = make_submission(gt_tables, [ONE_SCENE], seed=5, noise=0.3, score="track")
-    a, b = score(score_root, VERSION, "one", sub), score(score_root, VERSION, "one", sub, gt=gt1)
+def test_ground_truth_is_loaded_once_and_reused(case, gt_tables):
+    gt1 = load_ground_truth(case.root, case.version, "one")
+    assert load_ground_truth(case.root, case.version, "one") is gt1
+    sub = make_submission(gt_tables, [case.one], seed=5, noise=0.3, score="track")
+    a, b = score(case.root, case.version, "one", sub), score(case.root, case.version, "one", sub, gt=gt1)
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 
-def test_point_and_bike_rack_filters_apply_to_gt(score_root, mini_dataroot):
+def test_point_and_bike_rack_filters_apply_to_gt(case):
     """The copy zeroes the points of some GT boxes and puts a rack round a bicycle: fewer GT boxes."""
-    orig = load_ground_truth(mini_dataroot, VERSION, "mini_val")
-    mod = load_ground_truth(score_root, VERSION, "mini_val")
+    orig = load_ground_truth(case.source, case.version, case.source_split)
+    mod = load_ground_truth(case.root, case.version, case.source_split)
     n = {s.token: len(s.instance) for sc in orig.scenes for s in sc.samples}
     m = {s.token: len(s.instance) for sc in mod.scenes for s in sc.samples}
     assert sum(m.values()) < sum(n.values())
