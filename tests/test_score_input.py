@@ -1,5 +1,6 @@
 """motp-score input handling: every refusal names the first bad entry; splits; the command line
-(table, one JSON line) and its fast start (no torch / MLflow / Hydra / pandas import)."""
+(table, one JSON line) and its fast start (no torch / MLflow / Hydra / pandas import). On the real mini
+keyframes and on the synthetic dataroot (predefined ``val``: its official val scene names)."""
 
 from __future__ import annotations
 
@@ -7,20 +8,40 @@ import copy
 import json
 import subprocess
 import sys
+from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
+from conftest import REAL_VARIANT, SYNTH_VERSION
 from streammotp.evaluation import SplitError, SubmissionError, load_ground_truth, score
 from streammotp.evaluation.cli import main
 from streammotp.nusc.classes import TRACKING_CLASSES
 
-pytestmark = pytest.mark.shared
-VERSION = "v1.0-mini"
+
+@dataclass(frozen=True)
+class Case:
+    """A dataroot, its version, a predefined split it holds scenes of, another predefined split of the
+    version, and a predefined split of another version with the version suffix it needs."""
+    root: Path
+    version: str
+    split: str
+    other: str
+    wrong_version: str
+    wrong_suffix: str
+
+
+@pytest.fixture(scope="module", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
+                                        pytest.param("synth", id="synthetic")])
+def case(request) -> Case:
+    if request.param == "mini":
+        return Case(request.getfixturevalue("mini_dataroot"), "v1.0-mini", "mini_val", "mini_train", "val", "trainval")
+    return Case(request.getfixturevalue("synth_dataroot"), SYNTH_VERSION, "val", "train", "mini_val", "mini")
 
 
 @pytest.fixture(scope="module")
-def gt(mini_dataroot):
-    return load_ground_truth(mini_dataroot, VERSION, "mini_val")
+def gt(case):
+    return load_ground_truth(case.root, case.version, case.split)
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +70,7 @@ def _mut(fn):
 
 BAD = {
     "unknown_token": (_mut(lambda s, t: s["results"].__setitem__("f" * 32, [])), "unknown sample token 'fff"),
-    "missing_sample": (_mut(lambda s, t: s["results"].pop(t)), "of split 'mini_val' is missing"),
+    "missing_sample": (_mut(lambda s, t: s["results"].pop(t)), "of split '{split}' is missing"),
     "missing_field": (_mut(lambda s, t: s["results"][t][0].pop("velocity")), "box 0: missing field 'velocity'"),
     "missing_id": (_mut(lambda s, t: s["results"][t][0].pop("tracking_id")), "missing field 'tracking_id'"),
     "unknown_class": (_mut(lambda s, t: s["results"][t][0].__setitem__("tracking_name", "traffic_cone")),
@@ -66,39 +87,39 @@ BAD = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_submission_names_first_bad_entry(mini_dataroot, gt, good, case):
-    make, message = BAD[case]
-    with pytest.raises(SubmissionError, match=message.replace("(", r"\(")) as err:
-        score(mini_dataroot, VERSION, "mini_val", make(good), gt=gt)
-    if case not in ("no_results", "unknown_token"):
-        assert _first(good) in str(err.value) or case == "missing_sample"
+@pytest.mark.parametrize("bad", sorted(BAD))
+def test_bad_submission_names_first_bad_entry(case, gt, good, bad):
+    make, message = BAD[bad]
+    with pytest.raises(SubmissionError, match=message.format(split=case.split).replace("(", r"\(")) as err:
+        score(case.root, case.version, case.split, make(good), gt=gt)
+    if bad not in ("no_results", "unknown_token"):
+        assert _first(good) in str(err.value) or bad == "missing_sample"
 
 
-def test_nan_velocity_is_accepted_like_the_devkit(mini_dataroot, gt, good):
+def test_nan_velocity_is_accepted_like_the_devkit(case, gt, good):
     sub = _mut(lambda s, t: s["results"][t][0].__setitem__("velocity", [float("nan"), 0.0]))(good)
-    assert score(mini_dataroot, VERSION, "mini_val", sub, gt=gt)["tp"] > 0
+    assert score(case.root, case.version, case.split, sub, gt=gt)["tp"] > 0
 
 
-def test_token_of_another_split_is_refused_for_predefined_splits(mini_dataroot, good):
-    other = load_ground_truth(mini_dataroot, VERSION, "mini_train").sample_tokens[0]
+def test_token_of_another_split_is_refused_for_predefined_splits(case, good):
+    other = load_ground_truth(case.root, case.version, case.other).sample_tokens[0]
     sub = copy.deepcopy(good)
     sub["results"][other] = []
-    with pytest.raises(SubmissionError, match=f"{other}' is not in split 'mini_val'"):
-        score(mini_dataroot, VERSION, "mini_val", sub)
+    with pytest.raises(SubmissionError, match=f"{other}' is not in split '{case.split}'"):
+        score(case.root, case.version, case.split, sub)
 
 
-def test_split_version_check_and_unknown_custom_split(mini_dataroot, good):
-    with pytest.raises(SplitError, match="needs a version ending in 'trainval'"):
-        score(mini_dataroot, VERSION, "val", good)
+def test_split_version_check_and_unknown_custom_split(case, good):
+    with pytest.raises(SplitError, match=f"needs a version ending in '{case.wrong_suffix}'"):
+        score(case.root, case.version, case.wrong_version, good)
     with pytest.raises(SplitError, match="not predefined"):
-        score(mini_dataroot, VERSION, "my_split", good)
+        score(case.root, case.version, "my_split", good)
 
 
-def test_cli_table_json_and_errors(mini_dataroot, good, tmp_path, capsys):
+def test_cli_table_json_and_errors(case, gt, good, tmp_path, capsys):
     path = tmp_path / "r.json"
     path.write_text(json.dumps(good))
-    args = ["--dataroot", str(mini_dataroot), "--version", VERSION, "--split", "mini_val", "--results", str(path)]
+    args = ["--dataroot", str(case.root), "--version", case.version, "--split", case.split, "--results", str(path)]
     assert main(args) == 0
     assert "amota" in capsys.readouterr().out
     assert main(args + ["--json"]) == 0
@@ -108,7 +129,9 @@ def test_cli_table_json_and_errors(mini_dataroot, good, tmp_path, capsys):
     for k in ("amota", "amotp", "mota", "motar", "motp", "recall", "faf", "ids", "frag", "tp", "fp", "fn", "mt", "ml",
               "amota_car", "amota_pedestrian"):
         assert k in m
-    assert m["amota_trailer"] is None  # no trailer GT: NaN, written as null
+    without_gt = [c for i, c in enumerate(TRACKING_CLASSES) if not any((s.cls == i).any() for sc in gt.scenes
+                                                                         for s in sc.samples)]
+    assert without_gt and all(m[f"amota_{c}"] is None for c in without_gt)  # no GT: NaN, written as null
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"meta": {}, "results": {"nope": []}}))
     assert main(args[:-1] + [str(bad)]) == 2
@@ -116,13 +139,13 @@ def test_cli_table_json_and_errors(mini_dataroot, good, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_command_starts_without_heavy_imports(mini_dataroot, good, tmp_path):
+def test_command_starts_without_heavy_imports(case, good, tmp_path):
     """The installed ``motp-score`` process imports neither torch, MLflow, Hydra nor pandas."""
     path = tmp_path / "r.json"
     path.write_text(json.dumps(good))
     code = (
         "import sys, runpy\n"
-        "sys.argv = ['motp-score', '--dataroot', sys.argv[1], '--version', 'v1.0-mini', '--split', 'mini_val',"
+        "sys.argv = ['motp-score', '--dataroot', sys.argv[1], '--version', sys.argv[3], '--split', sys.argv[4],"
         " '--results', sys.argv[2], '--json']\n"
         "from streammotp.evaluation.cli import main\n"
         "rc = main()\n"
@@ -130,6 +153,6 @@ def test_command_starts_without_heavy_imports(mini_dataroot, good, tmp_path):
         " 'sklearn', 'matplotlib'})\n"
         "print('HEAVY', heavy, rc)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code, str(mini_dataroot), str(path)], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run([sys.executable, "-c", code, str(case.root), str(path), case.version, case.split],
+                         capture_output=True, text=True, check=True).stdout
     assert "HEAVY [] 0" in out
