@@ -22,6 +22,7 @@ REAL_VARIANT = (pytest.mark.shared, pytest.mark.synthetic_twin)
 _TWINS = pytest.StashKey[int]()
 
 
+@pytest.hookimpl(trylast=True)  # after -k / -m: a twin they deselect leaves its real-data variant to skip
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Without ../shared, deselect (not skip) each real-data variant marked ``synthetic_twin`` whose twin
     on synthesized data was collected: the same check runs there. ``synthetic_twin("name")`` names the
@@ -29,10 +30,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     variant whose twin is not collected (a ``-k`` or node-id selection) stays, and skips."""
     if have_mini():
         return
-    marked = [item for item in items if item.get_closest_marker("synthetic_twin")]
+    functions = [item for item in items if isinstance(item, pytest.Function)]
+    marked = [item for item in functions if item.get_closest_marker("synthetic_twin")]
     if not marked:
         return
-    unmarked = {(item.module.__name__, item.originalname) for item in items
+    unmarked = {(item.module.__name__, item.originalname) for item in functions
                 if not item.get_closest_marker("synthetic_twin")}
     twinned = []
     for item in marked:
