@@ -158,6 +158,13 @@ def mini_det(mini_dataroot, tmp_path_factory) -> Path:
                       gt_detections(mini_dataroot, "v1.0-mini", noise_m=0.3))
 
 
+def synth_cfg(root: Path, **kw):
+    """The data config of the synthetic dataroot: synth_train / synth_val."""
+    from streammotp.data import DataConfig
+
+    return DataConfig(dataroot=str(root), version=SYNTH_VERSION, train_split="synth_train", val_split="synth_val", **kw)
+
+
 @pytest.fixture(scope="session")
 def synth_det(synth_dataroot, tmp_path_factory) -> Path:
     """``mini_det``'s twin: perturbed GT detections on the synthetic dataroot (0.3 m xy noise)."""

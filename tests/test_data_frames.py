@@ -13,8 +13,8 @@ from streammotp.data import DataConfig, load_frames
 from streammotp.nusc.classes import TRACKING_CLASSES
 
 from conftest import REAL_VARIANT, SYNTH_VERSION
-from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, mini_det, mini_nusc, synth_det,  # noqa: F401
-                           synth_nusc, tiny_dataroot, tiny_gt_det, tok, write_json, check_tracklets)
+from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, mini_det, mini_nusc, synth_cfg,  # noqa: F401
+                           synth_det, synth_nusc, tiny_dataroot, tiny_gt_det, tok, write_json, check_tracklets)
 
 
 def tiny_cfg(root, **kw):
@@ -35,7 +35,7 @@ def gt_store(request, tmp_path_factory):
     if name == "mini":
         cfg, scenes = mini_cfg(root), ("scene-0103", "scene-0916")
     else:
-        cfg = DataConfig(dataroot=str(root), version=SYNTH_VERSION, train_split="synth_train", val_split="synth_val")
+        cfg = synth_cfg(root)
         splits = json.loads((root / SYNTH_VERSION / "splits.json").read_text())
         scenes = (splits["synth_val"][0], splits["synth_train"][0])
     return load_frames(cfg, det, tmp_path_factory.mktemp("cache")), request.getfixturevalue(f"{name}_nusc"), scenes

@@ -5,8 +5,8 @@ and gradients, pose invariance."""
 import pytest
 import torch
 
-from conftest import REAL_VARIANT, SYNTH_VERSION
-from data_fixtures import mini_det, synth_det  # noqa: F401
+from conftest import REAL_VARIANT
+from data_fixtures import mini_det, synth_cfg, synth_det  # noqa: F401
 from model_fixtures import transform_window
 from streammotp.data import DataConfig, load_frames, make_window_buffer
 from streammotp.model import ModelConfig, build_model, rollout, window_loss
@@ -23,8 +23,7 @@ def batch(request):
         cfg = DataConfig(dataroot=str(root), version="v1.0-mini", train_split="mini_train", val_split="mini_val",
                          slice_len=3)
     else:
-        cfg = DataConfig(dataroot=str(root), version=SYNTH_VERSION, train_split="synth_train", val_split="synth_val",
-                         slice_len=3)
+        cfg = synth_cfg(root, slice_len=3)
     store = load_frames(cfg, det, splits=[cfg.val_split])
     rb = make_window_buffer(store, list(range(len(store.scenes))), slice_len=3, batch_size=2, seed=0)
     return next(iter(rb))
