@@ -96,19 +96,20 @@ def _calibration() -> dict:
     return {"loadavg_1m": os.getloadavg()[0], "cpus": os.cpu_count(), "matmul_gflops_1thread": gflops}
 
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
-
 def named_widths() -> dict[str, dict]:
-    """Model overrides of the sizes the project names: the default, ``model=streammotp_deep`` and the demo's."""
-    import yaml
+    """Model overrides of the sizes the project names: the default, ``model=streammotp_deep`` and the demo's
+    (``experiment=demo``): the ``model.*`` values each composes that differ from the default's."""
+    from omegaconf import OmegaConf
 
-    deep = yaml.safe_load((CONF / "model" / "streammotp_deep.yaml").read_text())
-    demo = yaml.safe_load((CONF / "demo.yaml").read_text())["overrides"]
-    return {"default": {},
-            "deep": {k: v for k, v in deep.items() if k not in ("defaults", "name")},
-            "demo": {k[len("model."):]: yaml.safe_load(v) for k, v in (o.split("=", 1) for o in demo)
-                     if k.startswith("model.")}}
+    from streammotp.hydra_app import compose
+
+    def model(*overrides: str) -> dict:
+        node = compose(overrides=["paths.root=.", *overrides]).model
+        return {k: v for k, v in OmegaConf.to_container(node, resolve=True).items() if k != "name"}
+
+    default = model()
+    return {name: {k: v for k, v in model(*over).items() if v != default[k]}
+            for name, over in (("default", ()), ("deep", ("model=streammotp_deep",)), ("demo", ("experiment=demo",)))}
 
 
 def compare_widths(calib: dict, sizes: list[int]) -> int:

@@ -86,16 +86,14 @@ def in_process(monkeypatch):
     """``motp-train`` composed and run inside this process (a resume needs no fresh interpreter);
     restores the process-wide torch settings the trainer changes."""
     import torch
-    from hydra import compose, initialize_config_dir
-
-    from streammotp.train import CONF_DIR, run_training
+    from streammotp.hydra_app import compose
+    from streammotp.train import run_training
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
 
     def run(overrides: list[str]) -> dict:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides)
+        cfg = compose(overrides=overrides)
         return run_training(cfg, overrides)
 
     yield run

@@ -32,7 +32,7 @@ def main() -> None:
 
     from streammotp.hydra_app import run_app
 
-    run_app("motp-train", train.__doc__, train.CONF_DIR, task, train.check_config)
+    run_app("motp-train", train.__doc__, task, train.check_config)
 
 
 if __name__ == "__main__":

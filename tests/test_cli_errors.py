@@ -115,14 +115,12 @@ def test_viz_names_the_missing_file_or_store(tmp_path, capsys):
 
 def _as_hydra_job(output_dir: Path) -> None:
     """This process as the Hydra job ``train`` writing to ``output_dir``, as ``hydra.main`` sets it up."""
-    from hydra import compose, initialize_config_dir
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import read_write
 
-    from streammotp.train import CONF_DIR
+    from streammotp.hydra_app import compose
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="train"):
-        cfg = compose(config_name="config", return_hydra_config=True)
+    cfg = compose(job_name="train", return_hydra_config=True)
     with read_write(cfg):
         cfg.hydra.runtime.output_dir = str(output_dir)
     HydraConfig.instance().set_config(cfg)

@@ -84,12 +84,11 @@ def second_root(tmp_path_factory) -> tuple[Path, Path]:
 
 def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, second_root, tmp_path):  # noqa: F811
     """The engine's batches over one epoch: 1 : 3 weights over 4 + 7 windows of k=3 -> 3 and 8 windows."""
-    from hydra import compose, initialize_config_dir
 
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import DistContext
     from streammotp.engine.trainer import TrainConfig
-    from streammotp.train import CONF_DIR
+    from streammotp.hydra_app import compose
 
     root2, det2 = second_root
     sources = (f"data.sources=[{{weight:1}},{{dataroot:{root2},version:{TINY_VERSION},split:{TINY_TRAIN},"
@@ -98,8 +97,7 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
                  f"data.train_split={TINY_TRAIN}", f"data.val_split={TINY_VAL}", "data.future_len=2",
                  "data.history_len=2", "detector=json", f"detector.path={tiny_gt_det}", sources, *TINY_MODEL,
                  "train.batch_size=2", "train.online_eval=false", f"paths.root={tmp_path}"]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides)
+    cfg = compose(overrides=overrides)
     from omegaconf import OmegaConf
 
     train_cfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))

@@ -4,24 +4,19 @@ config: data=synth, detector=<profile>), and the `motp-data synth` dispatch."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
 from streammotp.data import load_frames_from_cfg
 from streammotp.data.info import summarize
+from streammotp.hydra_app import compose
 
 from data_fixtures import check_tracklets
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
 
 def root_cfg(dataroot, cache, *overrides):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=["data=synth", f"data.dataroot={dataroot}", f"paths.cache={cache}",
-                                            *overrides])
+    return compose(overrides=["data=synth", f"data.dataroot={dataroot}", f"paths.cache={cache}", *overrides])
 
 
 @pytest.fixture(scope="module")

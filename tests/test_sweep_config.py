@@ -7,20 +7,19 @@ import subprocess
 import sys
 
 import pytest
-from hydra import compose, initialize_config_dir
-
 from streammotp.experiments import spec as spec_mod
-from streammotp.experiments.cell import CONF_DIR, SweepContext
+from streammotp.experiments.cell import SweepContext
 from streammotp.experiments.cellkey import cell_hash
 from streammotp.experiments.history import effective_status
 from streammotp.experiments.sweep import _is_sweep_value, cell_command, parse_args
+from streammotp.hydra_app import compose
+from streammotp.resources import sweeps_dir
 
 PAPER_TABLES = ("overall", "ablation", "slice_memory", "memory_length", "detectors")
 
 
 def _compose(overrides, hydra=False):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=overrides, return_hydra_config=hydra)
+    return compose(overrides=overrides, return_hydra_config=hydra)
 
 
 @pytest.mark.parametrize("name", [*PAPER_TABLES, "search"])
@@ -242,7 +241,7 @@ def test_small_scale_is_the_shared_base_plus_the_sweeps_delta(name):
     the sweep sweeps), then its own delta; the file states its time per cell (null: not measured)."""
     from omegaconf import OmegaConf
 
-    raw = OmegaConf.to_container(OmegaConf.load(spec_mod.SWEEPS_DIR / f"{name}.yaml"))["scales"]["small"]
+    raw = OmegaConf.to_container(OmegaConf.load(sweeps_dir() / f"{name}.yaml"))["scales"]["small"]
     assert raw["base"] == "small" and "minutes_per_cell" in raw
     base = spec_mod.load_base("small")
     s = spec_mod.load(name)

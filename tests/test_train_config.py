@@ -12,14 +12,12 @@ import torch
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine.schedule import LRSchedule, MemorySampling
 from streammotp.engine.trainer import TrainConfig
-from streammotp.train import CONF_DIR, merge_resume_config
+from streammotp.hydra_app import compose
+from streammotp.train import merge_resume_config
 
 
 def _compose(overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=overrides)
+    return compose(overrides=overrides)
 
 
 def test_unreachable_tracking_server_fails_at_start(tmp_path, monkeypatch):

@@ -1,7 +1,7 @@
 """``make demo`` / ``python -m streammotp.demo [overrides]``: the whole pipeline on the default data.
 
 1. synthesize the default dataset (``data.dataroot``) when it is absent;
-2. train the small demo config (conf/demo.yaml + conf/train/demo.yaml: a fixed number of steps,
+2. train the small demo config (``experiment=demo``: conf/experiment/demo.yaml + conf/train/demo.yaml: a fixed number of steps,
    ``train.max_minutes`` only a safety cap), logging to the embedded MLflow store; the trainer
    validates on ``data.tune_split`` and keeps the best checkpoint by its AMOTA;
 3. evaluate on the val split, never used for any choice: the trained model and the Kalman baseline
@@ -19,8 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-from streammotp.train import CONF_DIR
-
 # (key, higher is better) in the order the table shows them; metric names of docs/design.md.
 TABLE = [("amota", True), ("amotp", False), ("mota", True), ("recall", True), ("ids", False), ("frag", False),
          ("minade_k1_3s", False), ("minade_k6_3s", False), ("minfde_k6_3s", False), ("mr_k6_3s", False),
@@ -32,15 +30,18 @@ PRED_RECALL = 0.6  # Setting 2's prediction metrics on TP detections at this rec
 
 
 def _compose(extra: list[str]):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    """``experiment=demo`` with ``extra`` overrides, and its ``demo`` node (how the demo runs, taken out of
+    the config so the training run's params are the model's and the data's only)."""
+    from omegaconf import open_dict
 
-    demo = OmegaConf.load(CONF_DIR / "demo.yaml")
+    from streammotp.hydra_app import compose
+
     if not any(a.startswith("paths.root=") for a in extra):
         # conf/config.yaml's default reads hydra:runtime.cwd, which only the Hydra app sets.
         extra = [f"paths.root={os.environ.get('STREAMMOTP_HOME', os.getcwd())}", *extra]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="demo"):
-        cfg = compose(config_name="config", overrides=[*demo.overrides, *extra])
+    cfg = compose(overrides=["experiment=demo", *extra], job_name="demo")
+    with open_dict(cfg):
+        demo = cfg.pop("demo")
     return cfg, demo
 
 

@@ -20,8 +20,6 @@ from typing import Any
 
 from streammotp.cli_errors import ConfigError
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.evaluate")
 
 SUMMARY_KEYS = ("amota", "amotp", "mota", "ids", "recall", "minade_k6_3s", "minfde_k6_3s", "mr_k6_3s",
@@ -197,7 +195,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     identity = eval_identity(eval_cfg, method, str(cfg.data.dataroot), split, detector)
     run = ms.NullRunLogger()
     if client is not None:
-        tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=frames.data_hash, detection_hash=frames.index.get("detections_sha256"),
+        tags = ms.standard_tags(repo_dir=Path(__file__).parent, data_hash=frames.data_hash, detection_hash=frames.index.get("detections_sha256"),
                                 detector=detector, sweep=cfg.logger.sweep, kind="eval",
                                 velocity_known=frames.index.get("velocity_known"))
         tags.update(identity.tags())
@@ -282,7 +280,7 @@ def _task(cfg):
 def main() -> None:
     from streammotp.hydra_app import run_app
 
-    run_app("motp-eval", __doc__, CONF_DIR, _task, check_config)
+    run_app("motp-eval", __doc__, _task, check_config)
 
 
 if __name__ == "__main__":

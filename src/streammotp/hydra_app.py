@@ -13,16 +13,17 @@ import functools
 import logging
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from streammotp.cli_errors import reported, take_debug_flag
+from streammotp.resources import conf_dir
 
 
-def run_app(prog: str, usage: str, conf_dir: Path, task: Callable[[Any], Any], check: Callable[[Any], None]) -> None:
-    """``hydra.main`` on ``conf_dir/config.yaml`` around ``task``; ``check(cfg)`` gets the composed config
-    (with its ``hydra`` node) of a plain run before Hydra starts. ``--help``: :func:`help_text`."""
+def run_app(prog: str, usage: str, task: Callable[[Any], Any], check: Callable[[Any], None]) -> None:
+    """``hydra.main`` on ``conf/config.yaml`` around ``task``; ``check(cfg)`` gets the composed config (with
+    its ``hydra`` node) of a plain run before Hydra starts. ``--help``: :func:`help_text`."""
     import hydra
     from hydra._internal.utils import get_args_parser
 
@@ -30,27 +31,39 @@ def run_app(prog: str, usage: str, conf_dir: Path, task: Callable[[Any], Any], c
     sys.argv = [sys.argv[0], *argv]
     args = get_args_parser().parse_args(argv)
     if args.help:
-        print(help_text(prog, usage, conf_dir))
+        print(help_text(prog, usage))
         raise SystemExit(0)
     if not (args.multirun or args.cfg or args.info or args.shell_completion or args.hydra_help
             or args.experimental_rerun or args.config_path or args.config_name or args.config_dir):
         with reported(prog, ValueError):  # a check raises ValueError only for a config value it refuses
-            _check_composed(conf_dir, args.overrides, check)
+            _check_composed(args.overrides, check)
 
     @functools.wraps(task)  # Hydra names the job (and its log file) after the wrapped task's module
     def job(cfg):
         with reported(prog, on_error=lambda: leave_output_dir(_root(cfg))):
             return task(cfg)
 
-    hydra.main(config_path=str(conf_dir), config_name="config", version_base="1.3")(job)()
+    hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")(job)()
 
 
-def help_text(prog: str, usage: str, conf_dir: Path) -> str:
-    """``usage``, the config groups of ``conf_dir`` and their options, and where the rest is: Hydra's own
+def compose(config_name: str = "config", overrides: Sequence[str] = (), *, job_name: str = "app",
+            return_hydra_config: bool = False):
+    """``conf/<config_name>.yaml`` composed with ``overrides`` outside a Hydra app (the data commands, the
+    demo, the sweep driver, tests). ``${hydra:...}`` resolves only with ``return_hydra_config``."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3", job_name=job_name):
+        return hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=return_hydra_config)
+
+
+def help_text(prog: str, usage: str) -> str:
+    """``usage``, the config groups of ``conf/`` and their options, and where the rest is: Hydra's own
     ``--help`` prints the whole composed config after listing the groups in many seconds."""
+    folder_root = conf_dir()
     groups = []
-    for folder in sorted(p for p in conf_dir.rglob("*") if p.is_dir()):
-        name = folder.relative_to(conf_dir).as_posix()
+    for folder in sorted(p for p in folder_root.rglob("*") if p.is_dir()):
+        name = folder.relative_to(folder_root).as_posix()
         options = sorted(f.stem for f in folder.glob("*.yaml"))
         if options and not name.startswith("hydra"):
             groups.append(f"  {name}: {', '.join(options)}")
@@ -60,16 +73,14 @@ def help_text(prog: str, usage: str, conf_dir: Path) -> str:
         "An error in the input is one line (exit 2); --debug or HYDRA_FULL_ERROR=1 shows its traceback."])
 
 
-def _check_composed(conf_dir: Path, overrides: list[str], check: Callable[[Any], None]) -> None:
-    from hydra import compose, initialize_config_dir
+def _check_composed(overrides: list[str], check: Callable[[Any], None]) -> None:
     from hydra.core.hydra_config import HydraConfig
+    from omegaconf.errors import OmegaConfBaseException
 
     try:
-        with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=overrides, return_hydra_config=True)
+        cfg = compose(overrides=overrides, return_hydra_config=True)
     except Exception:  # noqa: BLE001 - a typo or a sweep value: hydra.main says it in its own words
         return
-    from omegaconf.errors import OmegaConfBaseException
 
     HydraConfig.instance().set_config(cfg)  # ${hydra:runtime.cwd} in paths.root
     try:

@@ -35,12 +35,10 @@ if TYPE_CHECKING:  # torch and the engine load only once a run starts (a bad com
     from streammotp.engine.run_identity import RunIdentity
     from streammotp.engine.trainer import EpochHook, Trainer
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.train")
 
 # Config keys that say how to run, not what is trained: never params, never "changes".
-_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep")
+_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep", "demo")
 
 
 def _setup_logging(rank: int) -> None:
@@ -310,7 +308,7 @@ def _run_tags(logger: LoggerConfig, identity: RunIdentity, parts: Components, cl
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.rootpath import relative_to_root
 
-    tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.store.data_hash, detection_hash=parts.detection_hash,
+    tags = ms.standard_tags(repo_dir=Path(__file__).parent, data_hash=parts.store.data_hash, detection_hash=parts.detection_hash,
                             detector=parts.detector, sweep=logger.sweep, kind="train",
                             velocity_known=parts.store.index.get("velocity_known"))
     tags.update(identity.tags())
@@ -465,7 +463,7 @@ def task(cfg, on_epoch_end: Sequence[EpochHook] = ()):
 def main() -> None:
     from streammotp.hydra_app import run_app
 
-    run_app("motp-train", __doc__, CONF_DIR, task, check_config)
+    run_app("motp-train", __doc__, task, check_config)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ from streammotp.cli_errors import report, take_debug_flag
 
 from .errors import DataError
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 ACTION_USAGE = {
     "info": "motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json|text]",
     "synth": "motp-data synth out=DIR [key=value ...]",
@@ -28,10 +27,9 @@ HELP_FLAGS = ("-h", "--help")
 
 
 def _compose(name: str, overrides: list[str]):
-    from hydra import compose, initialize_config_dir
+    from streammotp.hydra_app import compose
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name=name, overrides=overrides)
+    return compose(name, overrides)
 
 
 def _missing(cfg, keys: tuple[str, ...], action: str) -> bool:

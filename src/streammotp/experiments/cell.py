@@ -34,7 +34,6 @@ from typing import Any
 from streammotp.experiments import tags
 from streammotp.experiments.cellkey import cell_hash
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 log = logging.getLogger("streammotp.experiments.cell")
 
 
@@ -281,7 +280,9 @@ def check_full_budget(train_run, max_minutes) -> None:
 def main() -> None:
     import hydra
 
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+    from streammotp.resources import conf_dir
+
+    @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
     def _app(cfg):
         return run_cell(cfg)
 

@@ -37,9 +37,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from streammotp.resources import conf_dir
+
 COLUMNS = ("amota", "ids", "minade_k6_6s")
 OPTION_KEYS = ("association", "giou_min", "mahalanobis_gate", "second_stage_score")
-DEFAULT_GRID = Path(__file__).resolve().parents[3] / "conf" / "tune" / "kalman_real.yaml"
 
 
 def fold_splits(scenes: list[str]) -> dict[str, list[str]]:
@@ -260,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detections", required=True, help="detection-results JSON of those scenes")
     p.add_argument("--out", required=True, help="folder for splits.json, folds.json, table.md (and fine-tuning runs)")
     p.add_argument("--preset", default="legacy", help="the Kalman preset the grid starts from (conf/eval/kalman/)")
-    p.add_argument("--grid", default=f"@{DEFAULT_GRID}", help="tracking.tune grid: JSON, or @FILE (JSON / YAML)")
+    p.add_argument("--grid", default=f"@{conf_dir() / 'tune' / 'kalman_real.yaml'}", help="tracking.tune grid: JSON, or @FILE (JSON / YAML)")
     p.add_argument("--ckpt", default=None, help="also a learned-tracker row: this checkpoint, as trained")
     p.add_argument("--finetune", default=None, help="also a fine-tuned row: per fold, train.init_from this checkpoint")
     p.add_argument("--finetune-minutes", type=float, default=10.0, help="train.max_minutes of each fine-tuning run")

@@ -22,10 +22,8 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-SWEEPS_DIR = Path(__file__).resolve().parents[3] / "sweeps"
-"""The repository's sweep files (the package is installed editable, src layout)."""
-SCALES_DIR = SWEEPS_DIR / "scales"
-"""The shared base scales a sweep's scale can build on (``base: small``)."""
+from streammotp.resources import sweeps_dir
+
 
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # the name is a folder and file name of the sweep's outputs
 _TOP_KEYS = {"name", "table", "description", "rows", "metrics", "grid", "cells", "overrides", "scales", "plot", "search"}
@@ -234,8 +232,9 @@ def _seeds(value: Any, where: str) -> tuple[int, ...]:
     return seeds
 
 
-def load_base(name: str, scales_dir: Path = SCALES_DIR) -> dict[str, Any]:
+def load_base(name: str) -> dict[str, Any]:
     """A shared base scale (``sweeps/scales/<name>.yaml``), validated."""
+    scales_dir = sweeps_dir() / "scales"
     path = scales_dir / f"{name}.yaml"
     if not _PLAIN_NAME.fullmatch(name) or not path.is_file():
         known = sorted(p.stem for p in scales_dir.glob("*.yaml"))
@@ -263,24 +262,25 @@ def _scale(name: str, sdata: dict[str, Any], swept: set[str], where: str) -> Sca
     copied = sorted(set(delta) & set(base["overrides"]))
     if copied:
         raise ValueError(f"{where}.overrides: {copied} repeat the base scale {base_name!r} "
-                         f"({SCALES_DIR / base_name}.yaml); a delta holds only what differs")
+                         f"({sweeps_dir() / 'scales' / base_name}.yaml); a delta holds only what differs")
     kept = [o for o in base["overrides"] if override_key(o) not in swept]
     seeds = _seeds(sdata["seeds"], where) if "seeds" in sdata else base["seeds"]
     description = "; ".join(d for d in (base["description"], own) if d)
     return Scale(name, seeds, tuple(merge_overrides(kept, delta)), description, base_name, delta, minutes)
 
 
-def load(name_or_path: str, sweeps_dir: Path = SWEEPS_DIR) -> SweepSpec:
+def load(name_or_path: str) -> SweepSpec:
     """A sweep by name (``sweeps/<name>.yaml``) or by path to a YAML file."""
+    folder = sweeps_dir()
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
-        path = sweeps_dir / f"{name_or_path}.yaml"
+        path = folder / f"{name_or_path}.yaml"
     if not path.exists():
-        known = sorted(p.stem for p in sweeps_dir.glob("*.yaml"))
+        known = sorted(p.stem for p in folder.glob("*.yaml"))
         raise FileNotFoundError(f"no sweep file {path}; known sweeps: {known}")
     data = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
     spec = parse(data, path)
-    if path.parent == sweeps_dir and spec.name != path.stem:
+    if path.parent == folder and spec.name != path.stem:
         raise ValueError(f"{path}: name {spec.name!r} differs from the file name {path.stem!r}")
     return spec
 

@@ -29,6 +29,7 @@ from pathlib import Path
 from streammotp.experiments import spec as spec_mod
 from streammotp.experiments import tags
 from streammotp.experiments.cell import SweepContext
+from streammotp.resources import sweeps_dir
 
 PARALLEL_LAUNCHERS = ("parallel", "joblib", "local_jobs", "submitit_local")
 CLUSTER_LAUNCHERS = ("slurm", "submitit_slurm")
@@ -75,7 +76,7 @@ def parse_args(argv: list[str]) -> SweepArgs:
     from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
     if not argv or argv[0].startswith("-") or "=" in argv[0]:
-        known = sorted(p.stem for p in spec_mod.SWEEPS_DIR.glob("*.yaml"))
+        known = sorted(p.stem for p in sweeps_dir().glob("*.yaml"))
         raise ValueError(f"usage: python -m streammotp.experiments.sweep <name> [sweep.key=value] [overrides]; "
                          f"sweeps: {known}")
     opts = OmegaConf.structured(SweepOptions)
@@ -141,14 +142,12 @@ def _is_sweep_value(override: str) -> bool:
 def ensure_data(root: Path, overrides: list[str]) -> None:
     """Compose one cell's config: its dataroot must exist. The embedded synthetic default
     (``<root>/data/synth``) is synthesized on first use; any other missing dataroot is an error."""
-    from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from streammotp.experiments.cell import CONF_DIR
+    from streammotp.hydra_app import compose
 
     fixed = [o for o in overrides if not spec_mod.override_key(o).startswith("hydra") and not _is_sweep_value(o)]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[*fixed, f"paths.root={root}"])  # no Hydra app here
+    cfg = compose(overrides=[*fixed, f"paths.root={root}"])  # no Hydra app here
     if OmegaConf.is_missing(cfg.data, "dataroot"):
         raise ValueError("data.dataroot is required at this scale (e.g. data.dataroot=/data/nuscenes)")
     dataroot = Path(str(cfg.data.dataroot))

@@ -25,7 +25,6 @@ small matrix products.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -107,22 +106,22 @@ def _class_array(values: dict[str, float]) -> np.ndarray:
     return np.asarray([float(values[c]) for c in TRACKING_CLASSES])
 
 
-PRESETS_DIR = Path(__file__).resolve().parents[3] / "conf" / "eval" / "kalman"
-
-
-def kalman_preset(name: str, presets_dir: Path = PRESETS_DIR) -> dict:
+def kalman_preset(name: str) -> dict:
     """The ``eval.kalman`` mapping of a preset ``conf/eval/kalman/<name>.yaml`` (its ``defaults`` first)."""
     import yaml
 
-    path = Path(presets_dir) / f"{name}.yaml"
+    from streammotp.resources import conf_dir
+
+    presets_dir = conf_dir() / "eval" / "kalman"
+    path = presets_dir / f"{name}.yaml"
     if not path.is_file():
-        known = sorted(q.stem for q in Path(presets_dir).glob("*.yaml"))
+        known = sorted(q.stem for q in presets_dir.glob("*.yaml"))
         raise ValueError(f"no Kalman preset {name!r} ({path}); known: {known}")
     node = yaml.safe_load(path.read_text()) or {}
     out: dict = {}
     for base in node.pop("defaults", []):
         if base != "_self_":
-            out.update(kalman_preset(str(base), presets_dir))
+            out.update(kalman_preset(str(base)))
     out.update(node)
     return out
 

@@ -23,23 +23,18 @@ from streammotp.world.writer import TABLES
 
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # a single path component, not '.', '..' or hidden
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
-
-
 def compose(argv: list[str]) -> DictConfig:
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
+    from streammotp.hydra_app import compose as compose_conf
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name="motp-data-synth"):
-        return hydra_compose(config_name="data_synth", overrides=list(argv))
+    return compose_conf("data_synth", argv, job_name="motp-data-synth")
 
 
-def load_profiles(names: tuple[str, ...], conf_dir: Path = CONF_DIR) -> dict[str, DetectorProfile]:
+def load_profiles(names: tuple[str, ...]) -> dict[str, DetectorProfile]:
     """The ``profile`` block of ``conf/detector/<name>.yaml`` for each name."""
     from streammotp.world.detect import load_profile
 
     try:
-        return {name: load_profile(name, conf_dir) for name in names}
+        return {name: load_profile(name) for name in names}
     except ValueError as e:
         raise ValueError(f"synth.detectors: {e}") from None
 

@@ -22,21 +22,21 @@ from streammotp.data.errors import DataError
 from streammotp.data.tables import read_dataroot, table_path
 from streammotp.nusc.geometry import quaternion_to_yaw
 from streammotp.nusc.jsonfile import load_json
+from streammotp.resources import conf_dir
 from streammotp.world.detections import CATEGORY_TO_DETECTION, DetectorProfile, FrameGT, detect_frame
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 POINTS_MODES = ("auto", "known", "unknown")
 MAX_VELOCITY_GAP_S = 1.5
 """As ``NuScenes.box_velocity``: no velocity across a gap longer than this (twice it for a centred difference)."""
 
 
-def load_profile(name_or_path: str, conf_dir: Path = CONF_DIR) -> DetectorProfile:
+def load_profile(name_or_path: str) -> DetectorProfile:
     """The ``profile`` block of ``conf/detector/<name>.yaml``, or of a YAML file given by path."""
     path = Path(name_or_path)
     if path.suffix not in (".yaml", ".yml"):
-        path = conf_dir / "detector" / f"{name_or_path}.yaml"
+        path = conf_dir() / "detector" / f"{name_or_path}.yaml"
         if not path.exists():
-            available = sorted(p.stem for p in (conf_dir / "detector").glob("*.yaml"))
+            available = sorted(p.stem for p in (conf_dir() / "detector").glob("*.yaml"))
             raise ValueError(f"no detector profile {name_or_path!r} ({path} missing); available: {available}")
     elif not path.exists():
         raise ValueError(f"{path}: detector profile file not found")
@@ -49,12 +49,12 @@ def load_profile(name_or_path: str, conf_dir: Path = CONF_DIR) -> DetectorProfil
     return DetectorProfile.from_mapping(OmegaConf.to_container(node.profile, resolve=True), where=f"{path}:profile")
 
 
-def fp_class_sizes(conf_dir: Path = CONF_DIR) -> dict[str, np.ndarray]:
+def fp_class_sizes() -> dict[str, np.ndarray]:
     """Sizes of false-positive boxes per detection class: the synthetic world's class sizes."""
     from streammotp.world.config import SynthConfig
     from streammotp.world.synth import detection_class_sizes
 
-    node = OmegaConf.load(conf_dir / "synth" / "default.yaml")
+    node = OmegaConf.load(conf_dir() / "synth" / "default.yaml")
     return detection_class_sizes(SynthConfig.from_mapping(OmegaConf.to_container(node, resolve=True)))
 
 

@@ -1,0 +1,18 @@
+# @package _global_
+# `make demo` (python -m streammotp.demo [extra overrides]) trains and evaluates with experiment=demo;
+# `motp-train experiment=demo` trains the same model alone. Command-line overrides win over these.
+defaults:
+  - override /train: demo
+  - override /detector: centerpoint
+data:
+  window_stride: 2   # every other window start: half the steps per epoch, every frame still seen
+model:
+  dim: 64
+  heads: 4
+  num_layers: 1
+  pred_layers: 1
+  neighbours: 8
+logger:
+  run_name: demo
+demo:
+  synth_workers: 2   # processes simulating the default dataset when it is absent (the demo only, not a run param)
