@@ -1,5 +1,5 @@
 """Model speed: one online streaming step (forward, eval mode) and forward + backward of a k=10 window,
-at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 CPU threads, with peak
+at 50/100/200/400 objects, default width (model=streammotp), 1 and 2 CPU threads, with peak
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
 ``python -m bench bench_model [--quick] [--threads=1,2] [--dim=64 --heads=4]``; writes bench/results/model.json
@@ -136,7 +136,7 @@ def compare_widths(calib: dict, sizes: list[int]) -> int:
     for r in rows:
         print(f"{r['objects']:>7} " + " ".join(f"{r[name + '_step_ms']:>11.1f}" for name in widths))
     for name, w in widths.items():
-        print(f"  {name}: {w or 'conf/model/streammotp.yaml'}, {params[name]} parameters")
+        print(f"  {name}: {w or 'model=streammotp'}, {params[name]} parameters")
     out = RESULTS.with_name("model_widths.json")
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"widths": widths, "params": params, "machine": calib, "rows": rows}, indent=2))
@@ -202,7 +202,7 @@ def main(argv: list[str]) -> int:
         print(f"online step at 200 objects, 1 thread: {target[0]['step_ms']:.1f} ms (target <= 50 ms)")
     results = RESULTS if "dim" not in width else RESULTS.with_name(f"model_dim{cfg.dim}.json")
     results.parent.mkdir(exist_ok=True)
-    results.write_text(json.dumps({"config": {"defaults": "conf/model/streammotp.yaml", **width}, "params": model.num_parameters,
+    results.write_text(json.dumps({"config": {"defaults": "model=streammotp", **width}, "params": model.num_parameters,
                                    "max_rss_mb": rss, "machine": calib, "rows": rows,
                                    "note": "+MB = peak RSS added by one run, measured in a fresh process (1 thread)"},
                                   indent=2))

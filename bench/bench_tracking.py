@@ -6,7 +6,7 @@ Scenes: one synthetic scene (``streammotp.world``, ``gt`` detector) tiled side b
 shifted 300 m apart) until every frame holds exactly N detections, so motion and density per copy
 stay realistic. The model is a trained checkpoint's (``--ckpt``, run with its own eval knobs: the
 training run's ``eval.*`` and the tuned knob file beside it, as motp-eval runs it) or else the default
-``conf/model/streammotp.yaml`` untrained (timings only; it associates little, so the bank stays full
+``ModelConfig()`` (the default model) untrained (timings only; it associates little, so the bank stays full
 of lost tracks). 1 CPU thread (``torch.set_num_threads(1)``). Reports ms/frame, best of
 ``--repeats`` runs: total, model (core + memory write), tracker bookkeeping, the Kalman baseline's
 step, and the machine's one-thread matmul GFLOP/s measured in the same run.
@@ -28,7 +28,6 @@ import torch  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
 
 
 def _arg(argv, name, default):
@@ -93,14 +92,14 @@ class Timed:
 
 def _model_and_knobs(ckpt: str | None):
     """(model in eval mode, tracker knobs as an EvalConfig, model conf) of a checkpoint or the default conf."""
-    import yaml
+    from dataclasses import asdict
 
-    from streammotp.model import build_model
+    from streammotp.config_types import build
+    from streammotp.model import ModelConfig, build_model
     from streammotp.tracking.evaluate import EvalConfig
 
     if ckpt is None:
-        conf = yaml.safe_load((ROOT / "conf" / "model" / "streammotp.yaml").read_text())
-        conf = {k: v for k, v in conf.items() if k != "name" and not (isinstance(v, str) and v.startswith("${"))}
+        conf = asdict(ModelConfig())  # the default model
         torch.manual_seed(0)
         return build_model(conf).eval(), EvalConfig(birth_score=0.0), conf
     from streammotp.evaluate import load_checkpoint_model
@@ -111,7 +110,7 @@ def _model_and_knobs(ckpt: str | None):
     kfile = knobs_path(Path(ckpt).parent, str(saved["config"]["detector"].get("name", "json")))
     if kfile.is_file():
         knobs.update(load_knobs(kfile))
-    return model, EvalConfig.from_mapping(knobs), saved["config"]["model"]
+    return model, build(EvalConfig, knobs, "eval"), saved["config"]["model"]
 
 
 def _time_once(model, cfg, base: TensorDict, sizes: list[int], n_frames: int, kal_conf: dict) -> list[dict]:

@@ -88,18 +88,19 @@ def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(  #
 
 
 def test_a_value_of_the_wrong_type_is_refused_by_its_key():
-    from streammotp.data.config import DataConfig
+    from streammotp.data.config import data_config
     from streammotp.data.errors import DataError
 
     base = {"dataroot": "/d"}
     for value in ({"max_objects": None}, {"min_score": 1}, {"tracklets": {"mode": "tracker", "fp_score": 0.5}}):
-        DataConfig.from_mapping({**base, **value})
+        data_config({**base, **value})
     for value, key in (({"slice_len": 3.5}, "data.slice_len=3.5: expected an integer"),
                        ({"slice_len": True}, "data.slice_len=True: expected an integer"),
-                       ({"max_objects": "8"}, "data.max_objects='8': expected an integer or null"),
-                       ({"tracklets": {"max_age": "x"}}, "data.tracklets.max_age='x': expected an integer")):
-        with pytest.raises(DataError, match=key.replace("(", r"\(").replace(".", r"\.")):
-            DataConfig.from_mapping({**base, **value})
+                       ({"max_objects": "eight"}, "data.max_objects='eight': expected an integer or null"),
+                       ({"tracklets": {"max_age": "x"}}, "data.tracklets.max_age='x': expected an integer"),
+                       ({"slice_lenght": 3}, "unknown config key data.slice_lenght; known: [")):
+        with pytest.raises(DataError, match=key.replace("(", r"\(").replace(".", r"\.").replace("[", r"\[")):
+            data_config({**base, **value})
 
 
 def test_viz_names_the_missing_file_or_store(tmp_path, capsys):

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from streammotp.data import DataConfig, DataError, load_frames, read_dataroot
+from streammotp.data.config import data_config
 from streammotp.data.detections import read_detections
 
 from data_fixtures import (TINY_TRAIN, TINY_VAL, TINY_VERSION, copy_dataroot, tiny_dataroot, tiny_gt_det,  # noqa: F401
@@ -183,7 +184,7 @@ def test_config_and_path_errors(tiny_dataroot, tmp_path):
     with pytest.raises(DataError, match="data.slice_len must be >= 1"):
         DataConfig(dataroot=str(tiny_dataroot), slice_len=0)
     with pytest.raises(DataError, match="data.dataroot is not set"):
-        DataConfig.from_mapping({"dataroot": "???"})
+        data_config({"dataroot": "???"})
     cfg = DataConfig(dataroot=str(tiny_dataroot), version=TINY_VERSION, train_split=TINY_TRAIN, val_split=TINY_VAL)
     with pytest.raises(DataError, match=r"missing\.json: detection file not found"):
         load_frames(cfg, tmp_path / "missing.json")

@@ -87,6 +87,7 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
 
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import DistContext
+    from streammotp.config_types import build
     from streammotp.engine.trainer import TrainConfig
     from streammotp.hydra_app import compose
 
@@ -98,9 +99,8 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
                  "data.history_len=2", "detector=json", f"detector.path={tiny_gt_det}", sources, *TINY_MODEL,
                  "train.batch_size=2", "train.online_eval=false", f"paths.root={tmp_path}"]
     cfg = compose(overrides=overrides)
-    from omegaconf import OmegaConf
 
-    train_cfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+    train_cfg = build(TrainConfig, cfg.train, "train")
     parts = build_components(TrainInputs.from_config(cfg), train_cfg, DistContext(0, 1, 0, torch.device("cpu")), None)
     store = parts.store
     names = [s.name for s in store.scenes]

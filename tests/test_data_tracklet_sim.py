@@ -24,8 +24,9 @@ def scene_and_dets(synth_dataroot):
 
 
 def _build(scene_and_dets, **kw):
+    """No drops, false positives or twins unless ``kw`` asks for them (the config's defaults have all three)."""
     scene, dets = scene_and_dets
-    rec, _ = build_scene(scene, dets, SHAPE, TrackletSim(**kw))
+    rec, _ = build_scene(scene, dets, SHAPE, TrackletSim(**{"drop_prob": 0.0, "fp_prob": 0.0, "dup_prob": 0.0, **kw}))
     return rec
 
 

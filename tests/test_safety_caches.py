@@ -147,8 +147,8 @@ def test_gt_cache_untrusted_file_is_rebuilt_then_warm(synth_dataroot, tmp_path, 
 # ---- the frame cache (load_frames, what motp-train calls) ----
 
 def _frames(dataroot: Path, det: Path, cache: Path):
-    cfg = DataConfig.from_mapping({"dataroot": str(dataroot), "version": TINY_VERSION, "train_split": TINY_TRAIN,
-                                   "val_split": TINY_VAL, "history_len": 2, "future_len": 2})
+    cfg = DataConfig(dataroot=str(dataroot), version=TINY_VERSION, train_split=TINY_TRAIN, val_split=TINY_VAL,
+                     history_len=2, future_len=2)
     return load_frames(cfg, det, cache)
 
 

@@ -94,6 +94,7 @@ def test_deeply_nested_submission_is_refused(tiny_dataroot, tmp_path, capsys, mo
 @pytest.mark.parametrize("value", ["-1", "0", "2", "nan", "inf"])
 def test_tp_recall_outside_0_1_is_refused(tiny_dataroot, tmp_path, capsys, monkeypatch, value):  # noqa: F811
     from streammotp.evaluation import score
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig
 
     monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", "off")
@@ -107,4 +108,4 @@ def test_tp_recall_outside_0_1_is_refused(tiny_dataroot, tmp_path, capsys, monke
     with pytest.raises(ValueError, match=r"tp_recall must be a recall in \(0, 1\]"):
         score(tiny_dataroot, TINY_VERSION, TINY_VAL, results, tp_recall=float(value))
     with pytest.raises(ValueError, match=r"eval.tp_recall must be a recall in \(0, 1\]"):
-        EvalConfig.from_mapping({"tp_recall": float(value)})
+        build(EvalConfig, {"tp_recall": float(value)}, "eval")

@@ -107,7 +107,8 @@ def test_collector_top_mode_consensus_rewrites_only_the_probabilities(tmp_path):
     assert np.argmax(out["probability"]["probs"]) == 3 and np.argmax(out["consensus"]["probs"]) == 1
     with pytest.raises(ValueError, match="top_mode"):
         ResultsCollector(horizon_steps=6, num_modes=4, top_mode="mean")
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig
 
     with pytest.raises(ValueError, match="eval.top_mode='mean'"):  # refused with the config, before any run
-        EvalConfig.from_mapping({"top_mode": "mean"})
+        build(EvalConfig, {"top_mode": "mean"}, "eval")

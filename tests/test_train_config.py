@@ -11,6 +11,7 @@ import torch
 
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from streammotp.engine.schedule import LRSchedule, MemorySampling
+from streammotp.config_types import build
 from streammotp.engine.trainer import TrainConfig
 from streammotp.hydra_app import compose
 from streammotp.train import merge_resume_config
@@ -36,17 +37,20 @@ def test_unreachable_tracking_server_fails_at_start(tmp_path, monkeypatch):
 
 
 def test_train_config_is_typed_and_checked():
-    cfg = TrainConfig.from_mapping({"epochs": 2, "lr_schedule": {"name": "constant"}, "betas": [0.8, 0.9]})
+    cfg = build(TrainConfig, {"epochs": 2, "lr_schedule": {"name": "constant"}, "betas": [0.8, 0.9]}, "train")
     assert cfg.lr_schedule == LRSchedule(name="constant") and cfg.betas == (0.8, 0.9)
-    with pytest.raises(ValueError, match="unknown train config key.*'epoch'"):
-        TrainConfig.from_mapping({"epoch": 2})
+    with pytest.raises(ValueError, match=r"unknown config key train\.epoch; known: \[.*'epochs'"):
+        build(TrainConfig, {"epoch": 2}, "train")
+    with pytest.raises(ValueError, match=r"train\.lr='fast': expected a number"):
+        build(TrainConfig, {"lr": "fast"}, "train")
     with pytest.raises(ValueError, match="memory_warmup='latent'"):
-        TrainConfig.from_mapping({"memory_warmup": "latent"})
-    composed = _compose([])
-    from omegaconf import OmegaConf
-
-    TrainConfig.from_mapping(OmegaConf.to_container(composed.train, resolve=True))  # conf/train/default.yaml
-    TrainConfig.from_mapping(OmegaConf.to_container(_compose(["train=paper"]).train, resolve=True))
+        build(TrainConfig, {"memory_warmup": "latent"}, "train")
+    # conf/train/default.yaml adds nothing to the schema's defaults (extensions=full turns own_assoc on)
+    assert build(TrainConfig, _compose(["extensions=paper"]).train, "train") == TrainConfig()
+    paper = build(TrainConfig, _compose(["train=paper"]).train, "train")
+    assert (paper.epochs, paper.memory_sampling.start_epoch, paper.lr_schedule.warmup_steps) == (180, 30, 500)
+    with pytest.raises(Exception, match="train.memory_sampling.ramp_epochs"):  # refused at composition
+        _compose(["train.memory_sampling.ramp_epochs=soon"])
 
 
 def test_memory_sampling_rises_on_a_sigmoid_from_start_epoch():
@@ -94,9 +98,7 @@ def test_burn_in_fills_the_memory_before_the_window(tmp_path, tiny_dataroot, tin
     results = {}
     for warmup in ("none", "burn_in"):
         cfg = _compose(over + [f"train.memory_warmup={warmup}"])
-        from omegaconf import OmegaConf
-
-        tcfg = TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+        tcfg = build(TrainConfig, cfg.train, "train")
         torch.manual_seed(0)
         parts = build_components(TrainInputs.from_config(cfg), tcfg, DistContext(), None)
         parts.objective.eval()

@@ -1,5 +1,5 @@
 # The wider and deeper StreamMOTP (`model=streammotp_deep`): D = 128, twice the heads and neighbours and a
-# second decoder layer over conf/model/streammotp.yaml; for GPU training. Its cost and the A/B against the
+# second decoder layer over model=streammotp; for GPU training. Its cost and the A/B against the
 # default: README "Model sizes" (python -m bench bench_model --widths measures it here).
 defaults:
   - streammotp

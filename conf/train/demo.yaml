@@ -6,22 +6,14 @@ defaults:
   - _self_
 name: demo
 epochs: 3
-batch_size: 4
 lr: 1.0e-3
 max_minutes: 15          # safety cap; the budget is the 3 epochs
 val_every: 100           # validate once, at the end (the online evaluation of whole data.tune_split scenes)
 best_metric: amota       # best.pt by the tune split's AMOTA
 best_mode: max
 val_max_windows: 32
-lr_schedule:
-  name: cosine
-  warmup_steps: 20
-  min_ratio: 0.05
 memory_sampling:
-  enabled: true
   start_epoch: 0.25
   ramp_epochs: 1
-  steepness: 10.0
-  p_min: 0.0
 log_every: 20
 progress_every: 25        # off a terminal: 4 step lines per epoch of 114

@@ -1,63 +1,139 @@
-"""A config group's values checked against the field types of its dataclass: dataclasses do not check
-types, so ``model.dim=abc`` would otherwise fail deep inside model building, after the data loaded."""
+"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``model`` and ``train``
+groups have a dataclass as their schema (stored in Hydra's ConfigStore as ``<group>/schema`` by
+:func:`register`; each option of the group starts ``defaults: [schema, _self_]``): the dataclass holds
+every key, its type and its default, the group's YAML files only what an option changes. A value of the
+wrong type then fails at composition, and :func:`build` makes the dataclass from a plain mapping (a
+checkpoint's saved config, library callers) through the same OmegaConf schema.
+
+A field whose YAML value may be written as an integer (epochs, minutes) is ``float | int``: OmegaConf
+would turn the ``2`` of a plain ``float`` field into ``2.0``, and the composed config (run params, the
+sweep cells' hash) would change with it."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import types
 import typing
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypeVar
 
 from streammotp.cli_errors import ConfigError
 
+T = TypeVar("T")
 
-def check_types(cls: type, values: Mapping[str, Any], prefix: str, error: type[Exception] = ConfigError) -> None:
-    """Raise ``error`` naming the first ``prefix.key=value`` whose value does not fit ``cls``'s field type
-    (nested dataclass fields are checked inside); keys that are not fields are the caller's business."""
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        if f.name not in values:
+SCHEMA = "schema"
+"""The name of a group's schema node: a group's YAML option starts ``defaults: [schema, _self_]``."""
+
+
+@functools.cache
+def register() -> None:
+    """Store each config group's dataclass in Hydra's ConfigStore (``<group>/schema``); called before
+    any composition (:func:`streammotp.hydra_app.compose`, the Hydra apps)."""
+    from hydra.core.config_store import ConfigStore
+
+    from streammotp.data.config import DataConfig
+    from streammotp.engine.trainer import TrainConfig
+    from streammotp.model.config import ModelConfig
+    from streammotp.tracking.evaluate import EvalConfig
+
+    store = ConfigStore.instance()
+    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("model", ModelConfig), ("train", TrainConfig)):
+        store.store(group=group, name=SCHEMA, node=schema(cls))
+
+
+def schema(cls: type) -> Any:
+    """``cls``'s defaults as a writable OmegaConf node typed by its fields (OmegaConf makes the node of a
+    frozen dataclass read-only, which would refuse every override)."""
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.structured(cls)
+    _writable(node)
+    return node
+
+
+def _writable(node: Any) -> None:
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    OmegaConf.set_readonly(node, None)
+    if node._is_none() or node._is_missing():
+        return
+    for key in (node.keys() if isinstance(node, DictConfig) else range(len(node))):
+        child = node._get_node(key)
+        if isinstance(child, (DictConfig, ListConfig)):
+            _writable(child)
+        elif child._get_node_flag("readonly") is not None:
+            OmegaConf.set_readonly(child, None)
+
+
+def build(cls: type[T], values: Any, prefix: str, error: type[Exception] = ConfigError) -> T:
+    """A ``cls`` from ``values`` (a mapping or an OmegaConf node, resolved first) merged over its defaults;
+    an unknown key or a value of the wrong type is ``error`` naming ``prefix.key``. Lists given for tuple
+    fields become tuples."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    if OmegaConf.is_config(values):
+        values = OmegaConf.to_container(values, resolve=True)
+    try:
+        obj = OmegaConf.to_object(OmegaConf.merge(schema(cls), values))
+    except OmegaConfBaseException as err:
+        raise error(config_error_message(err, prefix)) from None
+    return _tuples(obj)
+
+
+def config_error_message(err: Exception, prefix: str = "") -> str:
+    """One line for an OmegaConf error: ``prefix.key=value: expected <type>`` or the unknown key."""
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
+
+    key = ".".join(k for k in (prefix, str(getattr(err, "full_key", "") or "")) if k)
+    if isinstance(err, (ConfigKeyError, ConfigAttributeError)):
+        known = _known_keys(getattr(err, "object_type", None))
+        return f"unknown config key {key}" + (f"; known: {known}" if known else "")
+    if isinstance(err, ValidationError) and getattr(err, "ref_type", None) is not None:
+        expected = _describe(_field_hint(err))
+        return f"{key}={err.value!r}: expected {expected} (set {key}=<value>)"
+    return f"{key}: {getattr(err, 'msg', str(err))}"
+
+
+def _field_hint(err: Any) -> Any:
+    """The annotation of the field ``err`` is about (OmegaConf keeps only a simplified ``ref_type``)."""
+    owner, key = getattr(err, "object_type", None), getattr(err, "key", None)
+    if dataclasses.is_dataclass(owner) and key is not None:
+        hints = typing.get_type_hints(owner)
+        if key in hints:
+            return hints[key]
+    return err.ref_type
+
+
+def _known_keys(owner: Any) -> list[str]:
+    return sorted(f.name for f in dataclasses.fields(owner)) if dataclasses.is_dataclass(owner) else []
+
+
+def _tuples(obj: Any) -> Any:
+    """``obj`` with the lists OmegaConf returns for tuple-typed fields turned back into tuples."""
+    if not dataclasses.is_dataclass(obj):
+        return obj
+    hints = typing.get_type_hints(type(obj))
+    changes = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        origin = typing.get_origin(hints[f.name])
+        if dataclasses.is_dataclass(value):
+            new = _tuples(value)
+        elif origin is tuple and isinstance(value, list):
+            new = tuple(value)
+        else:
             continue
-        value, hint = values[f.name], hints[f.name]
-        if dataclasses.is_dataclass(hint) and isinstance(value, Mapping):
-            check_types(hint, value, f"{prefix}.{f.name}", error)
-        elif not _fits(value, hint):
-            raise error(f"{prefix}.{f.name}={value!r}: expected {_describe(hint)} (set {prefix}.{f.name}=<value>)")
-
-
-def _fits(value: Any, hint: Any) -> bool:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if hint is Any:
-        return True
-    if origin in (typing.Union, types.UnionType):
-        return any(_fits(value, a) for a in args)
-    if hint is type(None):
-        return value is None
-    if hint is bool:
-        return isinstance(value, bool)
-    if hint is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if hint is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if dataclasses.is_dataclass(hint):
-        return isinstance(value, (hint, Mapping))
-    if (origin or hint) in (tuple, list):
-        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-            return False
-        if origin is tuple and args and args[-1] is not Ellipsis:
-            return len(value) == len(args) and all(_fits(v, a) for v, a in zip(value, args))
-        return not args or all(_fits(v, args[0]) for v in value)
-    if (origin or hint) in (dict, Mapping):
-        return isinstance(value, Mapping) and (len(args) != 2 or all(_fits(v, args[1]) for v in value.values()))
-    if isinstance(hint, type):
-        return isinstance(value, hint)
-    return True
+        if new is not value:
+            changes[f.name] = new
+    return dataclasses.replace(obj, **changes) if changes else obj
 
 
 def _describe(hint: Any) -> str:
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        return " or ".join(_describe(a) for a in typing.get_args(hint))
+        said = list(dict.fromkeys(_describe(a) for a in typing.get_args(hint)))
+        return " or ".join(d for d in said if not (d == "an integer" and "a number" in said))
     if hint is type(None):
         return "null"
     names = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}

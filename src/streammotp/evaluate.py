@@ -118,9 +118,10 @@ def check_config(cfg) -> None:
     _knob_file(eval_map.get("knobs", "auto"), None, cfg)
     from streammotp.engine.checkpoint import check_reference
     from streammotp.engine.mlflow_store import resolve_store
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig
 
-    eval_cfg = EvalConfig.from_mapping(eval_map)
+    eval_cfg = build(EvalConfig, eval_map, "eval")
     if cfg.ckpt:
         check_reference(cfg.ckpt, "ckpt", resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
                         if cfg.logger.enabled else None)
@@ -139,6 +140,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     from streammotp.data import load_frames_from_cfg
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.rootpath import relative_to_root
+    from streammotp.config_types import build
     from streammotp.engine.run_identity import checkpoint_origin
     from streammotp.evaluation.api import prediction_scope
     from streammotp.tracking.evaluate import (EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker,
@@ -175,7 +177,7 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
 
         eval_map = apply_knobs(eval_map, load_knobs(knob_file), given)
         log.info("tracker knobs from %s (command-line eval.* still win)", knob_file)
-    eval_cfg = EvalConfig.from_mapping(eval_map)
+    eval_cfg = build(EvalConfig, eval_map, "eval")
     split = eval_cfg.split or str(cfg.data.val_split)
     detector = str(OmegaConf.select(cfg, "detector.name", default="json"))
     _check_setting(eval_cfg, detector)

@@ -17,7 +17,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from streammotp.cli_errors import reported, take_debug_flag
+from streammotp.cli_errors import ConfigError, reported, take_debug_flag
+from streammotp.config_types import config_error_message, register
 from streammotp.resources import conf_dir
 
 
@@ -43,6 +44,7 @@ def run_app(prog: str, usage: str, task: Callable[[Any], Any], check: Callable[[
         with reported(prog, on_error=lambda: leave_output_dir(_root(cfg))):
             return task(cfg)
 
+    register()
     hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")(job)()
 
 
@@ -53,6 +55,8 @@ def compose(config_name: str = "config", overrides: Sequence[str] = (), *, job_n
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
+    if config_name == "config":  # the app configs of motp-data use no schema (and load no torch)
+        register()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3", job_name=job_name):
         return hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=return_hydra_config)
 
@@ -75,11 +79,13 @@ def help_text(prog: str, usage: str) -> str:
 
 def _check_composed(overrides: list[str], check: Callable[[Any], None]) -> None:
     from hydra.core.hydra_config import HydraConfig
-    from omegaconf.errors import OmegaConfBaseException
+    from omegaconf.errors import OmegaConfBaseException, ValidationError
 
     try:
         cfg = compose(overrides=overrides, return_hydra_config=True)
-    except Exception:  # noqa: BLE001 - a typo or a sweep value: hydra.main says it in its own words
+    except Exception as err:  # noqa: BLE001 - a typo or a sweep value: hydra.main says it in its own words
+        if isinstance(err.__cause__, ValidationError):  # a value the schema's field type refuses
+            raise ConfigError(config_error_message(err.__cause__)) from None
         return
 
     HydraConfig.instance().set_config(cfg)  # ${hydra:runtime.cwd} in paths.root

@@ -105,18 +105,19 @@ def check_config(cfg) -> None:
 
         split = [str(cfg.data.tune_split or cfg.data.val_split)] if cfg.data.get("sources") else None
         check_inputs_from_cfg(cfg, split)
+    from streammotp.config_types import build
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine.trainer import TrainConfig
     from streammotp.model import ModelConfig
     from streammotp.tracking.evaluate import EvalConfig
 
-    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+    build(TrainConfig, cfg.train, "train")
     store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri) if cfg.logger.enabled else None
     if cfg.resume:  # the checkpoint's config trains, this command's values only edit it: checked when merged
         ckpt.check_reference(cfg.resume, "resume", store)
         return
-    ModelConfig.from_mapping(OmegaConf.to_container(cfg.model, resolve=True))
-    EvalConfig.from_mapping(cfg.eval)
+    build(ModelConfig, cfg.model, "model")
+    build(EvalConfig, cfg.eval, "eval")
     if cfg.train.get("init_from"):
         ckpt.check_reference(cfg.train.init_from, "train.init_from", store)
 
@@ -190,9 +191,10 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import init_distributed
     from streammotp.engine.rundir import release_run_dir
+    from streammotp.config_types import build
     from streammotp.engine.trainer import Trainer, TrainConfig
 
-    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))  # fail on bad keys first
+    build(TrainConfig, cfg.train, "train")  # fail on bad keys first
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
     _setup_logging(ctx.rank)
     root = cfg.paths.root
@@ -208,7 +210,7 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
             saved_state = _resume_state(claim, saved_state, ctx)
             cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not claim.in_place)
         config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
-        train_cfg = TrainConfig.from_mapping(config["train"])
+        train_cfg = build(TrainConfig, config["train"], "train")
         _seed_everything(int(config["seed"]), train_cfg.deterministic)
         inputs = TrainInputs.from_config(cfg)
         parts = build_components(inputs, train_cfg, ctx, saved_state, claim.run_dir, init=init)

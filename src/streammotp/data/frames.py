@@ -33,12 +33,12 @@ class TrackletSim:
     """How training tracklets are built (``data.tracklets``): ``previous`` = the matched detections of
     t-1 (the paper's inputs); ``tracker`` = what an online tracker holds (see :func:`_tracklets`)."""
 
-    mode: str = "previous"
-    max_age: int = 3
-    drop_prob: float = 0.0
-    fp_prob: float = 0.0
+    mode: str = "previous"  # previous: the matched detections of t-1 (paper) | tracker: what an online tracker holds
+    max_age: int = 3  # tracker: instances last seen up to this many frames before t-1 are (lost) tracklets
+    drop_prob: float = 0.1  # tracker: a matched detection is hidden from the tracks with this probability (extra misses)
+    fp_prob: float = 1.0  # tracker: false positives of t-1 scoring >= fp_score become tracklets (labelled dustbin) ...
     fp_score: float = 0.3
-    dup_prob: float = 0.0
+    dup_prob: float = 0.1  # tracker: a track seen at t-1 keeps a stale twin at its previous box (labelled dustbin)
     seed: int = 0
 
     def __post_init__(self) -> None:

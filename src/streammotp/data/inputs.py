@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import DataConfig
+from .config import DataConfig, data_config
 from .errors import DataError
 from .splits import scenes_of_split
 
@@ -43,7 +43,7 @@ def _split_scenes(split: str, cfg: DataConfig) -> list[str]:
 def check_inputs_from_cfg(cfg: Mapping[str, Any], splits: Sequence[str] | None = None) -> dict[str, list[str]]:
     """:func:`check_inputs` from the root config, as ``load_frames_from_cfg`` reads it; composed with its
     ``hydra`` node (``data=synth`` chosen), an absent dataroot names the command that writes it."""
-    data = DataConfig.from_mapping(cfg["data"])
+    data = data_config(cfg["data"])
     synth = ((cfg.get("hydra") or {}).get("runtime") or {}).get("choices", {}).get("data") == "synth"
     return check_inputs(data, detection_path(cfg), splits, f"motp-data synth out={data.dataroot}" if synth else None)
 

@@ -77,7 +77,7 @@ def parse_sources(items: Sequence[Mapping[str, Any]] | None, data: DataConfig, d
 def source_data_config(data: DataConfig, src: Source, max_objects: int | None) -> DataConfig:
     """The main frame-shaping config over a source's dataroot, version and split."""
     return replace(data, dataroot=src.dataroot, version=src.version, train_split=src.split, val_split=src.split,
-                   tune_split=None, splits_file=src.splits_file, max_objects=max_objects)
+                   tune_split=None, splits_file=src.splits_file, max_objects=max_objects, sources=[])
 
 
 def load_with_sources(data: DataConfig, detections: str | Path, sources: Sequence[Source], cache_dir: str | Path | None,

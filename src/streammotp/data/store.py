@@ -35,7 +35,7 @@ from streammotp import cachetrust
 from streammotp.atomic import atomic_dir
 from streammotp.nusc.jsonfile import parse_json
 
-from .config import DataConfig
+from .config import DataConfig, data_config
 from .detections import file_sha256, read_detections
 from .errors import DataError
 from .frames import FrameShape, SceneCounts, build_scene
@@ -154,7 +154,7 @@ def load_frames(
     (``None`` = build in memory, no cache). A scene named by a split but absent from the dataroot is
     skipped and counted in ``index['missing_scenes']``; a split with no scene present is an error.
     """
-    cfg = data if isinstance(data, DataConfig) else DataConfig.from_mapping(data)
+    cfg = data if isinstance(data, DataConfig) else data_config(data)
     split_lists = check_inputs(cfg, detections, splits)
     det_path = Path(detections)
     ident = {

@@ -53,15 +53,14 @@ class TrainInputs:
         """From the composed root config (``data``, ``detector``, ``paths``, ``model``, ``eval``, ``seed``)."""
         from omegaconf import OmegaConf
 
-        from streammotp.data import DataConfig
+        from streammotp.config_types import build
+        from streammotp.data.config import data_config
         from streammotp.data.inputs import detection_path
         from streammotp.data.sources import parse_sources
         from streammotp.tracking.evaluate import EvalConfig
 
-        data = DataConfig.from_mapping(OmegaConf.to_container(cfg.data, resolve=True))
-        listed = cfg.data.get("sources")
-        sources = parse_sources(OmegaConf.to_container(listed, resolve=True) if listed else [], data,
-                                str(OmegaConf.select(cfg, "detector.path", default="")))
+        data = data_config(cfg.data)
+        sources = parse_sources(data.sources, data, str(OmegaConf.select(cfg, "detector.path", default="")))
         detections = detection_path(cfg)
         detector = None
         if "detector" in cfg and cfg.detector is not None:
@@ -69,7 +68,7 @@ class TrainInputs:
         online = OmegaConf.select(cfg, "train.online_eval", default="auto") not in (False, "false", "off", None)
         model = OmegaConf.to_container(cfg.model, resolve=True)
         return cls(data, sources, detections, detector, cfg.paths.cache, model,
-                   EvalConfig.from_mapping(cfg.eval) if online else None, int(cfg.seed))
+                   build(EvalConfig, cfg.eval, "eval") if online else None, int(cfg.seed))
 
 
 class Validator:

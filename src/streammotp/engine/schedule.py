@@ -28,8 +28,8 @@ class MemorySampling:
     """``train.memory_sampling``: enabled=false means p = 1 throughout."""
 
     enabled: bool = True
-    start_epoch: float = 30.0
-    ramp_epochs: float = 60.0
+    start_epoch: float | int = 2  # keep-probability p_min until here, then a sigmoid rise ...
+    ramp_epochs: float | int = 6  # ... reaching 1 after this many epochs (epochs: an int stays one in the config)
     steepness: float = 10.0
     p_min: float = 0.0
 
@@ -47,11 +47,11 @@ class OwnAssociationSampling:
     there follow ``birth_score`` and ``max_age``. enabled=false: always the GT association."""
 
     enabled: bool = False
-    start_epoch: float = 1.0
+    start_epoch: float = 1.0  # the probability rises on a sigmoid from 0 here ...
     ramp_epochs: float = 2.0
     steepness: float = 10.0
-    p_max: float = 0.5
-    birth_score: float = 0.3
+    p_max: float = 0.5  # ... to this
+    birth_score: float = 0.3  # its births and lost tracks
     max_age: int = 3
 
     def __post_init__(self) -> None:
@@ -85,8 +85,8 @@ class LRSchedule:
     """``train.lr_schedule``: linear warm-up then cosine (or constant) decay to ``min_ratio * lr``."""
 
     name: str = "cosine"  # cosine | constant
-    warmup_steps: int = 0
-    min_ratio: float = 0.01
+    warmup_steps: int = 20
+    min_ratio: float = 0.05
 
     def factor(self, step: int, total_steps: int) -> float:
         if self.warmup_steps > 0 and step < self.warmup_steps:

@@ -280,7 +280,10 @@ def check_full_budget(train_run, max_minutes) -> None:
 def main() -> None:
     import hydra
 
+    from streammotp.config_types import register
     from streammotp.resources import conf_dir
+
+    register()
 
     @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
     def _app(cfg):

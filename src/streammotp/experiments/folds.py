@@ -110,10 +110,11 @@ def learned_eval_map(saved: dict, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def _evaluate(tracker_factory, store, split: str, eval_map: dict) -> dict[str, float]:
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker
 
-    cfg = EvalConfig.from_mapping({**eval_map, "split": split, "export_devkit": False,
-                                   "figures": {"frames_per_scene": 0}})
+    cfg = build(EvalConfig, {**eval_map, "split": split, "export_devkit": False, "figures": {"frames_per_scene": 0}},
+                "eval")
     with tempfile.TemporaryDirectory() as tmp:
         metrics, _ = evaluate_tracker(tracker_factory(cfg), store, split, cfg, tmp)
     return {k: float(metrics.get(k, float("nan"))) for k in COLUMNS}

@@ -1,53 +1,65 @@
-"""Typed configuration of the StreamMOTP model (the fields of ``conf/model/streammotp.yaml``)."""
+"""Typed configuration of the StreamMOTP model: the ``model`` config group's schema (conf/model/)."""
 
-from dataclasses import dataclass, fields
-from typing import Any, Mapping
-
-from streammotp.config_types import check_types
+from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Hyper-parameters of the model. Lengths in metres, times in seconds."""
+    """Hyper-parameters of the model: the ``model`` config group's schema and defaults (conf/model/ holds
+    only what an option changes). Lengths in metres, times in seconds. The paper gives no widths: sized
+    so one online step at 200 objects fits a 50 ms budget on one CPU core (python -m bench bench_model);
+    ``model=streammotp_deep`` is the wider, deeper one (README, "Model sizes")."""
 
-    dim: int = 96
+    name: str = "streammotp"  # the conf/model/ option
+    dim: int = 96  # D, latent width
     heads: int = 4
-    num_layers: int = 2
+    num_layers: int = 2  # L interaction layers (Eq. 5), each cross- then self-attention, both branches
     ffn_mult: int = 2
-    neighbours: int = 8
-    radius: float | None = 50.0
-    num_modes: int = 6
-    pred_layers: int = 1
-    history_len: int = 4
-    future_len: int = 12
-    dt: float = 0.5
+    neighbours: int = 8  # top-k neighbours per attention (memory N*k, not N^2)
+    radius: float | None = 50.0  # neighbours farther than this are ignored (None: top-k only)
+    num_modes: int = 6  # K
+    pred_layers: int = 1  # decoder layers of each GMM predictor (Eq. 7-9); >1 refines from the previous layer's endpoints
+    history_len: int = 4  # Th (conf/model/streammotp.yaml ties it to data.history_len)
+    future_len: int = 12  # Tf; the tracklet branch predicts Tf+1 (tied to data.future_len)
+    dt: float = 0.5  # keyframe spacing (s): prediction steps and the time gap of a lost tracklet, in frames
     num_classes: int = 7
-    memory_len: int = 2
-    memory_max_age_s: float = 3.0
-    stpe: bool = True
-    stpe_freqs: int = 8
-    dual_stream: bool = True
+    memory_len: int = 2  # F; 0 = no memory bank (ablation)
+    memory_max_age_s: float = 3.0  # a track's memory is dropped once its newest entry is older than this
+    stpe: bool = True  # False = absolute coordinates encoded as ordinary attributes (ablation)
+    stpe_freqs: int = 8  # sinusoidal frequencies of the STPE offset (dx, dy) before its MLP; 0 = raw offsets only
+    dual_stream: bool = True  # False = single-frame predictor, no tracklet branch (ablation)
+    # mode: K tokens per agent, each encoding its mode's Tf steps (12x cheaper); step: K*Tf tokens, as Eq. 8 prints
     dual_tokens: str = "mode"
-    infer_assoc: str = "hard"
+    infer_assoc: str = "hard"  # association used by the dual stream in eval mode: hard (mutual argmax) | soft
+    # extension: a "velocity known" input, False for detectors without velocities (velocity zeroed) ...
     vel_flag: bool = False
-    vel_dropout: float = 0.0
-    motion_prior: str = "none"
-    free_modes: int = 0
+    vel_dropout: float = 0.0  # ... training frames lose their velocities with this probability (one model serves both)
+    motion_prior: str = "none"  # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
+    free_modes: int = 0  # ... how many of the K modes (the last ones) stay absolute, off the prior
+    # extension: a learned pairwise term from the proposal's pose in the tracklet's predicted frame ...
     geo_affinity: bool = False
-    geo_hidden: int = 32
+    geo_hidden: int = 32  # ... its MLP width
     sinkhorn_iters: int = 20
-    uncertainty_bound: float | None = 6.0
+    uncertainty_bound: float | None = 6.0  # U <= bound (soft tanh bound); None = unbounded
+    # U >= floor (softplus), so e^-U <= 1: U can only discount an entry. None = symmetric (-bound, bound) as
+    # printed; that collapses onto the dustbins (losses.tracking_loss)
     uncertainty_floor: float | None = 0.0
+    # nll: -A_opt . A_g / N_m (SuperGlue; U unused) | heteroscedastic: (-A_opt e^-U + U) . A_g / N_m, the paper's
+    # form; its optimum U = log(-A_opt) weighs each entry by 1/NLL, so the hard matches starve and the plan
+    # drifts onto the dustbins even with the floor (docs/tracking.md)
     track_loss: str = "nll"
-    pred_loss: str = "wta"
+    pred_loss: str = "wta"  # wta: best-mode NLL + mode classification | mixture: full GMM NLL (Eq. 10)
+    # wta's classification target: None = the closest mode (hard) | metres: softmax(-ADE_k / temp)
     mode_target_temp: float | None = None
+    # lambda of Eq. 12 (the paper gives no value; the summed per-step NLL is ~100x L_track, and under grad
+    # clipping a smaller lambda starves the association)
     track_loss_weight: float = 30.0
-    track_loss_norm: str = "matches"
-    pos_scale: float = 10.0
-    abs_pos_scale: float = 100.0
+    track_loss_norm: str = "matches"  # N_m = real matched pairs (the paper) | all: every 1 of A_g (matches + dustbin entries)
+    pos_scale: float = 10.0  # metres per unit of relative positions fed to MLPs
+    abs_pos_scale: float = 100.0  # metres per unit of absolute positions (stpe=False only)
     vel_scale: float = 10.0
     time_scale: float = 1.0
-    num_freqs: int = 8
+    num_freqs: int = 8  # sinusoidal encoding frequencies
     log_sigma_min: float = -4.0
     log_sigma_max: float = 5.0
 
@@ -91,13 +103,3 @@ class ModelConfig:
         if self.motion_prior == "none":
             return 0
         return self.num_modes - min(self.free_modes, self.num_modes)
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping[str, Any]) -> "ModelConfig":
-        """Build from a (Hydra) mapping; unknown keys are an error naming them. ``name`` is ignored."""
-        known = {f.name for f in fields(cls)}
-        extra = sorted(set(cfg) - known - {"name", "_target_"})
-        if extra:
-            raise ValueError(f"unknown model config key(s) {extra}; known: {sorted(known)}")
-        check_types(cls, cfg, "model")
-        return cls(**{k: v for k, v in cfg.items() if k in known})

@@ -13,6 +13,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torch import Tensor, nn
 
+from streammotp.config_types import build
+
 from .anchors import default_anchors
 from .config import ModelConfig
 from .encoder import Encoder
@@ -262,7 +264,7 @@ class StreamMOTP(nn.Module):
 def build_model(cfg: ModelConfig | dict) -> StreamMOTP:
     """A StreamMOTP from a ModelConfig or a plain mapping (e.g. the resolved ``cfg.model``)."""
     if not isinstance(cfg, ModelConfig):
-        cfg = ModelConfig.from_mapping(dict(cfg))
+        cfg = build(ModelConfig, cfg, "model")
     return StreamMOTP(cfg)
 
 

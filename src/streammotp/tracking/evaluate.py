@@ -17,7 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from streammotp.config_types import check_types
+from streammotp.config_types import build
 from streammotp.evaluation.prediction import check_tp_recall
 from streammotp.evaluation.prediction_sidecar import sidecar_path
 from streammotp.nusc.jsonfile import load_json
@@ -36,22 +36,32 @@ DEFAULT_HORIZON_S = {"one_step": 3.0, "multi_step": 6.0}
 
 @dataclass
 class EvalConfig(OnlineConfig):
-    """Typed ``eval.*`` (conf/eval/default.yaml): the learned tracker's knobs (the fields of
-    :class:`OnlineConfig`) and what the evaluation runs and writes."""
+    """``eval.*``: the ``eval`` config group's schema and defaults (conf/eval/default.yaml picks the Kalman
+    preset): the learned tracker's knobs (the fields of :class:`OnlineConfig`) and what the evaluation runs
+    and writes."""
 
+    # one_step (paper Setting 1: GT detections + GT past, 3 s) | multi_step (Setting 2: tracked histories, 6 s)
     setting: str = "multi_step"
-    split: str | None = None
-    out_dir: str | None = None
-    horizon_s: float | None = None
-    score_min: float = 0.0
-    max_boxes: int = 500
-    tp_recall: float | None = None
-    score: bool = True
-    export_devkit: bool = True
-    predictions: bool = True  # false: tracking only (no futures written or scored; tuning by AMOTA)
-    top_mode: str = "probability"  # probability | consensus (tracking.writers.consensus_first)
-    kalman: dict = field(default_factory=dict)
-    figures: dict = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3})
+    split: str | None = None  # which scenes are run and scored (conf/eval/default.yaml: data.val_split)
+    out_dir: str | None = None  # where tracking_results.json / predictions.json go; None = the Hydra run folder
+    horizon_s: float | None = None  # None = 3 (one_step) or 6 (multi_step)
+    score_min: float = 0.0  # pre-filter: detections below this score are never used
+    max_boxes: int = 500  # per sample in the submission (the devkit refuses more); highest tracking_score kept
+    tp_recall: float | None = None  # prediction metrics on TP detections at the score reaching this recall (paper ablation: 0.6)
+    score: bool = True  # compute metrics with streammotp.evaluation after writing the files
+    export_devkit: bool = True  # also write the devkit prediction-challenge file (predictions_devkit.json)
+    predictions: bool = True  # False: tracking only (no futures written or scored; tuning by AMOTA)
+    # which mode the top probability marks (K = 1): probability (as predicted) | consensus (the mode of least
+    # expected ADE to the mixture, tracking/writers.py; extensions=full)
+    top_mode: str = "probability"
+    # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune --ckpt writes it)
+    # when present | a path | None. Command-line eval.* win over them (motp-eval).
+    knobs: str | None = "auto"
+    kalman: dict[str, Any] = field(default_factory=dict)  # the Kalman baseline's preset (conf/eval/kalman/)
+    # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off; width: one (paper
+    # column, 3.5 in) | two (columns, 7.16 in) | inches; formats: of png, pdf, svg (motp-viz writes all three)
+    figures: dict[str, Any] = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3, "width": "one",
+                                                             "formats": ["png"]})
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -63,21 +73,6 @@ class EvalConfig(OnlineConfig):
             raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
         check_tp_recall(self.tp_recall, "eval.tp_recall")
         check_top_mode(self.top_mode)
-
-    @classmethod
-    def from_mapping(cls, m: Mapping[str, Any]) -> "EvalConfig":
-        if hasattr(m, "_get_node"):  # an OmegaConf node (e.g. the trainer's cfg.eval)
-            from omegaconf import OmegaConf
-
-            m = OmegaConf.to_container(m, resolve=True)
-        names = {f.name for f in fields(cls)}
-        m = {k: v for k, v in m.items() if k != "knobs"}  # where tuned knobs come from: motp-eval's business
-        unknown = sorted(set(m) - names)
-        if unknown:
-            raise ValueError(f"unknown eval key(s) {unknown}; known: {sorted(names)}")
-        check_types(cls, m, "eval")
-        return cls(**{k: (dict(v) if k in ("kalman", "figures", "gate_m") and v is not None else v)
-                      for k, v in m.items()})
 
     @property
     def horizon(self) -> float:
@@ -249,7 +244,7 @@ def evaluate_tracker(tracker: SceneTracker, store, split: str, cfg: EvalConfig, 
 def evaluate_model(model, store, split: str, eval_cfg: EvalConfig | Mapping[str, Any],
                    out_dir: str | Path | None = None) -> dict[str, float]:
     """Validation entry for the trainer: metric keys (docs/design.md) (+ ``ms_per_frame``) of ``model`` on ``split``."""
-    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
+    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else build(EvalConfig, eval_cfg, "eval")
     model = getattr(model, "module", model)  # DDP / compiled wrappers hold the StreamMOTP as .module
     was_training = model.training
     model.eval()
@@ -262,6 +257,6 @@ def evaluate_model(model, store, split: str, eval_cfg: EvalConfig | Mapping[str,
 
 def evaluate_baseline(store, split: str, eval_cfg: EvalConfig | Mapping[str, Any],
                       out_dir: str | Path | None = None) -> dict[str, float]:
-    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else EvalConfig.from_mapping(eval_cfg)
+    cfg = eval_cfg if isinstance(eval_cfg, EvalConfig) else build(EvalConfig, eval_cfg, "eval")
     metrics, _ = evaluate_tracker(make_kalman_tracker(cfg), store, split, cfg, out_dir, method="kalman")
     return metrics

@@ -40,27 +40,30 @@ BANK = "bank"
 
 @dataclass
 class OnlineConfig:
-    """The tracker's knobs (conf/eval/default.yaml documents each; ``extensions=paper`` turns the
-    track management of the ``full`` extension off: greedy plan matching and nothing else)."""
+    """The tracker's knobs (``eval.*``; ``extensions=paper`` turns the track management of the ``full``
+    extension off: greedy plan matching and nothing else). A plan entry is a match only within one class."""
 
-    match_prob: float = 0.2
-    birth_score: float = 0.3
-    max_age: int = 3
-    same_class: bool = True
-    output_coasted: bool = False
-    coast_score_decay: float = 0.5
+    match_prob: float = 0.2  # a tracklet-proposal pair is matched when exp(log_plan) >= this (one-to-one, greedy)
+    birth_score: float = 0.3  # unmatched proposals at or above this score start a track
+    max_age: int = 3  # frames a lost track is kept (coasting on its tracklet-branch prediction); 0 = none
+    output_coasted: bool = False  # also report lost tracks' predicted boxes in the submission
+    coast_score_decay: float = 0.5  # their tracking_score = last score * decay ** age
+    # Track management around the plan (extensions=full turns these on; see conf/extensions/)
+    # greedy: descending plan probability | hungarian: max log-likelihood, never against a dustbin
     assignment: str = "greedy"
-    gate_m: dict[str, float] | None = None
-    gate_growth: float = 0.5
-    min_hits: int = 1
+    gate_m: dict[str, float] | None = None  # per-class gate (m) around each track's predicted position now; None = no gate
+    gate_growth: float = 0.5  # a track lost g frames gets gate * (1 + growth * (g - 1))
+    min_hits: int = 1  # a track is reported once matched this often (tentative before, as the Kalman's)
+    # leftover proposals at or above this score meet the unmatched tracks by distance; None = off ...
     second_stage_score: float | None = None
-    second_stage_gate_scale: float = 1.0
-    birth_suppress_scale: float | None = None
-    coast_history: bool = True
-    coast_min_step_m: float = 0.0
-    track_score_hits: float = 0.0
-    unknown_velocity_speed: dict[str, float] | None = None  # m/s per class: gate widening, velocity never seen
-    dt: float = 0.5
+    second_stage_gate_scale: float = 1.0  # ... inside gate_m * this
+    birth_suppress_scale: float | None = None  # no birth within gate_m * this of a track of its class; None = off
+    coast_history: bool = True  # True: coasted boxes enter the track's history as observed | False: masked, real time gaps
+    coast_min_step_m: float = 0.0  # a coasted step shorter than this keeps the last yaw (a parked car keeps its heading)
+    track_score_hits: float = 0.0  # >0: tracking_score = detection score * (1 - exp(-hits / this))
+    # m/s per class (needs gate_m): a track seen once, by a detector without velocities, gets gate + speed x gap
+    unknown_velocity_speed: dict[str, float] | None = None
+    dt: float = 0.5  # prediction step (s): the nuScenes keyframe spacing
 
     def __post_init__(self) -> None:
         if self.assignment not in ("greedy", "hungarian"):
@@ -238,9 +241,7 @@ class OnlineTracker:
         cfg = self.cfg
         M, N = trk_mask.shape[0], det_mask.shape[0]
         plan = np.exp(_np(td["out", "log_plan"]).astype(np.float64))  # [M+1, N+1], dustbins last
-        allowed = trk_mask[:, None] & det_mask[None, :]
-        if cfg.same_class:
-            allowed &= b["cls"][:, None] == det["cls"][None, :]
+        allowed = trk_mask[:, None] & det_mask[None, :] & (b["cls"][:, None] == det["cls"][None, :])
         gate = None
         if self.gates is not None:
             gate = self.gates[b["cls"]] * (1.0 + cfg.gate_growth * (gap - 1))

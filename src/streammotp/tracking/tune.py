@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from streammotp.data.store import load_frames
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_model_tracker
     from streammotp.tracking.kalman import kalman_preset
 
@@ -195,8 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         for point in points:
             t0 = time.perf_counter()
             with tempfile.TemporaryDirectory() as tmp:
-                cfg = EvalConfig.from_mapping({**model_point(base, point), "split": args.split, "export_devkit": False,
-                                               "predictions": args.predictions, "figures": {"frames_per_scene": 0}})
+                cfg = build(EvalConfig, {**model_point(base, point), "split": args.split, "export_devkit": False,
+                                         "predictions": args.predictions, "figures": {"frames_per_scene": 0}}, "eval")
                 m, _ = evaluate_tracker(make_model_tracker(model, store, cfg), store, args.split, cfg, tmp)
             rows.append({**point, **{k: m.get(k, float("nan")) for k in COLUMNS}, "s": time.perf_counter() - t0})
             print(json.dumps(rows[-1]), flush=True)
