@@ -14,8 +14,9 @@ from streammotp.hydra_app import compose
 from streammotp.model.config import ModelConfig
 from streammotp.resources import conf_dir
 from streammotp.tracking.evaluate import EvalConfig
+from streammotp.train import LoggerConfig
 
-GROUPS = {"data": DataConfig, "eval": EvalConfig, "model": ModelConfig, "train": TrainConfig}
+GROUPS = {"data": DataConfig, "eval": EvalConfig, "logger": LoggerConfig, "model": ModelConfig, "train": TrainConfig}
 
 
 def _flat(tree, prefix=""):
@@ -66,6 +67,7 @@ def test_no_option_restates_a_default(group):
     ("data.tracklets.fp_prob=high", "data.tracklets.fp_prob", "a number"),
     ("eval.max_boxes=many", "eval.max_boxes", "an integer"),
     ("eval.gate_m=3", "eval.gate_m", "a mapping"),
+    ("logger.heartbeat_s=often", "logger.heartbeat_s", "a number"),
 ])
 def test_a_wrong_type_fails_at_composition_naming_the_key(override, key, expected):
     with pytest.raises(Exception) as caught:

@@ -1,5 +1,5 @@
-"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``model`` and ``train``
-groups have a dataclass as their schema (stored in Hydra's ConfigStore as ``<group>/schema`` by
+"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``logger``, ``model`` and
+``train`` groups have a dataclass as their schema (stored in Hydra's ConfigStore as ``<group>/schema`` by
 :func:`register`; each option of the group starts ``defaults: [schema, _self_]``): the dataclass holds
 every key, its type and its default, the group's YAML files only what an option changes. A value of the
 wrong type then fails at composition, and :func:`build` makes the dataclass from a plain mapping (a
@@ -36,9 +36,11 @@ def register() -> None:
     from streammotp.engine.trainer import TrainConfig
     from streammotp.model.config import ModelConfig
     from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.train import LoggerConfig
 
     store = ConfigStore.instance()
-    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("model", ModelConfig), ("train", TrainConfig)):
+    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("logger", LoggerConfig), ("model", ModelConfig),
+                       ("train", TrainConfig)):
         store.store(group=group, name=SCHEMA, node=schema(cls))
 
 

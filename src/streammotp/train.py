@@ -24,7 +24,7 @@ import os
 import signal
 import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -139,21 +139,21 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
 
 @dataclass(frozen=True)
 class LoggerConfig:
-    """Typed ``logger.*`` (conf/logger/mlflow.yaml documents every field)."""
+    """``logger.*``: the ``logger`` group's schema and defaults, MLflow tracking (engine/mlflow_store.py;
+    MLFLOW_TRACKING_URI, when set, wins over tracking_uri). ``logger=none`` turns it off."""
 
-    enabled: bool
-    tracking_uri: str | None
-    experiment: str
-    run_name: str | None
-    sweep: str | None
-    heartbeat_s: float
-    connect_timeout_s: float
-    log_checkpoints: bool
-    run_label: str | None
-
-    @classmethod
-    def from_mapping(cls, m) -> LoggerConfig:
-        return cls(**{f.name: m[f.name] for f in fields(cls) if f.name in m})
+    enabled: bool = True
+    # None = embedded store: sqlite at <paths.root>/mlflow.db + artifacts in <paths.root>/mlartifacts
+    tracking_uri: str | None = None
+    experiment: str = "streammotp"
+    # None = built from what differs (engine/run_identity.py): kind, method, dataset/split, detector, setting,
+    # the overrides
+    run_name: str | None = None
+    run_label: str | None = None  # put in front of the built name (sweep cells: cell-<hash>)
+    sweep: str | None = None  # recorded as tag streammotp.sweep (set by sweep commands)
+    heartbeat_s: float | int = 30  # tag streammotp.heartbeat refresh period, <= 60
+    connect_timeout_s: float | int = 5  # reachability check at start
+    log_checkpoints: bool = True  # copy best/last checkpoints into the run's artifacts at the end
 
 
 @dataclass(frozen=True)
@@ -187,11 +187,11 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     """
     from omegaconf import OmegaConf
 
+    from streammotp.config_types import build
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import init_distributed
     from streammotp.engine.rundir import release_run_dir
-    from streammotp.config_types import build
     from streammotp.engine.trainer import Trainer, TrainConfig
 
     build(TrainConfig, cfg.train, "train")  # fail on bad keys first
@@ -199,7 +199,7 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     _setup_logging(ctx.rank)
     root = cfg.paths.root
     cfg_logger = cfg.logger
-    tracking = _connect(LoggerConfig.from_mapping(cfg_logger), root, ctx)
+    tracking = _connect(build(LoggerConfig, cfg_logger, "logger"), root, ctx)
     init_ref = None if cfg.resume else OmegaConf.select(cfg, "train.init_from", default=None)
     init = (_init_weights(str(init_ref), root, OmegaConf.to_container(cfg.model, resolve=True), ctx, tracking.client)
             if init_ref else None)  # on every rank, before the claim: a refused checkpoint claims no run folder
@@ -215,7 +215,7 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
         inputs = TrainInputs.from_config(cfg)
         parts = build_components(inputs, train_cfg, ctx, saved_state, claim.run_dir, init=init)
         # logger.* says how to record, not what is trained: a key an older checkpoint's config lacks is this command's
-        logger = LoggerConfig.from_mapping({**OmegaConf.to_container(cfg_logger, resolve=True), **config["logger"]})
+        logger = build(LoggerConfig, {**OmegaConf.to_container(cfg_logger, resolve=True), **config["logger"]}, "logger")
         if ctx.is_main and tracking.client is not None:
             identity = train_identity(inputs, parts)
             tags = _run_tags(logger, identity, parts, claim, saved_state, init, cfg.paths.root)
