@@ -1,5 +1,5 @@
 """Model speed: one online streaming step (forward, eval mode) and forward + backward of a k=10 window,
-at 50/100/200/400 objects, default width (conf/model/streammotp.yaml), 1 and 2 CPU threads, with peak
+at 50/100/200/400 objects, default width (model=streammotp), 1 and 2 CPU threads, with peak
 memory. Target: online step <= 50 ms at 200 objects on one core.
 
 ``python -m bench bench_model [--quick] [--threads=1,2] [--dim=64 --heads=4]``; writes bench/results/model.json
@@ -96,19 +96,20 @@ def _calibration() -> dict:
     return {"loadavg_1m": os.getloadavg()[0], "cpus": os.cpu_count(), "matmul_gflops_1thread": gflops}
 
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
-
 def named_widths() -> dict[str, dict]:
-    """Model overrides of the sizes the project names: the default, ``model=streammotp_deep`` and the demo's."""
-    import yaml
+    """Model overrides of the sizes the project names: the default, ``model=streammotp_deep`` and the demo's
+    (``experiment=demo``): the ``model.*`` values each composes that differ from the default's."""
+    from omegaconf import OmegaConf
 
-    deep = yaml.safe_load((CONF / "model" / "streammotp_deep.yaml").read_text())
-    demo = yaml.safe_load((CONF / "demo.yaml").read_text())["overrides"]
-    return {"default": {},
-            "deep": {k: v for k, v in deep.items() if k not in ("defaults", "name")},
-            "demo": {k[len("model."):]: yaml.safe_load(v) for k, v in (o.split("=", 1) for o in demo)
-                     if k.startswith("model.")}}
+    from streammotp.hydra_app import compose
+
+    def model(*overrides: str) -> dict:
+        node = compose(overrides=["paths.root=.", *overrides]).model
+        return {k: v for k, v in OmegaConf.to_container(node, resolve=True).items() if k != "name"}
+
+    default = model()
+    return {name: {k: v for k, v in model(*over).items() if v != default[k]}
+            for name, over in (("default", ()), ("deep", ("model=streammotp_deep",)), ("demo", ("experiment=demo",)))}
 
 
 def compare_widths(calib: dict, sizes: list[int]) -> int:
@@ -135,7 +136,7 @@ def compare_widths(calib: dict, sizes: list[int]) -> int:
     for r in rows:
         print(f"{r['objects']:>7} " + " ".join(f"{r[name + '_step_ms']:>11.1f}" for name in widths))
     for name, w in widths.items():
-        print(f"  {name}: {w or 'conf/model/streammotp.yaml'}, {params[name]} parameters")
+        print(f"  {name}: {w or 'model=streammotp'}, {params[name]} parameters")
     out = RESULTS.with_name("model_widths.json")
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps({"widths": widths, "params": params, "machine": calib, "rows": rows}, indent=2))
@@ -201,7 +202,7 @@ def main(argv: list[str]) -> int:
         print(f"online step at 200 objects, 1 thread: {target[0]['step_ms']:.1f} ms (target <= 50 ms)")
     results = RESULTS if "dim" not in width else RESULTS.with_name(f"model_dim{cfg.dim}.json")
     results.parent.mkdir(exist_ok=True)
-    results.write_text(json.dumps({"config": {"defaults": "conf/model/streammotp.yaml", **width}, "params": model.num_parameters,
+    results.write_text(json.dumps({"config": {"defaults": "model=streammotp", **width}, "params": model.num_parameters,
                                    "max_rss_mb": rss, "machine": calib, "rows": rows,
                                    "note": "+MB = peak RSS added by one run, measured in a fresh process (1 thread)"},
                                   indent=2))

@@ -24,7 +24,7 @@ import os
 import signal
 import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,12 +35,10 @@ if TYPE_CHECKING:  # torch and the engine load only once a run starts (a bad com
     from streammotp.engine.run_identity import RunIdentity
     from streammotp.engine.trainer import EpochHook, Trainer
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-REPO_DIR = CONF_DIR.parent
 log = logging.getLogger("streammotp.train")
 
 # Config keys that say how to run, not what is trained: never params, never "changes".
-_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep")
+_NOT_PARAMS = ("resume", "ckpt", "baseline", "sweep", "demo")
 
 
 def _setup_logging(rank: int) -> None:
@@ -107,18 +105,19 @@ def check_config(cfg) -> None:
 
         split = [str(cfg.data.tune_split or cfg.data.val_split)] if cfg.data.get("sources") else None
         check_inputs_from_cfg(cfg, split)
+    from streammotp.config_types import build
     from streammotp.engine import checkpoint as ckpt
     from streammotp.engine.trainer import TrainConfig
     from streammotp.model import ModelConfig
     from streammotp.tracking.evaluate import EvalConfig
 
-    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))
+    build(TrainConfig, cfg.train, "train")
     store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri) if cfg.logger.enabled else None
     if cfg.resume:  # the checkpoint's config trains, this command's values only edit it: checked when merged
         ckpt.check_reference(cfg.resume, "resume", store)
         return
-    ModelConfig.from_mapping(OmegaConf.to_container(cfg.model, resolve=True))
-    EvalConfig.from_mapping(cfg.eval)
+    build(ModelConfig, cfg.model, "model")
+    build(EvalConfig, cfg.eval, "eval")
     if cfg.train.get("init_from"):
         ckpt.check_reference(cfg.train.init_from, "train.init_from", store)
 
@@ -140,21 +139,21 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
 
 @dataclass(frozen=True)
 class LoggerConfig:
-    """Typed ``logger.*`` (conf/logger/mlflow.yaml documents every field)."""
+    """``logger.*``: the ``logger`` group's schema and defaults, MLflow tracking (engine/mlflow_store.py;
+    MLFLOW_TRACKING_URI, when set, wins over tracking_uri). ``logger=none`` turns it off."""
 
-    enabled: bool
-    tracking_uri: str | None
-    experiment: str
-    run_name: str | None
-    sweep: str | None
-    heartbeat_s: float
-    connect_timeout_s: float
-    log_checkpoints: bool
-    run_label: str | None
-
-    @classmethod
-    def from_mapping(cls, m) -> LoggerConfig:
-        return cls(**{f.name: m[f.name] for f in fields(cls) if f.name in m})
+    enabled: bool = True
+    # None = embedded store: sqlite at <paths.root>/mlflow.db + artifacts in <paths.root>/mlartifacts
+    tracking_uri: str | None = None
+    experiment: str = "streammotp"
+    # None = built from what differs (engine/run_identity.py): kind, method, dataset/split, detector, setting,
+    # the overrides
+    run_name: str | None = None
+    run_label: str | None = None  # put in front of the built name (sweep cells: cell-<hash>)
+    sweep: str | None = None  # recorded as tag streammotp.sweep (set by sweep commands)
+    heartbeat_s: float | int = 30  # tag streammotp.heartbeat refresh period, <= 60
+    connect_timeout_s: float | int = 5  # reachability check at start
+    log_checkpoints: bool = True  # copy best/last checkpoints into the run's artifacts at the end
 
 
 @dataclass(frozen=True)
@@ -188,18 +187,19 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     """
     from omegaconf import OmegaConf
 
+    from streammotp.config_types import build
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import init_distributed
     from streammotp.engine.rundir import release_run_dir
     from streammotp.engine.trainer import Trainer, TrainConfig
 
-    TrainConfig.from_mapping(OmegaConf.to_container(cfg.train, resolve=True))  # fail on bad keys first
+    build(TrainConfig, cfg.train, "train")  # fail on bad keys first
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))
     _setup_logging(ctx.rank)
     root = cfg.paths.root
     cfg_logger = cfg.logger
-    tracking = _connect(LoggerConfig.from_mapping(cfg_logger), root, ctx)
+    tracking = _connect(build(LoggerConfig, cfg_logger, "logger"), root, ctx)
     init_ref = None if cfg.resume else OmegaConf.select(cfg, "train.init_from", default=None)
     init = (_init_weights(str(init_ref), root, OmegaConf.to_container(cfg.model, resolve=True), ctx, tracking.client)
             if init_ref else None)  # on every rank, before the claim: a refused checkpoint claims no run folder
@@ -210,12 +210,12 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
             saved_state = _resume_state(claim, saved_state, ctx)
             cfg = merge_resume_config(saved_state["config"], cfg, given, keep_paths=not claim.in_place)
         config = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "hydra"}
-        train_cfg = TrainConfig.from_mapping(config["train"])
+        train_cfg = build(TrainConfig, config["train"], "train")
         _seed_everything(int(config["seed"]), train_cfg.deterministic)
         inputs = TrainInputs.from_config(cfg)
         parts = build_components(inputs, train_cfg, ctx, saved_state, claim.run_dir, init=init)
         # logger.* says how to record, not what is trained: a key an older checkpoint's config lacks is this command's
-        logger = LoggerConfig.from_mapping({**OmegaConf.to_container(cfg_logger, resolve=True), **config["logger"]})
+        logger = build(LoggerConfig, {**OmegaConf.to_container(cfg_logger, resolve=True), **config["logger"]}, "logger")
         if ctx.is_main and tracking.client is not None:
             identity = train_identity(inputs, parts)
             tags = _run_tags(logger, identity, parts, claim, saved_state, init, cfg.paths.root)
@@ -310,7 +310,7 @@ def _run_tags(logger: LoggerConfig, identity: RunIdentity, parts: Components, cl
     from streammotp.engine import mlflow_store as ms
     from streammotp.engine.rootpath import relative_to_root
 
-    tags = ms.standard_tags(repo_dir=REPO_DIR, data_hash=parts.store.data_hash, detection_hash=parts.detection_hash,
+    tags = ms.standard_tags(repo_dir=Path(__file__).parent, data_hash=parts.store.data_hash, detection_hash=parts.detection_hash,
                             detector=parts.detector, sweep=logger.sweep, kind="train",
                             velocity_known=parts.store.index.get("velocity_known"))
     tags.update(identity.tags())
@@ -465,7 +465,7 @@ def task(cfg, on_epoch_end: Sequence[EpochHook] = ()):
 def main() -> None:
     from streammotp.hydra_app import run_app
 
-    run_app("motp-train", __doc__, CONF_DIR, task, check_config)
+    run_app("motp-train", __doc__, task, check_config)
 
 
 if __name__ == "__main__":

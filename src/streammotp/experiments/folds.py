@@ -37,9 +37,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from streammotp.resources import conf_dir
+
 COLUMNS = ("amota", "ids", "minade_k6_6s")
 OPTION_KEYS = ("association", "giou_min", "mahalanobis_gate", "second_stage_score")
-DEFAULT_GRID = Path(__file__).resolve().parents[3] / "conf" / "tune" / "kalman_real.yaml"
 
 
 def fold_splits(scenes: list[str]) -> dict[str, list[str]]:
@@ -109,10 +110,11 @@ def learned_eval_map(saved: dict, overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def _evaluate(tracker_factory, store, split: str, eval_map: dict) -> dict[str, float]:
+    from streammotp.config_types import build
     from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker
 
-    cfg = EvalConfig.from_mapping({**eval_map, "split": split, "export_devkit": False,
-                                   "figures": {"frames_per_scene": 0}})
+    cfg = build(EvalConfig, {**eval_map, "split": split, "export_devkit": False, "figures": {"frames_per_scene": 0}},
+                "eval")
     with tempfile.TemporaryDirectory() as tmp:
         metrics, _ = evaluate_tracker(tracker_factory(cfg), store, split, cfg, tmp)
     return {k: float(metrics.get(k, float("nan"))) for k in COLUMNS}
@@ -260,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detections", required=True, help="detection-results JSON of those scenes")
     p.add_argument("--out", required=True, help="folder for splits.json, folds.json, table.md (and fine-tuning runs)")
     p.add_argument("--preset", default="legacy", help="the Kalman preset the grid starts from (conf/eval/kalman/)")
-    p.add_argument("--grid", default=f"@{DEFAULT_GRID}", help="tracking.tune grid: JSON, or @FILE (JSON / YAML)")
+    p.add_argument("--grid", default=f"@{conf_dir() / 'tune' / 'kalman_real.yaml'}", help="tracking.tune grid: JSON, or @FILE (JSON / YAML)")
     p.add_argument("--ckpt", default=None, help="also a learned-tracker row: this checkpoint, as trained")
     p.add_argument("--finetune", default=None, help="also a fine-tuned row: per fold, train.init_from this checkpoint")
     p.add_argument("--finetune-minutes", type=float, default=10.0, help="train.max_minutes of each fine-tuning run")
