@@ -226,3 +226,18 @@ def test_outside_a_project_refuses_and_creates_nothing(tmp_path, monkeypatch, ca
     err = capsys.readouterr().err
     assert f"no MLflow store here (looked for {tmp_path / 'mlflow.db'})" in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_scope_line_states_what_the_table_values_computed_on():
+    """A failed cell carries no identity tags (it never scored): the title's scope comes from the finished runs."""
+    from streammotp.engine import mlflow_store as ms
+    from streammotp.experiments.history import RunRecord
+    from streammotp.experiments.selection import scope_line
+
+    def run(status: str, **tags: str) -> RunRecord:
+        return RunRecord(run_id=status, experiment="e", name=status, status=status, mlflow_status=status.upper(),
+                         start_time=None, end_time=None, tags=tags)
+
+    done = run("finished", **{ms.TAG_DATASET: "synth", ms.TAG_SPLIT: "synth_val"})
+    assert scope_line([done, run("failed")]) == "dataset=synth split=synth_val"
+    assert scope_line([run("failed", **{ms.TAG_DATASET: "synth"})]) == "dataset=synth"

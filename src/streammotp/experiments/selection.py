@@ -93,5 +93,8 @@ def scope(runs: Iterable[RunRecord]) -> dict[str, list[str]]:
 
 
 def scope_line(runs: Iterable[RunRecord]) -> str:
-    """``dataset=synth split=synth_val ... classes=vehicle tp_recall=none`` (several values joined by ``|``)."""
-    return " ".join(f"{k}={'|'.join(v)}" for k, v in scope(runs).items())
+    """``dataset=synth split=synth_val ... classes=vehicle tp_recall=none`` (several values joined by ``|``), of the
+    runs whose values a table shows (finished ones) when there are any: a failed cell scored nothing."""
+    runs = list(runs)
+    results = [r for r in runs if r.is_result]
+    return " ".join(f"{k}={'|'.join(v)}" for k, v in scope(results or runs).items())
