@@ -15,8 +15,12 @@ import random
 import shutil
 import tempfile
 from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
+
+from conftest import REAL_VARIANT, SYNTH_VERSION
 from streammotp.nusc.classes import category_to_tracking_name
 
 VERSION = "v1.0-mini"
@@ -76,6 +80,39 @@ def build_score_root(src: Path, dst: Path, version: str = VERSION, scene: str = 
     (tables / "instance.json").write_text(json.dumps(instances))
     (tables / "splits.json").write_text(json.dumps(splits))
     return dst
+
+
+@dataclass(frozen=True)
+class ScoreRoot:
+    """``build_score_root``'s copy of a source dataroot, and the names the tests use on it."""
+    root: Path
+    source: Path
+    version: str
+    one: str                     # the scene with 0-point boxes and bike racks: split "one"
+    two: list[str]               # the scenes of split "two" (``one`` and another)
+    predefined: str              # a predefined split of the version
+    predefined_scenes: list[str]  # its scenes the copy holds
+    source_split: str            # a split of the source dataroot holding ``one``
+
+
+SCORE_ROOTS = [pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"), pytest.param("synth", id="synthetic")]
+"""The params of a fixture calling ``score_root_case``: the real variant and its synthetic twin."""
+
+
+def score_root_case(request: pytest.FixtureRequest, dst: Path) -> ScoreRoot:
+    """``build_score_root`` at ``dst`` of the real mini keyframes (``request.param`` "mini": mini_val is
+    scene-0103 and scene-0916) or of the synthetic dataroot ("synth": its tune scene as "one", seed 0
+    has bicycles, and "two" adding its val scene)."""
+    if request.param == "mini":
+        src = request.getfixturevalue("mini_dataroot")
+        root = build_score_root(src, dst)
+        return ScoreRoot(root, src, VERSION, ONE_SCENE, CUSTOM_SPLITS["two"], "mini_val", ["scene-0103", "scene-0916"],
+                         "mini_val")
+    src = request.getfixturevalue("synth_dataroot")
+    splits = json.loads((src / SYNTH_VERSION / "splits.json").read_text())
+    one, val = splits["synth_tune"][0], splits["synth_val"][0]
+    root = build_score_root(src, dst, SYNTH_VERSION, one, {**splits, "one": [one], "two": [one, val]})
+    return ScoreRoot(root, src, SYNTH_VERSION, one, [one, val], "val", [val], "synth_tune")
 
 
 class GTTables:
@@ -222,6 +259,13 @@ def make_predictions(gt: GTTables, scene_names, *, seed: int = 0, k: int = 6, ho
             e["tracking_score"] = 0.99
             res[tok].append(e)
     return {"meta": {"dt": 0.5, "horizon": horizon, "k": k}, "results": res}
+
+
+def first_samples_only(preds: dict, n: int = 4) -> dict:
+    """``preds`` with entries in its first ``n`` non-empty samples only, every sample still listed: a file
+    the refusal tests copy and parse many times, cheaply."""
+    keep = [t for t, v in preds["results"].items() if v][:n]
+    return {"meta": preds["meta"], "results": {t: (v if t in keep else []) for t, v in preds["results"].items()}}
 
 
 def devkit_prediction_metrics(dataroot: Path, entries: list[dict], seconds: int, version: str = VERSION) -> dict:

@@ -1,5 +1,6 @@
 """motp-score's file paths give the in-memory paths' results: the on-disk GT cache (and its invalidation
-when a table changes) and the prediction-file reader (its modes converted flat, not by ``np.array``)."""
+when a table changes) and the prediction-file reader (its modes converted flat, not by ``np.array``). On
+copies of the real mini keyframes and of the synthetic dataroot."""
 
 from __future__ import annotations
 
@@ -9,36 +10,32 @@ import math
 import numpy as np
 import pytest
 
-from score_fixtures import VERSION, GTTables, build_score_root, make_predictions
+from score_fixtures import SCORE_ROOTS, GTTables, ScoreRoot, first_samples_only, make_predictions, score_root_case
 from streammotp.evaluation import SubmissionError, gtcache
 from streammotp.evaluation.gt import GroundTruth
 from streammotp.evaluation.prediction import evaluate_prediction, load_predictions, parse_predictions
 from streammotp.nusc.classes import VEHICLE_CLASSES
 
-pytestmark = [pytest.mark.shared]
-SCENES = ["scene-0103", "scene-0916"]
+
+@pytest.fixture(scope="module", params=SCORE_ROOTS)
+def case(request, tmp_path_factory) -> ScoreRoot:
+    """A copy of its own: the cache test changes a table of it (and puts it back)."""
+    return score_root_case(request, tmp_path_factory.mktemp("score_fast") / "root")
 
 
 @pytest.fixture(scope="module")
-def root(mini_dataroot, tmp_path_factory):
-    return build_score_root(mini_dataroot, tmp_path_factory.mktemp("score_fast") / "root")
+def plain_gt(case):
+    return GroundTruth.load(case.root, case.version, "two")
 
 
 @pytest.fixture(scope="module")
-def plain_gt(root):
-    return GroundTruth.load(root, VERSION, "two")
-
-
-@pytest.fixture(scope="module")
-def preds(root):
-    return make_predictions(GTTables(root), SCENES, seed=3)
+def preds(case):
+    return make_predictions(GTTables(case.root, case.version), case.two, seed=3)
 
 
 @pytest.fixture(scope="module")
 def small_preds(preds):
-    """The same file with entries in its first 4 non-empty samples only (the refusal tests parse it twice)."""
-    keep = [t for t, v in preds["results"].items() if v][:4]
-    return {"meta": preds["meta"], "results": {t: (v if t in keep else []) for t, v in preds["results"].items()}}
+    return first_samples_only(preds)
 
 
 def _dump(metrics: dict) -> str:
@@ -54,9 +51,10 @@ def _same_gt(a: GroundTruth, b: GroundTruth) -> None:
         np.testing.assert_array_equal(sa.cls, sb.cls)
 
 
-def test_gt_cache_hit_miss_and_invalidation(root, plain_gt, tmp_path, monkeypatch):
+def test_gt_cache_hit_miss_and_invalidation(case, plain_gt, tmp_path, monkeypatch):
+    root, version = case.root, case.version
     monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", str(tmp_path / "cache"))
-    first = gtcache.load_cached(root, VERSION, "two")  # miss: built from the tables, then written
+    first = gtcache.load_cached(root, version, "two")  # miss: built from the tables, then written
     assert len(list((tmp_path / "cache").glob("gt-*.arrays"))) == 1
     _same_gt(first, plain_gt)
     real_load = GroundTruth.load
@@ -65,14 +63,14 @@ def test_gt_cache_hit_miss_and_invalidation(root, plain_gt, tmp_path, monkeypatc
         raise AssertionError("tables parsed although the cache is valid")
 
     monkeypatch.setattr(GroundTruth, "load", refuse)
-    hit = gtcache.load_cached(root, VERSION, "two")
+    hit = gtcache.load_cached(root, version, "two")
     _same_gt(hit, plain_gt)
     xy, t = hit.box_futures()
     xy0, t0 = plain_gt.box_futures()
     assert np.array_equal(xy, xy0) and np.array_equal(t, t0)
 
     # A changed table (one split annotation loses its points: the point filter drops it) invalidates the cache.
-    path = root / VERSION / "sample_annotation.json"
+    path = root / version / "sample_annotation.json"
     original = path.read_text()
     anns = json.loads(original)
     kept = {a for sc in plain_gt.scenes for s in sc.samples for a in s.ann}
@@ -81,21 +79,21 @@ def test_gt_cache_hit_miss_and_invalidation(root, plain_gt, tmp_path, monkeypatc
     path.write_text(json.dumps(anns))
     try:
         with pytest.raises(AssertionError, match="tables parsed"):
-            gtcache.load_cached(root, VERSION, "two")
+            gtcache.load_cached(root, version, "two")
         monkeypatch.setattr(GroundTruth, "load", real_load)
-        changed = gtcache.load_cached(root, VERSION, "two")
+        changed = gtcache.load_cached(root, version, "two")
         assert changed.num_boxes() == plain_gt.num_boxes() - 1
         monkeypatch.setattr(GroundTruth, "load", refuse)
-        assert gtcache.load_cached(root, VERSION, "two").num_boxes() == changed.num_boxes()  # re-cached
+        assert gtcache.load_cached(root, version, "two").num_boxes() == changed.num_boxes()  # re-cached
     finally:
         path.write_text(original)
         monkeypatch.setattr(GroundTruth, "load", real_load)
 
 
-def test_gt_cache_off_writes_nothing(root, plain_gt, tmp_path, monkeypatch):
+def test_gt_cache_off_writes_nothing(case, plain_gt, tmp_path, monkeypatch):
     monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", "off")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    _same_gt(gtcache.load_cached(root, VERSION, "two"), plain_gt)
+    _same_gt(gtcache.load_cached(case.root, case.version, "two"), plain_gt)
     assert not (tmp_path / "xdg").exists()
 
 

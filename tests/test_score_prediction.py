@@ -1,5 +1,6 @@
 """Prediction metrics of motp-score against the devkit's MinADEK / MinFDEK / MissRateTopK and
-PredictHelper futures, plus the rules the devkit has no class for (matching, skips, tp-recall, tc)."""
+PredictHelper futures, plus the rules the devkit has no class for (matching, skips, tp-recall, tc). On
+copies (``build_score_root``) of the real mini keyframes and of the synthetic dataroot."""
 
 from __future__ import annotations
 
@@ -9,38 +10,51 @@ import math
 import numpy as np
 import pytest
 
-from score_fixtures import VERSION, GTTables, build_score_root, devkit_prediction_metrics, make_predictions, make_submission
+from score_fixtures import (
+    SCORE_ROOTS,
+    GTTables,
+    ScoreRoot,
+    devkit_prediction_metrics,
+    first_samples_only,
+    make_predictions,
+    make_submission,
+    score_root_case,
+)
 from streammotp.evaluation import SubmissionError, load_ground_truth, score
 from streammotp.evaluation.prediction import evaluate_prediction, match_entries, parse_predictions
 from streammotp.evaluation.prediction_format import to_devkit
 from streammotp.nusc.classes import TRACKING_CLASSES, VEHICLE_CLASSES
 
-pytestmark = [pytest.mark.shared, pytest.mark.xdist_group("score_devkit")]
-SCENES = ["scene-0103", "scene-0916"]
+pytestmark = pytest.mark.xdist_group("score_devkit")
+
+
+@pytest.fixture(scope="session", params=SCORE_ROOTS)
+def case(request, tmp_path_factory) -> ScoreRoot:
+    return score_root_case(request, tmp_path_factory.mktemp("score_pred") / "root")
 
 
 @pytest.fixture(scope="session")
-def score_root(mini_dataroot, tmp_path_factory):
-    return build_score_root(mini_dataroot, tmp_path_factory.mktemp("score_pred") / "root")
+def tables(case):
+    return GTTables(case.root, case.version)
 
 
 @pytest.fixture(scope="session")
-def tables(score_root):
-    return GTTables(score_root)
+def gt(case):
+    return load_ground_truth(case.root, case.version, "two")
 
 
 @pytest.fixture(scope="session")
-def gt(score_root):
-    return load_ground_truth(score_root, VERSION, "two")
+def preds(tables, case):
+    return make_predictions(tables, case.two, seed=0)
 
 
 @pytest.fixture(scope="session")
-def preds(tables):
-    return make_predictions(tables, SCENES, seed=0)
+def small_preds(preds):
+    return first_samples_only(preds)
 
 
 @pytest.mark.slow
-def test_equals_devkit_metric_classes(score_root, gt, preds):
+def test_equals_devkit_metric_classes(case, gt, preds):
     pf = parse_predictions(preds, gt)
     ours, _ = evaluate_prediction(pf, gt)
     matched, _ = match_entries(pf, gt, TRACKING_CLASSES)
@@ -48,7 +62,7 @@ def test_equals_devkit_metric_classes(score_root, gt, preds):
     for h in (3, 6):
         entries = to_devkit(pf, gt, h)
         assert len(entries) == ours[f"pred_pairs_{h}s"] > 50
-        dk = devkit_prediction_metrics(score_root, entries, h)
+        dk = devkit_prediction_metrics(case.root, entries, h, version=case.version)
         assert all(n == 2 * h for n in dk.pop("lengths"))
         for key, v in dk.items():
             assert ours[key] == pytest.approx(v, abs=1e-9), key
@@ -56,17 +70,18 @@ def test_equals_devkit_metric_classes(score_root, gt, preds):
     assert ours["pred_short_future_6s"] > ours["pred_short_future_3s"] > 0
 
 
-def test_short_futures_are_the_devkits(score_root, gt, preds):
+def test_short_futures_are_the_devkits(case, gt, preds):
     """Every matched pair we skip at 6 s has a devkit future shorter than 12 steps."""
     pf = parse_predictions(preds, gt)
     matched, _ = match_entries(pf, gt, TRACKING_CLASSES)
     skipped = [(e, a) for e, a in matched if a is not None and len(gt.future_xy(a, 6)) < 12]
+    assert skipped
     entries = [{"instance": gt.ann_instance[a], "sample": e.sample, "prediction": e.modes.tolist(),
                 "probabilities": e.probs.tolist()} for e, a in skipped[:40]]
     from nuscenes import NuScenes
     from nuscenes.prediction import PredictHelper
 
-    helper = PredictHelper(NuScenes(VERSION, dataroot=str(score_root), verbose=False))
+    helper = PredictHelper(NuScenes(case.version, dataroot=str(case.root), verbose=False))
     for e in entries:
         fut = helper.get_future_for_agent(e["instance"], e["sample"], 6, in_agent_frame=False)
         assert len(fut) < 12
@@ -168,9 +183,9 @@ def test_vehicle_filter_and_tp_recall(gt, preds):
     assert tp["pred_pairs_3s"] < full["pred_pairs_3s"]
 
 
-def test_score_api_with_predictions(score_root, tables, preds):
-    sub = make_submission(tables, SCENES, seed=1, noise=0.2, score="const")
-    m = score(score_root, VERSION, "two", sub, preds, tp_recall=0.6, classes=VEHICLE_CLASSES)
+def test_score_api_with_predictions(case, tables, preds):
+    sub = make_submission(tables, case.two, seed=1, noise=0.2, score="const")
+    m = score(case.root, case.version, "two", sub, preds, tp_recall=0.6, classes=VEHICLE_CLASSES)
     for key in ("amota", "minade_k1_3s", "minade_k6_6s", "minfde_k6_3s", "mr_k6_6s", "mrfde_k1_6s", "tc_3s", "tc_6s",
                 "pred_short_future_6s", "amota_car"):
         assert key in m
@@ -190,21 +205,21 @@ def test_score_api_with_predictions(score_root, tables, preds):
     (lambda r, t: r[t][0].__setitem__("tracking_score", [0.5]), "must be numeric"),
     (lambda r, t: r[t][0].__setitem__("translation", [1.0, 2.0, 3.0, 4.0]), "translation must have 2 or 3"),
 ])
-def test_bad_prediction_files_name_the_entry(gt, preds, mutate, message):
+def test_bad_prediction_files_name_the_entry(gt, small_preds, mutate, message):
     import copy
 
-    data = copy.deepcopy(preds)
+    data = copy.deepcopy(small_preds)
     token = next(t for t, v in data["results"].items() if v)
     mutate(data["results"], token)
     with pytest.raises(SubmissionError, match=message.replace("(", r"\(").replace("[", r"\[")):
         parse_predictions(data, gt)
 
 
-def test_ids_of_both_types_and_2d_translations_are_accepted(gt, preds):
+def test_ids_of_both_types_and_2d_translations_are_accepted(gt, small_preds):
     """"7" and 7 are different track ids (as in the tracking submission); translation may omit z."""
     import copy
 
-    data = copy.deepcopy(preds)
+    data = copy.deepcopy(small_preds)
     token = next(t for t, v in data["results"].items() if len(v) >= 3)
     entries = data["results"][token]
     entries[0]["tracking_id"], entries[1]["tracking_id"] = "7", 7
@@ -261,14 +276,14 @@ def test_matching_equals_the_plain_greedy_rule(gt, preds):
         assert scores == sorted(scores, reverse=True)
 
 
-def test_cli_states_the_class_set_and_tp_recall_of_its_prediction_metrics(score_root, tables, preds, tmp_path, capsys):
+def test_cli_states_the_class_set_and_tp_recall_of_its_prediction_metrics(case, tables, preds, tmp_path, capsys):
     """The same key (minade_k6_6s) differs with the class set: the table and the JSON line say which was scored."""
     from streammotp.evaluation.cli import main
 
     results, predictions = tmp_path / "r.json", tmp_path / "p.json"
-    results.write_text(json.dumps(make_submission(tables, SCENES, seed=1, noise=0.2, score="const")))
+    results.write_text(json.dumps(make_submission(tables, case.two, seed=1, noise=0.2, score="const")))
     predictions.write_text(json.dumps(preds))
-    args = ["--dataroot", str(score_root), "--version", VERSION, "--split", "two", "--results", str(results),
+    args = ["--dataroot", str(case.root), "--version", case.version, "--split", "two", "--results", str(results),
             "--predictions", str(predictions)]
     assert main(args) == 0
     assert "prediction (classes: all, tp_recall: none)" in capsys.readouterr().out

@@ -7,21 +7,10 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 
-from conftest import REAL_VARIANT, SYNTH_VERSION
-from score_fixtures import (
-    ONE_SCENE,
-    SUMMARY_KEYS,
-    VERSION,
-    GTTables,
-    build_score_root,
-    devkit_tracking,
-    make_submission,
-)
+from score_fixtures import SCORE_ROOTS, SUMMARY_KEYS, GTTables, ScoreRoot, devkit_tracking, make_submission, score_root_case
 from streammotp.evaluation import SubmissionError, load_ground_truth, score
 from streammotp.nusc.classes import TRACKING_CLASSES
 
@@ -30,33 +19,9 @@ pytestmark = pytest.mark.xdist_group("score_devkit")
 COUNTS = ("ids", "frag", "tp", "fp", "fn", "mt", "ml")
 
 
-@dataclass(frozen=True)
-class ScoreRoot:
-    """``build_score_root``'s copy of a source dataroot, and the names the tests use on it."""
-    root: Path
-    source: Path
-    version: str
-    one: str                     # the scene with 0-point boxes and bike racks: split "one"
-    predefined: str              # a predefined split of the version
-    predefined_scenes: list[str]  # its scenes the copy holds
-    source_split: str            # a split of the source dataroot holding ``one``
-
-
-@pytest.fixture(scope="session", params=[pytest.param("mini", marks=REAL_VARIANT, id="nuscenes-mini"),
-                                         pytest.param("synth", id="synthetic")])
+@pytest.fixture(scope="session", params=SCORE_ROOTS)
 def case(request, tmp_path_factory) -> ScoreRoot:
-    """The real mini keyframes (mini_val: scene-0103 and scene-0916), or the synthetic dataroot with
-    its tune scene as "one" (seed 0: it has bicycles) and "two" adding its val scene."""
-    if request.param == "mini":
-        src = request.getfixturevalue("mini_dataroot")
-        root = build_score_root(src, tmp_path_factory.mktemp("score") / "root")
-        return ScoreRoot(root, src, VERSION, ONE_SCENE, "mini_val", ["scene-0103", "scene-0916"], "mini_val")
-    src = request.getfixturevalue("synth_dataroot")
-    splits = json.loads((src / SYNTH_VERSION / "splits.json").read_text())
-    one, val = splits["synth_tune"][0], splits["synth_val"][0]
-    root = build_score_root(src, tmp_path_factory.mktemp("score_synth") / "root", SYNTH_VERSION, one,
-                            {**splits, "one": [one], "two": [one, val]})
-    return ScoreRoot(root, src, SYNTH_VERSION, one, "val", [val], "synth_tune")
+    return score_root_case(request, tmp_path_factory.mktemp("score") / "root")
 
 
 @pytest.fixture(scope="session")
