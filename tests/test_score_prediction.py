@@ -230,6 +230,16 @@ def test_ids_of_both_types_and_2d_translations_are_accepted(gt, small_preds):
     np.testing.assert_array_equal(pf.xy[row + 2], entries[2]["translation"])
 
 
+@pytest.mark.parametrize("k, horizon", [(2, 6), (6, 2), (2, 2)])
+def test_two_modes_or_two_steps_read_as_the_nested_lists(tables, case, gt, k, horizon):
+    """A width of 2 at the [k] or [horizon] level of modes (as that of a point) is read like any other."""
+    data = first_samples_only(make_predictions(tables, case.two, seed=2, k=k, horizon=horizon))
+    pf = parse_predictions(data, gt)
+    want = np.array([e["modes"] for t in gt.sample_tokens for e in data["results"][t]])
+    assert want.shape == (len(pf.ids), k, horizon, 2) and len(pf.ids) > 10
+    np.testing.assert_array_equal(pf.modes, want)
+
+
 def _plain_greedy(pf, gt, classes):
     """The matching rule written out per sample: entries by descending score (class, file order on ties), each
     taking the nearest untaken GT box of its class closer than 2 m (the lower GT index among equal distances)."""

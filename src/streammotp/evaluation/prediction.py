@@ -206,10 +206,10 @@ def _modes(modes: list, n: int, K: int, T: int) -> np.ndarray:
     Nested lists (what a JSON parse gives) are checked level by level and their numbers read flat, about twice
     as fast as ``np.array`` rediscovering the shape of every innermost list; other sequences take ``np.array``."""
     level = modes
-    for width in (K, T, 2):
+    for depth, width in enumerate((K, T, 2)):
         if not (set(map(type, level)) <= {list} and set(map(len, level)) <= {width}):
             break
-        if width != 2:
+        if depth < 2:  # the points stay pairs: fromiter reads them flat
             level = list(chain.from_iterable(level))
     else:
         return np.fromiter(chain.from_iterable(level), dtype=np.float64, count=2 * len(level)).reshape(n, K, T, 2)
