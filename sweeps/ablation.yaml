@@ -12,7 +12,7 @@ overrides: [detector=centerpoint, eval.setting=multi_step, eval.tp_recall=0.6, d
 scales:
   small:
     base: small            # sweeps/scales/small.yaml; this sweep changes nothing of it
-    minutes_per_cell: 20   # wall per cell with 2 cells at a time on 2 CPU cores
+    minutes_per_cell: 20   # wall per cell, 2 cells at a time on 2 CPU cores that also ran other jobs (11-30 min measured)
   paper:
     description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs), slices of 10; needs data.dataroot, with the CenterPoint results at <dataroot>/detections/centerpoint.json (the detector config's default path); one GPU per cell"
     seeds: [0, 1, 2]

@@ -12,7 +12,7 @@ overrides: [eval.setting=multi_step, eval.tp_recall=0.6, data.slice_len=10]
 scales:
   small:
     base: small            # sweeps/scales/small.yaml; this sweep changes nothing of it
-    minutes_per_cell: null # not measured yet
+    minutes_per_cell: 20   # wall per cell, 2 cells at a time on 2 CPU cores that also ran other jobs (megvii 18.5 min; centerpoint is ablation/full's cell)
   paper:
     description: "real nuScenes trainval, paper model + schedule; needs data.dataroot with both results files at <dataroot>/detections/{megvii,centerpoint}.json (the detector configs' default paths); one GPU per cell"
     seeds: [0, 1, 2]

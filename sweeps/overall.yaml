@@ -12,7 +12,7 @@ cells: [overall/streammotp_setting1, overall/streammotp_setting2, overall/kalman
 scales:
   small:
     base: small            # sweeps/scales/small.yaml; this sweep changes nothing of it
-    minutes_per_cell: null # not measured yet
+    minutes_per_cell: 7    # wall per learned cell, 2 cells at a time on 2 CPU cores (4.9 and 6.6 min); a Kalman cell takes under 1
   paper:
     description: "real nuScenes trainval, the paper's model and schedule (180 epochs, train=paper), slice 10; needs data.dataroot, with the Megvii results at <dataroot>/detections/megvii.json and GT boxes as detections at detections/gt.json (the detector configs' default paths); one GPU per cell"
     seeds: [0, 1, 2]
