@@ -13,7 +13,7 @@ overrides: [detector=centerpoint, eval.setting=multi_step, eval.tp_recall=0.6]
 scales:
   small:
     base: small            # sweeps/scales/small.yaml; this sweep changes nothing of it
-    minutes_per_cell: null # not measured yet
+    minutes_per_cell: 8    # wall per new cell, 2 cells at a time on 2 CPU cores (slices of 5: 7.5 and 7.2 min); cells equal to memory_length's or ablation's are reused
   paper:
     description: "real nuScenes trainval, paper model + schedule (train=paper, 180 epochs); needs data.dataroot, with the CenterPoint results at <dataroot>/detections/centerpoint.json; one GPU per cell"
     seeds: [0, 1, 2]
