@@ -26,7 +26,7 @@ scales:
     base: small            # sweeps/scales/small.yaml, less the searched keys (model.dim, model.num_layers, ...)
     description: "4 Optuna trials (the searched keys are the search's, not the base's)"
     overrides: ["hydra.sweeper.n_trials=4"]
-    minutes_per_cell: null # not measured yet
+    minutes_per_cell: 6    # wall per trial, one at a time on 2 CPU cores (3.0-3.7 min at dim 64, 6.0-6.1 at dim 128 with 2 layers)
   paper:
     description: "real nuScenes trainval, 48 trials of 60 epochs each (train=paper train.epochs=60), one GPU per trial; use n_jobs with a launcher for parallel trials"
     seeds: [0]
