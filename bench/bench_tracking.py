@@ -96,7 +96,7 @@ def _model_and_knobs(ckpt: str | None):
 
     from streammotp.config_types import build
     from streammotp.model import ModelConfig, build_model
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     if ckpt is None:
         conf = asdict(ModelConfig())  # the default model

@@ -3,18 +3,20 @@ default, and a value of the wrong type refused when the config is composed, nami
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
 from streammotp.config_types import SCHEMA, build, config_error_message, schema
 from streammotp.data.config import DataConfig
-from streammotp.engine.trainer import TrainConfig
+from streammotp.engine.config import LoggerConfig, TrainConfig
 from streammotp.hydra_app import compose
 from streammotp.model.config import ModelConfig
 from streammotp.resources import conf_dir
-from streammotp.tracking.evaluate import EvalConfig
-from streammotp.train import LoggerConfig
+from streammotp.tracking.config import EvalConfig
 
 GROUPS = {"data": DataConfig, "eval": EvalConfig, "logger": LoggerConfig, "model": ModelConfig, "train": TrainConfig}
 
@@ -84,3 +86,12 @@ def test_the_default_options_compose_to_the_dataclass_defaults():
     assert OmegaConf.get_type(cfg.model) is ModelConfig and OmegaConf.get_type(cfg.train) is TrainConfig
     assert build(ModelConfig, cfg.model, "model") == ModelConfig()
     assert build(TrainConfig, cfg.train, "train") == TrainConfig()
+
+
+def test_composing_the_root_config_loads_no_torch():
+    """Every Hydra app and sweep cell composes before it runs: the schemas live in torch-free modules,
+    so a bad command line fails (and ``--cfg job`` prints) in a second, not after importing torch."""
+    code = ("import sys; from streammotp.hydra_app import compose; compose(overrides=['paths.root=/x']); "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'tensordict', 'torchrl', 'mlflow'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

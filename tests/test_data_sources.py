@@ -88,7 +88,7 @@ def test_training_draws_each_source_at_its_weight(tiny_dataroot, tiny_gt_det, se
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import DistContext
     from streammotp.config_types import build
-    from streammotp.engine.trainer import TrainConfig
+    from streammotp.engine.config import TrainConfig
     from streammotp.hydra_app import compose
 
     root2, det2 = second_root

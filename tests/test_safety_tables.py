@@ -95,7 +95,7 @@ def test_deeply_nested_submission_is_refused(tiny_dataroot, tmp_path, capsys, mo
 def test_tp_recall_outside_0_1_is_refused(tiny_dataroot, tmp_path, capsys, monkeypatch, value):  # noqa: F811
     from streammotp.evaluation import score
     from streammotp.config_types import build
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     monkeypatch.setenv("STREAMMOTP_SCORE_CACHE", "off")
     results = tmp_path / "results.json"

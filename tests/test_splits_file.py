@@ -11,7 +11,8 @@ from data_fixtures import TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
 from conftest import MINI_DATAROOT
 from streammotp.data import DataError, load_frames
 from streammotp.evaluation import cli as score_cli
-from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_kalman_tracker
+from streammotp.tracking.config import EvalConfig
+from streammotp.tracking.evaluate import evaluate_tracker, make_kalman_tracker
 
 MEGVII = MINI_DATAROOT / "detections" / "megvii_mini_train.json"
 

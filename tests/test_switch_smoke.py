@@ -12,7 +12,8 @@ import torch
 from streammotp.data import load_frames
 from streammotp.engine.objective import WindowObjective
 from streammotp.model import build_model
-from streammotp.tracking.evaluate import EvalConfig, make_model_tracker
+from streammotp.tracking.config import EvalConfig
+from streammotp.tracking.evaluate import make_model_tracker
 from tracking_fixtures import TINY
 
 FULL_EVAL = dict(gate_m={"car": 3.0, "truck": 3.5, "bus": 4.0, "trailer": 4.0, "motorcycle": 3.0, "bicycle": 2.5,

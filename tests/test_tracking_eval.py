@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline
+from streammotp.tracking.config import EvalConfig
+from streammotp.tracking.evaluate import evaluate_baseline
 from tracking_fixtures import synth_store
 
 REPO = Path(__file__).resolve().parents[1]

@@ -16,7 +16,8 @@ import torch
 from tensordict import TensorDict
 
 from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
-from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
+from streammotp.tracking.config import OnlineConfig
+from streammotp.tracking.online import ModelStep, OnlineTracker
 from tracking_fixtures import GeometricStep
 
 N = 6

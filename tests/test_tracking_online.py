@@ -13,12 +13,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
 
 from streammotp.model import build_model
 from streammotp.tracking.env import SceneReplayEnv, TrackerPolicy, make_env
-from streammotp.tracking.evaluate import EvalConfig, make_model_tracker
-from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
+from streammotp.tracking.config import EvalConfig, OnlineConfig
+from streammotp.tracking.evaluate import make_model_tracker
+from streammotp.tracking.online import ModelStep, OnlineTracker
 from streammotp.tracking.runner import ModelSceneTracker
 from tracking_fixtures import TINY, GeometricStep, synth_store
 

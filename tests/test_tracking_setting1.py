@@ -10,7 +10,8 @@ from collections import defaultdict
 import torch
 
 from streammotp.model import build_model
-from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_model_tracker
+from streammotp.tracking.config import EvalConfig
+from streammotp.tracking.evaluate import evaluate_tracker, make_model_tracker
 from tracking_fixtures import TINY, synth_store
 
 

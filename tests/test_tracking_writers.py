@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from streammotp.tracking.boxes import TrackedBoxes
-from streammotp.tracking.writers import TOP_MODES, ResultsCollector, consensus_first
+from streammotp.tracking.config import TOP_MODES
+from streammotp.tracking.writers import ResultsCollector, consensus_first
 
 
 def _boxes(n, k=2, t=4, seed=0):
@@ -103,7 +104,7 @@ def test_collector_top_mode_consensus_rewrites_only_the_probabilities(tmp_path):
     with pytest.raises(ValueError, match="top_mode"):
         ResultsCollector(horizon_steps=6, num_modes=4, top_mode="mean")
     from streammotp.config_types import build
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     with pytest.raises(ValueError, match="eval.top_mode='mean'"):  # refused with the config, before any run
         build(EvalConfig, {"top_mode": "mean"}, "eval")

@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from data_fixtures import TINY_TRAIN, TINY_VAL, TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
-from streammotp.engine.schedule import LRSchedule, MemorySampling
+from streammotp.engine.config import LRSchedule, MemorySampling
 from streammotp.config_types import build
-from streammotp.engine.trainer import TrainConfig
+from streammotp.engine.config import TrainConfig
 from streammotp.hydra_app import compose
 from streammotp.train import merge_resume_config
 

@@ -1,6 +1,6 @@
 # motp-eval: online tracking + prediction over whole scenes (streammotp.tracking). The fields, their
-# defaults and what each means: the group's schema streammotp.tracking.evaluate.EvalConfig (with the
-# tracker's knobs of streammotp.tracking.online.OnlineConfig); `motp-eval --cfg job` prints every value.
+# defaults and what each means: the group's schema streammotp.tracking.config.EvalConfig (with the
+# tracker's knobs of streammotp.tracking.config.OnlineConfig); `motp-eval --cfg job` prints every value.
 defaults:
   - schema
   - kalman: synth        # the Kalman baseline's preset (conf/eval/kalman/: legacy | synth | nuscenes_mini)

@@ -33,10 +33,9 @@ def register() -> None:
     from hydra.core.config_store import ConfigStore
 
     from streammotp.data.config import DataConfig
-    from streammotp.engine.trainer import TrainConfig
+    from streammotp.engine.config import LoggerConfig, TrainConfig
     from streammotp.model.config import ModelConfig
-    from streammotp.tracking.evaluate import EvalConfig
-    from streammotp.train import LoggerConfig
+    from streammotp.tracking.config import EvalConfig
 
     store = ConfigStore.instance()
     for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("logger", LoggerConfig), ("model", ModelConfig),

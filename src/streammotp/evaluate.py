@@ -119,7 +119,7 @@ def check_config(cfg) -> None:
     from streammotp.engine.checkpoint import check_reference
     from streammotp.engine.mlflow_store import resolve_store
     from streammotp.config_types import build
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     eval_cfg = build(EvalConfig, eval_map, "eval")
     if cfg.ckpt:
@@ -143,8 +143,8 @@ def run_eval(cfg, overrides: list[str] | None = None) -> dict[str, Any]:
     from streammotp.config_types import build
     from streammotp.engine.run_identity import checkpoint_origin
     from streammotp.evaluation.api import prediction_scope
-    from streammotp.tracking.evaluate import (EvalConfig, evaluate_tracker, make_kalman_tracker, make_model_tracker,
-                                              prediction_classes)
+    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.evaluate import evaluate_tracker, make_kalman_tracker, make_model_tracker, prediction_classes
 
     _check_request(cfg)
     torch.set_num_threads(max(1, int(OmegaConf.select(cfg, "train.threads", default=1) or 1)))

@@ -55,7 +55,7 @@ def compose(config_name: str = "config", overrides: Sequence[str] = (), *, job_n
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
-    if config_name == "config":  # the app configs of motp-data use no schema (and load no torch)
+    if config_name == "config":  # only the root config uses the groups' schemas
         register()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3", job_name=job_name):
         return hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=return_hydra_config)

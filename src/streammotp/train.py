@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from streammotp.engine.config import LoggerConfig, TrainConfig
+
 if TYPE_CHECKING:  # torch and the engine load only once a run starts (a bad command line fails fast)
     from streammotp.engine.components import Components, TrainInputs
     from streammotp.engine.distributed import DistContext
@@ -107,9 +109,8 @@ def check_config(cfg) -> None:
         check_inputs_from_cfg(cfg, split)
     from streammotp.config_types import build
     from streammotp.engine import checkpoint as ckpt
-    from streammotp.engine.trainer import TrainConfig
     from streammotp.model import ModelConfig
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     build(TrainConfig, cfg.train, "train")
     store = ms.resolve_store(cfg.paths.root, cfg.logger.tracking_uri) if cfg.logger.enabled else None
@@ -135,25 +136,6 @@ def _seed_everything(seed: int, deterministic: bool) -> None:
         torch.use_deterministic_algorithms(True, warn_only=True)
         if torch.cuda.is_available():
             os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
-
-
-@dataclass(frozen=True)
-class LoggerConfig:
-    """``logger.*``: the ``logger`` group's schema and defaults, MLflow tracking (engine/mlflow_store.py;
-    MLFLOW_TRACKING_URI, when set, wins over tracking_uri). ``logger=none`` turns it off."""
-
-    enabled: bool = True
-    # None = embedded store: sqlite at <paths.root>/mlflow.db + artifacts in <paths.root>/mlartifacts
-    tracking_uri: str | None = None
-    experiment: str = "streammotp"
-    # None = built from what differs (engine/run_identity.py): kind, method, dataset/split, detector, setting,
-    # the overrides
-    run_name: str | None = None
-    run_label: str | None = None  # put in front of the built name (sweep cells: cell-<hash>)
-    sweep: str | None = None  # recorded as tag streammotp.sweep (set by sweep commands)
-    heartbeat_s: float | int = 30  # tag streammotp.heartbeat refresh period, <= 60
-    connect_timeout_s: float | int = 5  # reachability check at start
-    log_checkpoints: bool = True  # copy best/last checkpoints into the run's artifacts at the end
 
 
 @dataclass(frozen=True)
@@ -192,7 +174,7 @@ def run_training(cfg, overrides: list[str] | None = None, *, on_epoch_end: Seque
     from streammotp.engine.components import TrainInputs, build_components
     from streammotp.engine.distributed import init_distributed
     from streammotp.engine.rundir import release_run_dir
-    from streammotp.engine.trainer import Trainer, TrainConfig
+    from streammotp.engine.trainer import Trainer
 
     build(TrainConfig, cfg.train, "train")  # fail on bad keys first
     ctx = init_distributed(str(cfg.train.device), int(cfg.train.threads))

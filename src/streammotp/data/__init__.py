@@ -6,10 +6,7 @@ Public entry points (imported lazily, so ``motp-data info`` starts without torch
     from streammotp.data import load_frames, load_frames_from_cfg, make_window_buffer, DataConfig, DataError
 """
 
-from __future__ import annotations
-
-import importlib
-from typing import Any
+from streammotp.lazy_exports import lazy_getattr
 
 _EXPORTS = {
     "DataConfig": ".config", "DataError": ".errors", "FrameStore": ".store", "SceneInfo": ".store",
@@ -18,9 +15,4 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'streammotp.data' has no attribute {name!r}")
-    return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

@@ -22,15 +22,15 @@ import torch
 from torch import nn
 
 from streammotp.engine.batches import WindowBatches
+from streammotp.engine.config import TrainConfig
 from streammotp.engine.distributed import DistContext, all_reduce_sum, broadcast_object
 from streammotp.engine.objective import WindowObjective
-from streammotp.engine.trainer import TrainConfig
 
 if TYPE_CHECKING:
     from streammotp.data import DataConfig
     from streammotp.data.sources import Source
     from streammotp.engine.finetune import InitWeights
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
 log = logging.getLogger("streammotp.train")
 
@@ -57,7 +57,7 @@ class TrainInputs:
         from streammotp.data.config import data_config
         from streammotp.data.inputs import detection_path
         from streammotp.data.sources import parse_sources
-        from streammotp.tracking.evaluate import EvalConfig
+        from streammotp.tracking.config import EvalConfig
 
         data = data_config(cfg.data)
         sources = parse_sources(data.sources, data, str(OmegaConf.select(cfg, "detector.path", default="")))

@@ -34,70 +34,12 @@ from torch import nn
 from streammotp.engine import checkpoint as ckpt
 from streammotp.engine import mlflow_store as ms
 from streammotp.engine.distributed import DistContext, all_reduce_max, all_reduce_min, all_reduce_sum, gather_objects
-from streammotp.engine.schedule import (LRSchedule, MemorySampling, OwnAssociationSampling, load_scheduler_state,
-                                       make_scheduler, scheduler_state)
+from streammotp.engine.config import TrainConfig
+from streammotp.engine.schedule import load_scheduler_state, make_scheduler, scheduler_state
 from streammotp.engine.signals import StopRequest
 from streammotp.progress import Progress
 
 log = logging.getLogger("streammotp.train")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """``train.*``: the ``train`` config group's schema and defaults (conf/train/ holds only what an option
-    changes). Small by default so ``make demo`` trains on 2 CPU cores in minutes; ``train=paper`` holds the
-    paper's schedule (180 epochs, sampling from 30)."""
-
-    name: str = "default"  # the conf/train/ option
-    epochs: int = 12
-    batch_size: int = 4  # B windows of data.slice_len frames per optimizer step (per rank under DDP)
-    lr: float = 5.0e-4
-    weight_decay: float = 0.01
-    betas: tuple[float, float] = (0.9, 0.999)
-    grad_clip: float | None = 5.0  # max global grad norm; None = off
-    lr_schedule: LRSchedule = field(default_factory=LRSchedule)
-    # scheduled sampling of the memory bank (paper 'Training'; engine/schedule.py)
-    memory_sampling: MemorySampling = field(default_factory=MemorySampling)
-    # extension (extensions=full turns it on): rows trained on the model's own association (tracklets + memory
-    # ids from its previous frame's plan; model/self_tracking.py)
-    own_assoc: OwnAssociationSampling = field(default_factory=OwnAssociationSampling)
-    # Memory before a window's first frame: none (paper: each training slice starts empty, which keeps the
-    # slice x memory comparison meaningful) | burn_in (extension: run the model without gradients over the
-    # burn_in_frames preceding frames of the scene first).
-    memory_warmup: str = "none"
-    burn_in_frames: int = 4
-    device: str = "auto"  # auto | cpu | cuda
-    amp: str | bool = "auto"  # auto = on with CUDA (bf16 when supported, else fp16 + GradScaler) | true | false
-    # CPU threads per process (0 = torch default). 1: these small tensors gain little from intra-op threads,
-    # and on busy cores OpenMP threads spin-wait
-    threads: int = 1
-    deterministic: bool = True  # torch.use_deterministic_algorithms (CPU runs are bit-reproducible)
-    # wall-clock budget; when spent: checkpoint, final validation, run ends FINISHED (an int stays one)
-    max_minutes: float | int | None = None
-    val_every: int = 1  # validate every N epochs (and after the last one)
-    val_max_windows: int | None = None  # cap on validation windows (None = all)
-    online_eval: str | bool = "auto"  # auto: also run streammotp.tracking's whole-scene evaluation when it exists | false
-    best_metric: str = "val_loss"  # metric that selects best.pt ...
-    best_mode: str = "min"  # ... lower (min) or higher (max) is better
-    steps_per_epoch: int | None = None  # cap on optimizer steps per epoch (smoke tests); None = every window once
-    progress: bool = True  # progress on rank 0: tqdm bars (epochs, steps) on a terminal, else step lines:
-    progress_every: int = 10  # off a terminal (logs, pipes, sweeps) one log line every N steps of an epoch (0 = none)
-    log_every: int = 10  # step-level MLflow metrics every N optimizer steps (0 = off)
-    anchor_endpoints: int = 20000  # at most this many training future endpoints for the k-means anchors
-    # fine-tuning: a checkpoint (file | run folder | MLflow run id) whose model weights start a NEW run
-    # (optimizer, step, sampler, MLflow run are this run's; engine/finetune.py); the model config must match
-    init_from: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.memory_warmup not in ("none", "burn_in"):
-            raise ValueError(f"train.memory_warmup={self.memory_warmup!r}; expected none or burn_in")
-        if self.best_mode not in ("min", "max"):
-            raise ValueError(f"train.best_mode={self.best_mode!r}; expected min or max")
-        if self.epochs < 1 or self.batch_size < 1 or self.val_every < 1:
-            raise ValueError("train.epochs, train.batch_size and train.val_every must be >= 1")
-        if self.progress_every < 0:
-            raise ValueError(f"train.progress_every={self.progress_every}: expected >= 0 "
-                             f"(0 = no step lines off a terminal)")
 
 
 class WindowBatches(Protocol):

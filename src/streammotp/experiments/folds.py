@@ -87,7 +87,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from streammotp.tracking.evaluate import EvalConfig
+    from streammotp.tracking.config import EvalConfig
 
     known = {f.name for f in fields(EvalConfig)}
     parser = OverridesParser.create()
@@ -111,7 +111,8 @@ def learned_eval_map(saved: dict, overrides: dict[str, Any]) -> dict[str, Any]:
 
 def _evaluate(tracker_factory, store, split: str, eval_map: dict) -> dict[str, float]:
     from streammotp.config_types import build
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker
+    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.evaluate import evaluate_tracker
 
     cfg = build(EvalConfig, {**eval_map, "split": split, "export_devkit": False, "figures": {"frames_per_scene": 0}},
                 "eval")

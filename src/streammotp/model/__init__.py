@@ -1,14 +1,15 @@
-"""The StreamMOTP model (paper section III) as stateful TensorDict modules. See docs/KEYS.md, 'Model step'."""
+"""The StreamMOTP model (paper section III) as stateful TensorDict modules. See docs/KEYS.md, 'Model step'.
+Imported lazily, so that the torch-free ``model.config`` loads without torch."""
 
-from .anchors import compute_anchors, default_anchors, load_or_compute_anchors
-from .config import ModelConfig
-from .geometry import agent_to_global, global_to_agent
-from .losses import frame_losses, gt_association, prediction_loss, tracking_loss
-from .model import MemoryWriter, StreamMOTP, StreamMOTPCore, build_model
-from .streaming import rollout, window_loss
+from streammotp.lazy_exports import lazy_getattr
 
-__all__ = [
-    "ModelConfig", "StreamMOTP", "StreamMOTPCore", "MemoryWriter", "build_model", "rollout", "window_loss",
-    "frame_losses", "gt_association", "tracking_loss", "prediction_loss", "compute_anchors",
-    "default_anchors", "load_or_compute_anchors", "agent_to_global", "global_to_agent",
-]
+_EXPORTS = {
+    "ModelConfig": ".config", "StreamMOTP": ".model", "StreamMOTPCore": ".model", "MemoryWriter": ".model",
+    "build_model": ".model", "rollout": ".streaming", "window_loss": ".streaming", "frame_losses": ".losses",
+    "gt_association": ".losses", "tracking_loss": ".losses", "prediction_loss": ".losses",
+    "compute_anchors": ".anchors", "default_anchors": ".anchors", "load_or_compute_anchors": ".anchors",
+    "agent_to_global": ".geometry", "global_to_agent": ".geometry",
+}
+
+__all__ = sorted(_EXPORTS)
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

@@ -3,11 +3,15 @@
 ``evaluate_model(model, store, split, eval_cfg) -> dict[str, float]`` is the validation entry the
 trainer calls; ``motp-eval`` (``streammotp.evaluate``) runs the same path on a checkpoint or
 ``baseline=kalman``. ``SceneReplayEnv`` / ``make_env`` replay a scene as a torchrl environment.
+Imported lazily, so that the torch-free ``tracking.config`` loads without torch.
 """
 
-from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline, evaluate_model, evaluate_tracker
-from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
-from streammotp.tracking.online import OnlineConfig, OnlineTracker
+from streammotp.lazy_exports import lazy_getattr
 
-__all__ = ["EvalConfig", "evaluate_model", "evaluate_baseline", "evaluate_tracker", "KalmanConfig",
-           "KalmanTracker", "OnlineConfig", "OnlineTracker"]
+_EXPORTS = {
+    "EvalConfig": ".config", "OnlineConfig": ".config", "evaluate_model": ".evaluate", "evaluate_baseline": ".evaluate",
+    "evaluate_tracker": ".evaluate", "KalmanConfig": ".kalman", "KalmanTracker": ".kalman", "OnlineTracker": ".online",
+}
+
+__all__ = sorted(_EXPORTS)
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

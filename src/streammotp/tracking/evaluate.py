@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import tempfile
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -18,72 +18,17 @@ import numpy as np
 import torch
 
 from streammotp.config_types import build
-from streammotp.evaluation.prediction import check_tp_recall
 from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
+from streammotp.tracking.config import EvalConfig
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
-from streammotp.tracking.online import ModelStep, OnlineConfig, OnlineTracker
+from streammotp.tracking.online import ModelStep, OnlineTracker
 from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, SceneTracker, run_split
-from streammotp.tracking.writers import ResultsCollector, check_top_mode
+from streammotp.tracking.writers import ResultsCollector
 
 log = logging.getLogger(__name__)
 
-SETTINGS = ("one_step", "multi_step")
 DEVKIT_PREDICTION_FILE = "predictions_devkit.json"
-DEFAULT_HORIZON_S = {"one_step": 3.0, "multi_step": 6.0}
-
-
-@dataclass
-class EvalConfig(OnlineConfig):
-    """``eval.*``: the ``eval`` config group's schema and defaults (conf/eval/default.yaml picks the Kalman
-    preset): the learned tracker's knobs (the fields of :class:`OnlineConfig`) and what the evaluation runs
-    and writes."""
-
-    # one_step (paper Setting 1: GT detections + GT past, 3 s) | multi_step (Setting 2: tracked histories, 6 s)
-    setting: str = "multi_step"
-    split: str | None = None  # which scenes are run and scored (conf/eval/default.yaml: data.val_split)
-    out_dir: str | None = None  # where tracking_results.json / predictions.json go; None = the Hydra run folder
-    horizon_s: float | None = None  # None = 3 (one_step) or 6 (multi_step)
-    score_min: float = 0.0  # pre-filter: detections below this score are never used
-    max_boxes: int = 500  # per sample in the submission (the devkit refuses more); highest tracking_score kept
-    tp_recall: float | None = None  # prediction metrics on TP detections at the score reaching this recall (paper ablation: 0.6)
-    score: bool = True  # compute metrics with streammotp.evaluation after writing the files
-    export_devkit: bool = True  # also write the devkit prediction-challenge file (predictions_devkit.json)
-    predictions: bool = True  # False: tracking only (no futures written or scored; tuning by AMOTA)
-    # which mode the top probability marks (K = 1): probability (as predicted) | consensus (the mode of least
-    # expected ADE to the mixture, tracking/writers.py; extensions=full)
-    top_mode: str = "probability"
-    # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune --ckpt writes it)
-    # when present | a path | None. Command-line eval.* win over them (motp-eval).
-    knobs: str | None = "auto"
-    kalman: dict[str, Any] = field(default_factory=dict)  # the Kalman baseline's preset (conf/eval/kalman/)
-    # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off; width: one (paper
-    # column, 3.5 in) | two (columns, 7.16 in) | inches; formats: of png, pdf, svg (motp-viz writes all three)
-    figures: dict[str, Any] = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3, "width": "one",
-                                                             "formats": ["png"]})
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.setting not in SETTINGS:
-            raise ValueError(f"eval.setting={self.setting!r}; expected one of {SETTINGS}")
-        if not 0 < self.max_boxes <= 500:
-            raise ValueError(f"eval.max_boxes={self.max_boxes}: the nuScenes format allows 1..500")
-        if self.max_age < 0:
-            raise ValueError(f"eval.max_age must be >= 0, got {self.max_age}")
-        check_tp_recall(self.tp_recall, "eval.tp_recall")
-        check_top_mode(self.top_mode)
-
-    @property
-    def horizon(self) -> float:
-        return DEFAULT_HORIZON_S[self.setting] if self.horizon_s is None else float(self.horizon_s)
-
-    @property
-    def horizon_steps(self) -> int:
-        return int(round(self.horizon / self.dt))
-
-    def online(self) -> OnlineConfig:
-        """The learned tracker's knobs: the fields of OnlineConfig, by name."""
-        return OnlineConfig(**{f.name: getattr(self, f.name) for f in fields(OnlineConfig)})
 
 
 def model_step(model) -> ModelStep:

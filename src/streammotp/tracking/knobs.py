@@ -25,7 +25,7 @@ def knobs_path(run_dir: str | Path, detector: str) -> Path:
 
 
 def known_knobs() -> set[str]:
-    from streammotp.tracking.online import OnlineConfig
+    from streammotp.tracking.config import OnlineConfig
 
     return {f.name for f in fields(OnlineConfig)} - {"dt"}
 

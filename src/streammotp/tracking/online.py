@@ -34,76 +34,9 @@ from tensordict import TensorDict
 from streammotp.tracking.association import greedy_above
 from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
 from streammotp.tracking.boxes import TrackedBoxes, concat_boxes
+from streammotp.tracking.config import OnlineConfig
 
 BANK = "bank"
-
-
-@dataclass
-class OnlineConfig:
-    """The tracker's knobs (``eval.*``; ``extensions=paper`` turns the track management of the ``full``
-    extension off: greedy plan matching and nothing else). A plan entry is a match only within one class."""
-
-    match_prob: float = 0.2  # a tracklet-proposal pair is matched when exp(log_plan) >= this (one-to-one, greedy)
-    birth_score: float = 0.3  # unmatched proposals at or above this score start a track
-    max_age: int = 3  # frames a lost track is kept (coasting on its tracklet-branch prediction); 0 = none
-    output_coasted: bool = False  # also report lost tracks' predicted boxes in the submission
-    coast_score_decay: float = 0.5  # their tracking_score = last score * decay ** age
-    # Track management around the plan (extensions=full turns these on; see conf/extensions/)
-    # greedy: descending plan probability | hungarian: max log-likelihood, never against a dustbin
-    assignment: str = "greedy"
-    gate_m: dict[str, float] | None = None  # per-class gate (m) around each track's predicted position now; None = no gate
-    gate_growth: float = 0.5  # a track lost g frames gets gate * (1 + growth * (g - 1))
-    min_hits: int = 1  # a track is reported once matched this often (tentative before, as the Kalman's)
-    # leftover proposals at or above this score meet the unmatched tracks by distance; None = off ...
-    second_stage_score: float | None = None
-    second_stage_gate_scale: float = 1.0  # ... inside gate_m * this
-    birth_suppress_scale: float | None = None  # no birth within gate_m * this of a track of its class; None = off
-    coast_history: bool = True  # True: coasted boxes enter the track's history as observed | False: masked, real time gaps
-    coast_min_step_m: float = 0.0  # a coasted step shorter than this keeps the last yaw (a parked car keeps its heading)
-    track_score_hits: float = 0.0  # >0: tracking_score = detection score * (1 - exp(-hits / this))
-    # m/s per class (needs gate_m): a track seen once, by a detector without velocities, gets gate + speed x gap
-    unknown_velocity_speed: dict[str, float] | None = None
-    dt: float = 0.5  # prediction step (s): the nuScenes keyframe spacing
-
-    def __post_init__(self) -> None:
-        if self.assignment not in ("greedy", "hungarian"):
-            raise ValueError(f"eval.assignment={self.assignment!r}; expected greedy or hungarian")
-        if self.min_hits < 1:
-            raise ValueError(f"eval.min_hits must be >= 1, got {self.min_hits}")
-        if self.gate_m is not None:
-            from streammotp.nusc.classes import TRACKING_CLASSES
-
-            if set(self.gate_m) != set(TRACKING_CLASSES):
-                raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
-                                 f"got {sorted(self.gate_m)}")
-        if self.unknown_velocity_speed is not None:
-            from streammotp.nusc.classes import TRACKING_CLASSES
-
-            unknown = set(self.unknown_velocity_speed) - set(TRACKING_CLASSES)
-            if unknown:
-                raise ValueError(f"eval.unknown_velocity_speed: unknown class(es) {sorted(unknown)}; "
-                                 f"expected some of {list(TRACKING_CLASSES)}")
-        needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale,
-                      "unknown_velocity_speed": self.unknown_velocity_speed}
-        for name, value in needs_gate.items():
-            if value is not None and self.gate_m is None:
-                raise ValueError(f"eval.{name}={value} needs eval.gate_m (the per-class gates it scales)")
-
-    def gates(self) -> np.ndarray | None:
-        """Per-class gate in metres, indexed by tracking class (None: no gating)."""
-        if self.gate_m is None:
-            return None
-        from streammotp.nusc.classes import TRACKING_CLASSES
-
-        return np.asarray([float(self.gate_m[c]) for c in TRACKING_CLASSES])
-
-    def unknown_speeds(self) -> np.ndarray | None:
-        """Per-class ``unknown_velocity_speed`` (m/s) indexed by tracking class, classes left out 0 (None: off)."""
-        if self.unknown_velocity_speed is None:
-            return None
-        from streammotp.nusc.classes import TRACKING_CLASSES
-
-        return np.asarray([float(self.unknown_velocity_speed.get(c, 0.0)) for c in TRACKING_CLASSES])
 
 
 @dataclass

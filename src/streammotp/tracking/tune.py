@@ -111,7 +111,8 @@ def load_grid(text: str) -> dict | list[dict]:
 def run_kalman_grid(store, split: str, base: dict, points: list[dict], predictions: bool = False,
                     echo: bool = True) -> list[dict]:
     """Every point's metrics (``COLUMNS``, seconds) of the Kalman from ``base`` on ``split``, in grid order."""
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_baseline
+    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.evaluate import evaluate_baseline
 
     rows = []
     for point in points:
@@ -160,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from streammotp.data.store import load_frames
     from streammotp.config_types import build
-    from streammotp.tracking.evaluate import EvalConfig, evaluate_tracker, make_model_tracker
+    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.evaluate import evaluate_tracker, make_model_tracker
     from streammotp.tracking.kalman import kalman_preset
 
     torch.set_num_threads(1)

@@ -16,6 +16,7 @@ from streammotp.atomic import write_json_atomic
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.nusc.geometry import yaw_to_quaternion
 from streammotp.tracking.boxes import TrackedBoxes
+from streammotp.tracking.config import check_top_mode
 
 TRACKING_FILE = "tracking_results.json"
 PREDICTION_FILE = "predictions.json"
@@ -36,15 +37,6 @@ def prediction_entry(tracking_id: str, tracking_name: str, score: float, xyz, mo
         "modes": np.round(modes, 3).tolist(),
         "probs": [_r(p, 5) for p in probs],
     }
-
-
-TOP_MODES = ("probability", "consensus")
-
-
-def check_top_mode(top_mode: str) -> None:
-    """Refuse an ``eval.top_mode`` that is none of :data:`TOP_MODES`, naming it."""
-    if top_mode not in TOP_MODES:
-        raise ValueError(f"eval.top_mode={top_mode!r}; expected one of {TOP_MODES}")
 
 
 def consensus_first(modes: np.ndarray, probs: np.ndarray) -> np.ndarray:
