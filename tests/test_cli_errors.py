@@ -71,6 +71,7 @@ def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(  #
         "bad-type": ("motp-train", [*tiny, "model.dim=abc"]),
         "no-checkpoint": ("motp-eval", ["ckpt=deadbeef"]),
         "bad-setting": ("motp-eval", [*tiny, "baseline=kalman", "eval.setting=two_step"]),
+        "bad-gate": ("motp-eval", [*tiny, "baseline=kalman", "eval.kalman.match_distance=wide"]),
     }
     lines = {}
     for case, (name, args) in cases.items():
@@ -85,6 +86,7 @@ def test_a_command_that_cannot_start_says_why_in_one_line_and_builds_nothing(  #
     assert "model.dim='abc': expected an integer" in lines["bad-type"]
     assert "ckpt=deadbeef" in lines["no-checkpoint"] and "mlflow.db" in lines["no-checkpoint"]
     assert "eval.setting='two_step'" in lines["bad-setting"] and "'one_step', 'multi_step'" in lines["bad-setting"]
+    assert "eval.kalman.match_distance='wide': expected a number or {class: number}" in lines["bad-gate"]
 
 
 def test_a_value_of_the_wrong_type_is_refused_by_its_key():

@@ -16,9 +16,10 @@ from streammotp.engine.config import LoggerConfig, TrainConfig
 from streammotp.hydra_app import compose
 from streammotp.model.config import ModelConfig
 from streammotp.resources import conf_dir
-from streammotp.tracking.config import EvalConfig
+from streammotp.tracking.config import EvalConfig, KalmanConfig
 
-GROUPS = {"data": DataConfig, "eval": EvalConfig, "logger": LoggerConfig, "model": ModelConfig, "train": TrainConfig}
+GROUPS = {"data": DataConfig, "eval": EvalConfig, "eval/kalman": KalmanConfig, "logger": LoggerConfig,
+          "model": ModelConfig, "train": TrainConfig}
 
 
 def _flat(tree, prefix=""):
@@ -69,6 +70,8 @@ def test_no_option_restates_a_default(group):
     ("data.tracklets.fp_prob=high", "data.tracklets.fp_prob", "a number"),
     ("eval.max_boxes=many", "eval.max_boxes", "an integer"),
     ("eval.gate_m=3", "eval.gate_m", "a mapping"),
+    ("eval.kalman.max_age=many", "eval.kalman.max_age", "an integer"),
+    ("eval.kalman.second_stage_score=high", "eval.kalman.second_stage_score", "a number or null"),
     ("logger.heartbeat_s=often", "logger.heartbeat_s", "a number"),
 ])
 def test_a_wrong_type_fails_at_composition_naming_the_key(override, key, expected):

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from streammotp.config_types import build
 from streammotp.tracking.boxes import Detections
 from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
 from streammotp.tracking.motion import MotionMode, rollout_modes
@@ -109,6 +110,6 @@ def test_turning_track_gets_a_turn_rate():
     assert ctrv_err < 0.5 < cv_err
 
 
-def test_config_from_dict_rejects_unknown_class():
+def test_config_rejects_unknown_class():
     with pytest.raises(ValueError, match="barrier"):
-        KalmanConfig.from_dict({"match_distance": {"barrier": 1.0}})
+        build(KalmanConfig, {"match_distance": {"barrier": 1.0}}, "eval.kalman")

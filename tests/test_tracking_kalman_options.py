@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from data_fixtures import TINY_VERSION, tiny_dataroot, tiny_gt_det  # noqa: F401
+from streammotp.config_types import build
 from streammotp.nusc.classes import TRACKING_CLASSES
 from streammotp.tracking.association import giou, giou_candidates, mahalanobis
 from streammotp.tracking.boxes import Detections
@@ -68,6 +69,10 @@ def test_mahalanobis_is_distance_in_sigmas():
     assert np.allclose(d, [[1.0, 3.0, np.sqrt(2.0)]])
 
 
+def _kalman(values: dict) -> KalmanConfig:
+    return build(KalmanConfig, values, "eval.kalman")
+
+
 def _ids(cfg: KalmanConfig, speed: float, frames: int = 8) -> list[int]:
     """Track ids given to one car driving at ``speed`` (m/s) whose detector reports no velocity (NaN)."""
     trk = KalmanTracker(cfg)
@@ -81,8 +86,8 @@ def _ids(cfg: KalmanConfig, speed: float, frames: int = 8) -> list[int]:
 @pytest.mark.parametrize("association", ["giou_bev", "mahalanobis"])
 def test_a_track_born_without_velocity_keeps_its_id(association):
     base = dict(min_hits=1, max_age=2, birth_score=0.1, match_distance=2.0)
-    assert len(set(_ids(KalmanConfig.from_dict({**base, "association": "center"}), 10.0))) > 1  # 5 m jumps: lost
-    assert len(set(_ids(KalmanConfig.from_dict({**base, "association": association}), 10.0))) == 1
+    assert len(set(_ids(_kalman({**base, "association": "center"}), 10.0))) > 1  # 5 m jumps: lost
+    assert len(set(_ids(_kalman({**base, "association": association}), 10.0))) == 1
 
 
 def test_unknown_velocity_speed_widens_only_a_young_track_without_velocity():
@@ -90,9 +95,9 @@ def test_unknown_velocity_speed_widens_only_a_young_track_without_velocity():
     from then on the track's own velocity carries it; a car jumping 5 m *with* a known velocity of 0 (a
     second object) is not caught by the widening."""
     base = dict(min_hits=1, max_age=2, birth_score=0.1, match_distance=2.0, association="center")
-    assert len(set(_ids(KalmanConfig.from_dict({**base, "unknown_velocity_speed": 8.0}), 10.0))) == 1
-    assert len(set(_ids(KalmanConfig.from_dict({**base, "unknown_velocity_speed": {"car": 4.0}}), 10.0))) > 1
-    trk = KalmanTracker(KalmanConfig.from_dict({**base, "unknown_velocity_speed": 8.0}))
+    assert len(set(_ids(_kalman({**base, "unknown_velocity_speed": 8.0}), 10.0))) == 1
+    assert len(set(_ids(_kalman({**base, "unknown_velocity_speed": {"car": 4.0}}), 10.0))) > 1
+    trk = KalmanTracker(_kalman({**base, "unknown_velocity_speed": 8.0}))
     d0 = _dets([[0.0, 0.0]])
     d0.vel[:] = 0.0  # a detector with velocities: this track's velocity is known (standing)
     a = trk.step(d0, 0.0)
@@ -104,7 +109,7 @@ def test_second_stage_keeps_a_weak_duplicate_off_the_track():
     """A track, then a confident detection 1.0 m ahead and a weak one 0.3 m ahead: one Hungarian pass takes
     the nearer weak box; with two stages the confident box continues the track and the weak one is left."""
     def run(second):
-        trk = KalmanTracker(KalmanConfig.from_dict({"min_hits": 1, "birth_score": 0.5, "second_stage_score": second}))
+        trk = KalmanTracker(_kalman({"min_hits": 1, "birth_score": 0.5, "second_stage_score": second}))
         trk.step(_dets([[0.0, 0.0]]), 0.0)
         out = trk.step(_dets([[1.0, 0.0], [0.3, 0.0]], score=[0.9, 0.15]), 0.5)
         return {int(s): int(i) for s, i in zip(out.slot, out.track_id)}
@@ -114,15 +119,25 @@ def test_second_stage_keeps_a_weak_duplicate_off_the_track():
 
 
 def test_option_config_checks():
-    cfg = KalmanConfig.from_dict({"association": "mahalanobis", "mahalanobis_gate": {"car": 2.5}, "giou_min": -0.2})
+    cfg = _kalman({"association": "mahalanobis", "mahalanobis_gate": {"car": 2.5}, "giou_min": -0.2})
     assert cfg.mahalanobis_gate["car"] == 2.5 and cfg.mahalanobis_gate["pedestrian"] == 3.0
     assert set(cfg.giou_min.values()) == {-0.2}
     with pytest.raises(ValueError, match="association"):
-        KalmanConfig.from_dict({"association": "giou_3d"})
+        _kalman({"association": "giou_3d"})
     with pytest.raises(ValueError, match="giou_min"):
-        KalmanConfig.from_dict({"giou_min": -1.0})
+        _kalman({"giou_min": -1.0})
     with pytest.raises(ValueError, match="unknown class"):
-        KalmanConfig.from_dict({"mahalanobis_gate": {"lorry": 2.0}})
+        _kalman({"mahalanobis_gate": {"lorry": 2.0}})
+    with pytest.raises(ValueError, match=r"eval\.kalman\.match_distance='wide': expected a number"):
+        _kalman({"match_distance": "wide"})
+    with pytest.raises(ValueError, match=r"eval\.kalman\.unknown_velocity_speed\.bus='fast'"):
+        _kalman({"unknown_velocity_speed": {"car": 6, "bus": "fast"}})
+    with pytest.raises(ValueError, match=r"eval\.kalman\.max_age='old': expected an integer"):
+        _kalman({"max_age": "old"})
+    with pytest.raises(ValueError, match="eval.kalman.modes"):
+        _kalman({"modes": []})
+    speeds = _kalman({"unknown_velocity_speed": {"car": 6}}).unknown_velocity_speed
+    assert speeds["car"] == 6.0 and speeds["bus"] == 0.0 and _kalman({}).unknown_velocity_speed is None
 
 
 def test_folds_command_on_the_hand_made_dataroot(tiny_dataroot, tiny_gt_det, tmp_path, capsys):  # noqa: F811

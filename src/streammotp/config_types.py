@@ -1,9 +1,10 @@
-"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``logger``, ``model`` and
-``train`` groups have a dataclass as their schema (stored in Hydra's ConfigStore as ``<group>/schema`` by
-:func:`register`; each option of the group starts ``defaults: [schema, _self_]``): the dataclass holds
-every key, its type and its default, the group's YAML files only what an option changes. A value of the
-wrong type then fails at composition, and :func:`build` makes the dataclass from a plain mapping (a
-checkpoint's saved config, library callers) through the same OmegaConf schema.
+"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``eval/kalman``, ``logger``,
+``model`` and ``train`` groups have a dataclass as their schema (stored in Hydra's ConfigStore as
+``<group>/schema`` by :func:`register`; each option of the group starts ``defaults: [schema, _self_]``, or
+with another option that does): the dataclass holds every key, its type and its default, the group's YAML
+files only what an option changes. A value of the wrong type then fails at composition, and :func:`build`
+makes the dataclass from a plain mapping (a checkpoint's saved config, library callers) through the same
+OmegaConf schema.
 
 A field whose YAML value may be written as an integer (epochs, minutes) is ``float | int``: OmegaConf
 would turn the ``2`` of a plain ``float`` field into ``2.0``, and the composed config (run params, the
@@ -35,11 +36,11 @@ def register() -> None:
     from streammotp.data.config import DataConfig
     from streammotp.engine.config import LoggerConfig, TrainConfig
     from streammotp.model.config import ModelConfig
-    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.config import EvalConfig, KalmanConfig
 
     store = ConfigStore.instance()
-    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("logger", LoggerConfig), ("model", ModelConfig),
-                       ("train", TrainConfig)):
+    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("eval/kalman", KalmanConfig),
+                       ("logger", LoggerConfig), ("model", ModelConfig), ("train", TrainConfig)):
         store.store(group=group, name=SCHEMA, node=schema(cls))
 
 

@@ -119,13 +119,14 @@ def check_config(cfg) -> None:
     from streammotp.engine.checkpoint import check_reference
     from streammotp.engine.mlflow_store import resolve_store
     from streammotp.config_types import build
-    from streammotp.tracking.config import EvalConfig
+    from streammotp.tracking.config import EvalConfig, KalmanConfig
 
     eval_cfg = build(EvalConfig, eval_map, "eval")
     if cfg.ckpt:
         check_reference(cfg.ckpt, "ckpt", resolve_store(cfg.paths.root, cfg.logger.tracking_uri)
                         if cfg.logger.enabled else None)
     else:
+        build(KalmanConfig, eval_cfg.kalman, "eval.kalman")  # a per-class gate is typed only here
         _check_setting(eval_cfg, str(OmegaConf.select(cfg, "detector.name", default="json")))
 
 

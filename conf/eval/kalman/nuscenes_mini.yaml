@@ -8,7 +8,6 @@ defaults:
   - _self_
 association: mahalanobis
 mahalanobis_gate: 2.0
-second_stage_score: null
 max_age: 12
 min_hits: 1
 birth_score: 0.2

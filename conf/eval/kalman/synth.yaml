@@ -12,6 +12,5 @@ match_distance: {car: 3.0, truck: 3.75, bus: 4.5, trailer: 4.5, motorcycle: 3.0,
 max_age: 12
 min_hits: 1
 birth_score: 0.3
-report_coasted: false
 track_score_hits: 3.0
 unknown_velocity_speed: {car: 6.0, truck: 5.0, bus: 5.0, trailer: 4.0, motorcycle: 6.0, bicycle: 3.0, pedestrian: 1.0}

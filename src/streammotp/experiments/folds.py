@@ -289,7 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     from streammotp.nusc.splits import SplitError
     from streammotp.tracking.tune import grid_points, load_grid
 
-    from streammotp.tracking.kalman import KalmanConfig, kalman_preset
+    from streammotp.config_types import build
+    from streammotp.tracking.config import KalmanConfig
+    from streammotp.tracking.kalman import kalman_preset
     from streammotp.tracking.tune import point_config
 
     try:  # the grid, the preset and the overrides first: a bad key fails before any fold runs
@@ -297,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         points = grid_points(load_grid(args.grid))
         base = kalman_preset(args.preset)
         for point in points:
-            KalmanConfig.from_dict(point_config(base, point))
+            build(KalmanConfig, point_config(base, point), "eval.kalman")
         for path in (args.detections, args.ckpt, args.finetune):
             if path and not Path(path).is_file():
                 raise FileNotFoundError(f"{path}: no such file")

@@ -10,7 +10,7 @@ from streammotp.lazy_exports import lazy_getattr
 
 _EXPORTS = {
     "EvalConfig": ".config", "OnlineConfig": ".config", "evaluate_model": ".evaluate", "evaluate_baseline": ".evaluate",
-    "evaluate_tracker": ".evaluate", "KalmanConfig": ".kalman", "KalmanTracker": ".kalman", "OnlineTracker": ".online",
+    "evaluate_tracker": ".evaluate", "KalmanConfig": ".config", "KalmanTracker": ".kalman", "OnlineTracker": ".online",
 }
 
 __all__ = sorted(_EXPORTS)

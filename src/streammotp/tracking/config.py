@@ -1,16 +1,20 @@
 """Typed configuration of tracking and evaluation: the ``eval`` config group's schema (conf/eval/): the
-learned tracker's knobs (:class:`OnlineConfig`) and what ``motp-eval`` and the trainer's validation run and
-write (:class:`EvalConfig`). Plain dataclasses without torch, so that composing a config stays light
+learned tracker's knobs (:class:`OnlineConfig`), what ``motp-eval`` and the trainer's validation run and
+write (:class:`EvalConfig`), and the Kalman baseline's parameters (:class:`KalmanConfig`, the schema of
+conf/eval/kalman/). Plain dataclasses without torch, so that composing a config stays light
 (:func:`streammotp.config_types.register`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from numbers import Real
 from typing import Any
 
 import numpy as np
 
 from streammotp.evaluation.prediction import check_tp_recall
+from streammotp.nusc.classes import TRACKING_CLASSES
+from streammotp.tracking.motion import MotionMode
 
 TOP_MODES = ("probability", "consensus")
 
@@ -55,14 +59,10 @@ class OnlineConfig:
         if self.min_hits < 1:
             raise ValueError(f"eval.min_hits must be >= 1, got {self.min_hits}")
         if self.gate_m is not None:
-            from streammotp.nusc.classes import TRACKING_CLASSES
-
             if set(self.gate_m) != set(TRACKING_CLASSES):
                 raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
                                  f"got {sorted(self.gate_m)}")
         if self.unknown_velocity_speed is not None:
-            from streammotp.nusc.classes import TRACKING_CLASSES
-
             unknown = set(self.unknown_velocity_speed) - set(TRACKING_CLASSES)
             if unknown:
                 raise ValueError(f"eval.unknown_velocity_speed: unknown class(es) {sorted(unknown)}; "
@@ -77,17 +77,83 @@ class OnlineConfig:
         """Per-class gate in metres, indexed by tracking class (None: no gating)."""
         if self.gate_m is None:
             return None
-        from streammotp.nusc.classes import TRACKING_CLASSES
-
         return np.asarray([float(self.gate_m[c]) for c in TRACKING_CLASSES])
 
     def unknown_speeds(self) -> np.ndarray | None:
         """Per-class ``unknown_velocity_speed`` (m/s) indexed by tracking class, classes left out 0 (None: off)."""
         if self.unknown_velocity_speed is None:
             return None
-        from streammotp.nusc.classes import TRACKING_CLASSES
-
         return np.asarray([float(self.unknown_velocity_speed.get(c, 0.0)) for c in TRACKING_CLASSES])
+
+
+ASSOCIATIONS = ("center", "giou_bev", "mahalanobis")
+PER_CLASS = ("match_distance", "giou_min", "mahalanobis_gate", "unknown_velocity_speed")
+"""The Kalman fields given as one number (every class) or ``{class: number}`` over the field's default
+(0 for ``unknown_velocity_speed``, whose default None is off)."""
+
+
+@dataclass
+class KalmanConfig:
+    """``eval.kalman.*``: the Kalman baseline's parameters (:mod:`streammotp.tracking.kalman` says what each
+    does), the schema of the presets conf/eval/kalman/. The :data:`PER_CLASS` fields are ``Any``: OmegaConf
+    types no union of a number and a mapping, so ``__post_init__`` checks them and makes each one value per
+    class (``{class: float}`` over :data:`TRACKING_CLASSES`)."""
+
+    match_distance: Any = 2.0  # m, centre distance gate (association=center)
+    association: str = "center"  # center | giou_bev | mahalanobis
+    giou_min: Any = -0.5  # BEV GIoU above this matches (giou_bev), in (-1, 1)
+    mahalanobis_gate: Any = 3.0  # standard deviations of the predicted position (mahalanobis)
+    second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched; None = one stage
+    unknown_velocity_speed: Any = None  # m/s (center): gate + speed x gap for a track whose velocity is not yet seen
+    min_hits: int = 1
+    max_age: int = 2
+    birth_score: float = 0.0
+    accel_std: float = 2.0
+    pos_std: float = 0.3
+    vel_std: float = 1.0
+    use_det_velocity: bool = True
+    omega_smoothing: float = 0.5
+    omega_max: float = 1.0
+    heading_min_speed: float = 1.0
+    report_detection: bool = True  # report the matched detection's centre (else the KF posterior)
+    report_coasted: bool = False  # also report lost (confirmed) tracks, up to max_age, at their KF prediction
+    coast_score_decay: float = 0.5  # ... with tracking_score = last score * decay ** misses
+    track_score_hits: float = 0.0  # > 0: tracking_score = score * (1 - exp(-hits / this))
+    # K = 6 futures: CTRV, CV, CTRV +/- 0.15 rad/s, slower, faster
+    modes: list[MotionMode] = field(default_factory=lambda: [
+        MotionMode(1.0, 0.0, 1.0, 0.30), MotionMode(0.0, 0.0, 1.0, 0.25),
+        MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
+        MotionMode(1.0, 0.0, 0.6, 0.15), MotionMode(1.0, 0.0, 1.3, 0.10)])
+
+    def __post_init__(self) -> None:
+        defaults = {f.name: f.default for f in fields(KalmanConfig) if f.name in PER_CLASS}
+        for key in PER_CLASS:
+            value = getattr(self, key)
+            if value is not None or defaults[key] is not None:
+                setattr(self, key, _class_values(key, value, defaults[key] or 0.0))
+        if self.association not in ASSOCIATIONS:
+            raise ValueError(f"eval.kalman.association={self.association!r}; expected one of {ASSOCIATIONS}")
+        if not all(-1.0 < v < 1.0 for v in self.giou_min.values()):
+            raise ValueError(f"eval.kalman.giou_min must lie in (-1, 1), got {self.giou_min}")
+        if not self.modes:
+            raise ValueError("eval.kalman.modes: at least one mode is needed")
+
+
+def _class_values(key: str, value: Any, default: float) -> dict[str, float]:
+    """``eval.kalman.<key>`` as ``{class: float}``: one number for every class, or a partial
+    ``{class: number}`` over ``default``."""
+    def number(name: str, v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, Real):
+            raise ValueError(f"eval.kalman.{name}={v!r}: expected a number or {{class: number}}")
+        return float(v)
+
+    if not isinstance(value, dict):
+        return {c: number(key, value) for c in TRACKING_CLASSES}
+    unknown = set(value) - set(TRACKING_CLASSES)
+    if unknown:
+        raise ValueError(f"eval.kalman.{key}: unknown class(es) {sorted(unknown)}; expected some of "
+                         f"{list(TRACKING_CLASSES)}")
+    return {c: number(f"{key}.{c}", value[c]) if c in value else float(default) for c in TRACKING_CLASSES}
 
 
 SETTINGS = ("one_step", "multi_step")
@@ -117,7 +183,8 @@ class EvalConfig(OnlineConfig):
     # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune --ckpt writes it)
     # when present | a path | None. Command-line eval.* win over them (motp-eval).
     knobs: str | None = "auto"
-    kalman: dict[str, Any] = field(default_factory=dict)  # the Kalman baseline's preset (conf/eval/kalman/)
+    # the Kalman baseline's eval.kalman.* (typed by KalmanConfig, conf/eval/kalman/ schema; built when it runs)
+    kalman: dict[str, Any] = field(default_factory=dict)
     # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off; width: one (paper
     # column, 3.5 in) | two (columns, 7.16 in) | inches; formats: of png, pdf, svg (motp-viz writes all three)
     figures: dict[str, Any] = field(default_factory=lambda: {"scenes": 1, "frames_per_scene": 3, "width": "one",

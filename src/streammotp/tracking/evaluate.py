@@ -20,8 +20,8 @@ import torch
 from streammotp.config_types import build
 from streammotp.nusc.jsonfile import load_json
 from streammotp.tracking.boxes import TrackedBoxes
-from streammotp.tracking.config import EvalConfig
-from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
+from streammotp.tracking.config import EvalConfig, KalmanConfig
+from streammotp.tracking.kalman import KalmanTracker
 from streammotp.tracking.online import ModelStep, OnlineTracker
 from streammotp.tracking.runner import KalmanSceneTracker, ModelSceneTracker, RunStats, SceneTracker, run_split
 from streammotp.tracking.writers import ResultsCollector
@@ -51,7 +51,8 @@ def make_model_tracker(model, store, cfg: EvalConfig) -> ModelSceneTracker:
 
 
 def make_kalman_tracker(cfg: EvalConfig) -> KalmanSceneTracker:
-    return KalmanSceneTracker(KalmanTracker(KalmanConfig.from_dict(cfg.kalman), cfg.horizon_steps, cfg.dt))
+    kalman = build(KalmanConfig, cfg.kalman, "eval.kalman")
+    return KalmanSceneTracker(KalmanTracker(kalman, cfg.horizon_steps, cfg.dt))
 
 
 def prediction_agents(dataroot: str | Path) -> set[tuple[str, str]]:

@@ -24,8 +24,6 @@ small matrix products.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from streammotp.nusc.classes import TRACKING_CLASSES
@@ -33,73 +31,8 @@ from streammotp.nusc.geometry import wrap_angle
 from streammotp.tracking.association import (center_distance, giou, giou_candidates, hungarian_per_class,
                                              mahalanobis)
 from streammotp.tracking.boxes import Detections, TrackedBoxes, concat_boxes
-from streammotp.tracking.motion import MotionMode, rollout_modes
-
-
-@dataclass
-class KalmanConfig:
-    """Parameters of the baseline (conf/eval/baseline/kalman.yaml; tuned on train scenes)."""
-
-    match_distance: dict[str, float] = field(default_factory=lambda: {c: 2.0 for c in TRACKING_CLASSES})
-    association: str = "center"  # center | giou_bev | mahalanobis
-    giou_min: dict[str, float] = field(default_factory=lambda: {c: -0.5 for c in TRACKING_CLASSES})
-    mahalanobis_gate: dict[str, float] = field(default_factory=lambda: {c: 3.0 for c in TRACKING_CLASSES})
-    second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched
-    unknown_velocity_speed: dict[str, float] | None = None  # m/s per class: gate widening, velocity never seen
-    min_hits: int = 1
-    max_age: int = 2
-    birth_score: float = 0.0
-    accel_std: float = 2.0
-    pos_std: float = 0.3
-    vel_std: float = 1.0
-    use_det_velocity: bool = True
-    omega_smoothing: float = 0.5
-    omega_max: float = 1.0
-    heading_min_speed: float = 1.0
-    report_detection: bool = True  # report the matched detection's centre (else the KF posterior)
-    report_coasted: bool = False  # also report lost (confirmed) tracks at their KF prediction, no future
-    coast_score_decay: float = 0.5  # ... with tracking_score = last score * decay ** misses
-    track_score_hits: float = 0.0  # > 0: tracking_score = score * (1 - exp(-hits / this))
-    modes: list[MotionMode] = field(default_factory=lambda: [
-        MotionMode(1.0, 0.0, 1.0, 0.30), MotionMode(0.0, 0.0, 1.0, 0.25),
-        MotionMode(1.0, 0.15, 1.0, 0.1), MotionMode(1.0, -0.15, 1.0, 0.1),
-        MotionMode(1.0, 0.0, 0.6, 0.15), MotionMode(1.0, 0.0, 1.3, 0.10)])
-
-    def __post_init__(self) -> None:
-        if self.association not in ASSOCIATIONS:
-            raise ValueError(f"eval.kalman.association={self.association!r}; expected one of {ASSOCIATIONS}")
-        if not all(-1.0 < float(v) < 1.0 for v in self.giou_min.values()):
-            raise ValueError(f"eval.kalman.giou_min must lie in (-1, 1), got {self.giou_min}")
-
-    @staticmethod
-    def from_dict(d: dict) -> "KalmanConfig":
-        d = dict(d)
-        per_class = {k: d.pop(k) for k in ("match_distance", "giou_min", "mahalanobis_gate") if k in d}
-        if d.get("unknown_velocity_speed") is not None:
-            per_class["unknown_velocity_speed"] = d.pop("unknown_velocity_speed")
-        modes = d.pop("modes", None)
-        cfg = KalmanConfig(**d)
-        for key, value in per_class.items():
-            setattr(cfg, key, _class_values(key, value, getattr(cfg, key) or {c: 0.0 for c in TRACKING_CLASSES}))
-        cfg.__post_init__()
-        if modes is not None:
-            cfg.modes = [MotionMode(**dict(m)) for m in modes]
-            if not cfg.modes:
-                raise ValueError("eval baseline modes: at least one mode is needed")
-        return cfg
-
-
-ASSOCIATIONS = ("center", "giou_bev", "mahalanobis")
-
-
-def _class_values(key: str, value, base: dict[str, float]) -> dict[str, float]:
-    """A per-class mapping from one number (every class) or a partial {class: number} over ``base``."""
-    if isinstance(value, (int, float)):
-        return {c: float(value) for c in TRACKING_CLASSES}
-    unknown = set(value) - set(TRACKING_CLASSES)
-    if unknown:
-        raise ValueError(f"eval.kalman.{key}: unknown class(es) {sorted(unknown)}")
-    return {**base, **{k: float(v) for k, v in dict(value).items()}}
+from streammotp.tracking.config import KalmanConfig
+from streammotp.tracking.motion import rollout_modes
 
 
 def _class_array(values: dict[str, float]) -> np.ndarray:
@@ -107,9 +40,14 @@ def _class_array(values: dict[str, float]) -> np.ndarray:
 
 
 def kalman_preset(name: str) -> dict:
-    """The ``eval.kalman`` mapping of a preset ``conf/eval/kalman/<name>.yaml`` (its ``defaults`` first)."""
-    import yaml
+    """The ``eval.kalman`` mapping of the preset conf/eval/kalman/<name>.yaml, every field, as ``motp-eval
+    eval/kalman=<name>`` composes it (the schema's defaults, the presets it names, its own values)."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
 
+    from streammotp.cli_errors import ConfigError
+    from streammotp.config_types import config_error_message
+    from streammotp.hydra_app import compose
     from streammotp.resources import conf_dir
 
     presets_dir = conf_dir() / "eval" / "kalman"
@@ -117,13 +55,14 @@ def kalman_preset(name: str) -> dict:
     if not path.is_file():
         known = sorted(q.stem for q in presets_dir.glob("*.yaml"))
         raise ValueError(f"no Kalman preset {name!r} ({path}); known: {known}")
-    node = yaml.safe_load(path.read_text()) or {}
-    out: dict = {}
-    for base in node.pop("defaults", []):
-        if base != "_self_":
-            out.update(kalman_preset(str(base)))
-    out.update(node)
-    return out
+    try:
+        cfg = compose(overrides=[f"eval/kalman={name}"])
+    except Exception as err:
+        cause = err.__cause__ or err.__context__
+        if isinstance(cause, OmegaConfBaseException):  # a value the schema refuses
+            raise ConfigError(f"{path}: {config_error_message(cause)}") from None
+        raise
+    return OmegaConf.to_container(cfg.eval.kalman, resolve=True)
 
 
 class KalmanTracker:
