@@ -6,18 +6,16 @@ the writers and the scene loop. `frame_detections` turns a frame record (docs/KE
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
+from typing import Self
 
 import numpy as np
 
 
 @dataclass
-class Detections:
-    """The valid detections of one frame, n boxes, global frame.
-
-    xyz [n,3] f64, wlh [n,3] f32, yaw [n] f64, vel [n,2] f32 (NaN allowed), cls [n] int64 (index into
-    TRACKING_CLASSES), score [n] f32, slot [n] int64 (the frame record's detection slot of each box).
-    """
+class Boxes:
+    """n boxes of one frame, global frame: xyz [n,3] f64, wlh [n,3] f32, yaw [n] f64, vel [n,2] f32 (NaN
+    allowed), cls [n] int64 (index into TRACKING_CLASSES), score [n] f32."""
 
     xyz: np.ndarray
     wlh: np.ndarray
@@ -25,13 +23,24 @@ class Detections:
     vel: np.ndarray
     cls: np.ndarray
     score: np.ndarray
-    slot: np.ndarray
 
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
 
-    def subset(self, keep: np.ndarray) -> "Detections":
-        return Detections(*(getattr(self, f)[keep] for f in ("xyz", "wlh", "yaw", "vel", "cls", "score", "slot")))
+    def subset(self, keep: np.ndarray) -> Self:
+        """The boxes ``keep`` picks (mask or indices) from every per-box field; None stays None, a dict is copied."""
+        def pick(value):
+            return None if value is None else dict(value) if isinstance(value, dict) else value[keep]
+
+        return replace(self, **{f.name: pick(getattr(self, f.name)) for f in fields(self)})
+
+
+@dataclass
+class Detections(Boxes):
+    """The valid detections of one frame (the fields of :class:`Boxes`), and slot [n] int64: the frame
+    record's detection slot of each box."""
+
+    slot: np.ndarray
 
     @staticmethod
     def empty() -> "Detections":
@@ -40,34 +49,20 @@ class Detections:
 
 
 @dataclass
-class TrackedBoxes:
-    """What a tracker reports for one frame: n boxes with ids and, optionally, K predicted modes.
+class TrackedBoxes(Boxes):
+    """What a tracker reports for one frame: n boxes (the fields of :class:`Boxes`) with ids and,
+    optionally, K predicted modes.
 
-    modes [n,K,T,2] global xy at t+dt ... t+T*dt and probs [n,K] are None when the tracker does not
-    predict. `slot` is the detection slot each box came from (-1 = coasted / not a detection).
+    track_id [n] int64; `slot` [n] int64 is the detection slot each box came from (-1 = coasted / not a
+    detection); modes [n,K,T,2] global xy at t+dt ... t+T*dt and probs [n,K] are None when the tracker does
+    not predict.
     """
 
-    xyz: np.ndarray
-    wlh: np.ndarray
-    yaw: np.ndarray
-    vel: np.ndarray
-    cls: np.ndarray
-    score: np.ndarray
     track_id: np.ndarray
     slot: np.ndarray
     modes: np.ndarray | None = None
     probs: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.xyz.shape[0])
-
-    def subset(self, keep: np.ndarray) -> "TrackedBoxes":
-        names = ("xyz", "wlh", "yaw", "vel", "cls", "score", "track_id", "slot")
-        parts = {f: getattr(self, f)[keep] for f in names}
-        modes = None if self.modes is None else self.modes[keep]
-        probs = None if self.probs is None else self.probs[keep]
-        return TrackedBoxes(**parts, modes=modes, probs=probs, extra=dict(self.extra))
 
 
 def concat_boxes(a: TrackedBoxes, b: TrackedBoxes) -> TrackedBoxes:
