@@ -224,7 +224,7 @@ def test_outside_a_project_refuses_and_creates_nothing(tmp_path, monkeypatch, ca
     monkeypatch.chdir(tmp_path)
     assert runs_cli.main([]) == 2
     err = capsys.readouterr().err
-    assert f"no MLflow store here (looked for {tmp_path / 'mlflow.db'})" in err
+    assert f"no MLflow store at {tmp_path / 'mlflow.db'}" in err
     assert list(tmp_path.iterdir()) == []
 
 

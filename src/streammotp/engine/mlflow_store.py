@@ -116,6 +116,28 @@ def resolve_store(root: str | Path, tracking_uri: str | None = None) -> Tracking
     return TrackingStore(f"sqlite:///{root / 'mlflow.db'}", (root / "mlartifacts").as_uri())
 
 
+class NoStore(InputError, ValueError):
+    """A command that only reads runs found no store where it looked (and must not create ``mlflow.db``)."""
+
+
+def add_store_arguments(parser, use: str = "") -> None:
+    """``--tracking-uri`` and ``--root`` of a command that reads runs (``motp-runs``, ``motp-viz --run``):
+    where :func:`existing_store` looks; ``use`` ends the first help text (e.g. ``" for --run"``)."""
+    parser.add_argument("--tracking-uri", help=f"MLflow URI{use} (default: MLFLOW_TRACKING_URI, else <root>/mlflow.db)")
+    parser.add_argument("--root", default=os.environ.get("STREAMMOTP_HOME", "."),
+                        help="project folder of the embedded store (default: STREAMMOTP_HOME, else the current folder)")
+
+
+def existing_store(root: str | Path, tracking_uri: str | None = None) -> TrackingStore:
+    """:func:`resolve_store`, refusing (:class:`NoStore`) an embedded store whose ``mlflow.db`` is not there:
+    a query must not create one."""
+    store = resolve_store(root, tracking_uri)
+    if store.db_path is not None and not store.db_path.is_file():
+        raise NoStore(f"no MLflow store at {store.db_path}; run from the project folder, or pass --root DIR, "
+                      f"--tracking-uri URI or MLFLOW_TRACKING_URI")
+    return store
+
+
 def ui_command(store: TrackingStore, port: int = 5000) -> str | None:
     """The shell command that opens the embedded store's MLflow UI on 127.0.0.1 from any folder (``make ui``
     only works inside the clone); None for a tracking server, which serves its own UI."""

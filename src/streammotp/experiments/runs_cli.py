@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
+from streammotp.engine.mlflow_store import add_store_arguments, existing_store
 from streammotp.experiments import history, selection, tables, tags
 
 LIST_METRICS = ("amota", "mota", "minade_k6_3s", "minade_k6_6s", "loss")
@@ -31,9 +31,7 @@ LIST_IDENTITY = ("method", "dataset", "split", "setting", "detector", "classes",
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="motp-runs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tracking-uri", help="MLflow URI (default: MLFLOW_TRACKING_URI, else <root>/mlflow.db)")
-    p.add_argument("--root", default=os.environ.get("STREAMMOTP_HOME", "."),
-                   help="project folder of the embedded store (default: STREAMMOTP_HOME, else the current folder)")
+    add_store_arguments(p)
     p.add_argument("--experiment", action="append", help="experiment name (repeatable; default: all)")
     p.add_argument("--filter", default="", help="MLflow filter string, e.g. \"params.seed = '0' and metrics.amota > 0.5\" "
                                                 "(params as first logged; --where sees a resume's edits)")
@@ -63,17 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def connect(args: argparse.Namespace):
-    """The client of an existing store; ValueError where there is none (a query must not create ``mlflow.db``)."""
+    """The client of an existing store; NoStore (a ValueError) where there is none."""
     from streammotp.engine.mlflow_store import connect as engine_connect
-    from streammotp.engine.mlflow_store import resolve_store
 
-    store = resolve_store(args.root, args.tracking_uri)
-    if store.is_embedded:
-        db = Path(store.tracking_uri[len("sqlite:///"):])
-        if not db.is_file():
-            raise ValueError(f"no MLflow store here (looked for {db}); run motp-runs in a project folder, or pass "
-                             f"--root DIR, --tracking-uri URI or MLFLOW_TRACKING_URI")
-    return engine_connect(store)
+    return engine_connect(existing_store(args.root, args.tracking_uri))
 
 
 def _and(*parts: str) -> str:

@@ -18,11 +18,11 @@ columns). The dataroot and version of a run are read from its params (``data.dat
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
 from streammotp.cli_errors import InputError, add_debug_flag, report
+from streammotp.engine.mlflow_store import add_store_arguments, existing_store
 from streammotp.viz.bev import FORMATS, PAPER_WIDTHS_IN, BevStyle, paper_width, parse_formats
 from streammotp.viz.inputs import VizInputError
 
@@ -32,25 +32,30 @@ PREDICTION_FILE = "predictions.json"
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="motp-viz", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dataroot", help="nuScenes-format dataroot (GT)")
-    p.add_argument("--version", help="table folder, e.g. v1.0-trainval, v1.0-mini")
-    p.add_argument("--results", help="tracking submission JSON (tracking_results.json)")
-    p.add_argument("--predictions", help="prediction file JSON (predictions.json), optional")
-    p.add_argument("--detections", help="detection submission JSON drawn as crosses, optional")
-    p.add_argument("--run", help="MLflow run id: take the files from its artifacts")
-    p.add_argument("--tracking-uri", help="MLflow URI for --run (default: MLFLOW_TRACKING_URI, else <root>/mlflow.db)")
-    p.add_argument("--root", default=os.environ.get("STREAMMOTP_HOME", "."), help="project folder of the embedded store")
-    p.add_argument("--scene", help="scene name (default: the first scene the results cover)")
-    p.add_argument("--frames", help="'0,5,10', '0:40:4' or 'all' (default: first, middle, last)")
-    p.add_argument("--gif", action="store_true", help="also write an animated GIF over the chosen frames")
-    p.add_argument("--out", default="figures", help="output folder (default: ./figures)")
-    p.add_argument("--view", type=float, default=BevStyle.view_m, help="half-width of the view around ego, metres")
-    p.add_argument("--history", type=int, default=BevStyle.history_frames, help="past keyframes drawn per track")
-    p.add_argument("--no-gt-boxes", action="store_true", help="do not draw GT boxes")
-    p.add_argument("--dpi", type=int, default=BevStyle.dpi, help="of the PNG and GIF (default: 300)")
-    p.add_argument("--width", default="one", help="figure width: one (column, %.2f in), two (columns, %.2f in) or "
-                   "inches" % (PAPER_WIDTHS_IN["one"], PAPER_WIDTHS_IN["two"]))
-    p.add_argument("--formats", default=",".join(FORMATS), help=f"file types per frame (default: {','.join(FORMATS)})")
+    files = p.add_argument_group("input files", "with --run, those left out but --detections come from the run")
+    files.add_argument("--dataroot", help="nuScenes-format dataroot (GT)")
+    files.add_argument("--version", help="table folder, e.g. v1.0-trainval, v1.0-mini")
+    files.add_argument("--results", help="tracking submission JSON (tracking_results.json)")
+    files.add_argument("--predictions", help="prediction file JSON (predictions.json), optional")
+    files.add_argument("--detections", help="detection submission JSON drawn as crosses, optional")
+    run = p.add_argument_group("from a run")
+    run.add_argument("--run", help="MLflow run id: take the files from its artifacts, dataroot and version from its "
+                                   "params")
+    add_store_arguments(run, " for --run")
+    drawing = p.add_argument_group("drawing")
+    drawing.add_argument("--scene", help="scene name (default: the first scene the results cover)")
+    drawing.add_argument("--frames", help="'0,5,10', '0:40:4' or 'all' (default: first, middle, last)")
+    drawing.add_argument("--gif", action="store_true", help="also write an animated GIF over the chosen frames")
+    drawing.add_argument("--out", default="figures", help="output folder (default: ./figures)")
+    drawing.add_argument("--view", type=float, default=BevStyle.view_m,
+                         help="half-width of the view around ego, metres")
+    drawing.add_argument("--history", type=int, default=BevStyle.history_frames, help="past keyframes drawn per track")
+    drawing.add_argument("--no-gt-boxes", action="store_true", help="do not draw GT boxes")
+    drawing.add_argument("--dpi", type=int, default=BevStyle.dpi, help="of the PNG and GIF (default: 300)")
+    drawing.add_argument("--width", default="one", help="figure width: one (column, %.2f in), two (columns, %.2f in) "
+                         "or inches" % (PAPER_WIDTHS_IN["one"], PAPER_WIDTHS_IN["two"]))
+    drawing.add_argument("--formats", default=",".join(FORMATS),
+                         help=f"file types per frame (default: {','.join(FORMATS)})")
     add_debug_flag(p)
     return p
 
@@ -72,12 +77,12 @@ def files_of_run(args: argparse.Namespace) -> None:
     """Fill results/predictions/dataroot/version from an MLflow run's artifacts and params. A training run
     stands for its latest finished eval run (one still running has no complete files), else for its own
     validation submissions (``submissions/val``)."""
-    from streammotp.engine.mlflow_store import TAG_KIND, connect, resolve_store
+    from streammotp.engine.mlflow_store import TAG_KIND, NoStore, connect
 
-    store = resolve_store(args.root, args.tracking_uri)
-    if store.db_path is not None and not store.db_path.exists():
-        raise VizInputError(f"--run {args.run}: no MLflow store at {store.db_path} (run from the project folder, "
-                            f"or give --root or --tracking-uri)")
+    try:
+        store = existing_store(args.root, args.tracking_uri)
+    except NoStore as err:
+        raise VizInputError(f"--run {args.run}: {err}") from None
     from mlflow.exceptions import MlflowException
 
     client = connect(store)
