@@ -130,7 +130,7 @@ def test_option_config_checks():
         _kalman({"mahalanobis_gate": {"lorry": 2.0}})
     with pytest.raises(ValueError, match=r"eval\.kalman\.match_distance='wide': expected a number"):
         _kalman({"match_distance": "wide"})
-    with pytest.raises(ValueError, match=r"eval\.kalman\.unknown_velocity_speed\.bus='fast'"):
+    with pytest.raises(ValueError, match=r"eval\.kalman\.unknown_velocity_speed\.bus='fast': expected a number$"):
         _kalman({"unknown_velocity_speed": {"car": 6, "bus": "fast"}})
     with pytest.raises(ValueError, match=r"eval\.kalman\.max_age='old': expected an integer"):
         _kalman({"max_age": "old"})

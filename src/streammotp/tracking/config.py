@@ -6,6 +6,7 @@ conf/eval/kalman/). Plain dataclasses without torch, so that composing a config 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from numbers import Real
 from typing import Any
@@ -142,13 +143,13 @@ class KalmanConfig:
 def _class_values(key: str, value: Any, default: float) -> dict[str, float]:
     """``eval.kalman.<key>`` as ``{class: float}``: one number for every class, or a partial
     ``{class: number}`` over ``default``."""
-    def number(name: str, v: Any) -> float:
+    def number(name: str, v: Any, expected: str = "a number") -> float:
         if isinstance(v, bool) or not isinstance(v, Real):
-            raise ValueError(f"eval.kalman.{name}={v!r}: expected a number or {{class: number}}")
+            raise ValueError(f"eval.kalman.{name}={v!r}: expected {expected}")
         return float(v)
 
-    if not isinstance(value, dict):
-        return {c: number(key, value) for c in TRACKING_CLASSES}
+    if not isinstance(value, Mapping):
+        return {c: number(key, value, "a number or {class: number}") for c in TRACKING_CLASSES}
     unknown = set(value) - set(TRACKING_CLASSES)
     if unknown:
         raise ValueError(f"eval.kalman.{key}: unknown class(es) {sorted(unknown)}; expected some of "
@@ -183,7 +184,8 @@ class EvalConfig(OnlineConfig):
     # tuned knobs: auto = tracker_knobs-<detector>.json beside the checkpoint (tracking.tune --ckpt writes it)
     # when present | a path | None. Command-line eval.* win over them (motp-eval).
     knobs: str | None = "auto"
-    # the Kalman baseline's eval.kalman.* (typed by KalmanConfig, conf/eval/kalman/ schema; built when it runs)
+    # the Kalman baseline's parameters: a mapping, typed by KalmanConfig when composed (conf/eval/kalman/)
+    # and built into one when the baseline runs
     kalman: dict[str, Any] = field(default_factory=dict)
     # bird's-eye-view figures logged on the eval run (figures/); frames_per_scene 0 = off; width: one (paper
     # column, 3.5 in) | two (columns, 7.16 in) | inches; formats: of png, pdf, svg (motp-viz writes all three)
