@@ -17,8 +17,10 @@ from streammotp.hydra_app import compose
 from streammotp.model.config import ModelConfig
 from streammotp.resources import conf_dir
 from streammotp.tracking.config import EvalConfig
+from streammotp.world.profile import DetectorConfig
 
-GROUPS = {"data": DataConfig, "eval": EvalConfig, "logger": LoggerConfig, "model": ModelConfig, "train": TrainConfig}
+GROUPS = {"data": DataConfig, "detector": DetectorConfig, "eval": EvalConfig, "logger": LoggerConfig,
+          "model": ModelConfig, "train": TrainConfig}
 
 
 def _flat(tree, prefix=""):
@@ -70,6 +72,8 @@ def test_no_option_restates_a_default(group):
     ("eval.max_boxes=many", "eval.max_boxes", "an integer"),
     ("eval.gate_m=3", "eval.gate_m", "a mapping"),
     ("logger.heartbeat_s=often", "logger.heartbeat_s", "a number"),
+    ("detector.profile.range_m=far", "detector.profile.range_m", "a number"),
+    ("detector.profile.siblings.offset_m=0.5", "detector.profile.siblings.offset_m", "a list"),
 ])
 def test_a_wrong_type_fails_at_composition_naming_the_key(override, key, expected):
     with pytest.raises(Exception) as caught:

@@ -125,6 +125,15 @@ def test_profile_values_are_checked(tmp_path: Path):
     bad.write_text("profile:\n  class_score: {lorry: {logit_mean: 1.0, logit_per_m: 0.0, logit_std: 1.0}}\n")
     with pytest.raises(ValueError, match="lorry"):
         load_profile(str(bad))
+    bad.write_text("profile:\n  duplicates:\n    score_logit_std: wide\n")
+    with pytest.raises(ValueError, match="profile.duplicates.score_logit_std='wide': expected a number"):
+        load_profile(str(bad))
+    bad.write_text("profile:\n  range_of_view_m: 50.0\n")
+    with pytest.raises(ValueError, match="unknown config key .*profile.range_of_view_m"):
+        load_profile(str(bad))
+    bad.write_text("profile:\n  fp_per_sample: 10.0\n")  # the default profile has no clutter classes
+    with pytest.raises(ValueError, match="profile.fp_classes"):
+        load_profile(str(bad))
     bad.write_text("profile: [1, 2\n")
     with pytest.raises(ValueError, match="bad.yaml: not a readable YAML"):
         load_profile(str(bad))

@@ -1,10 +1,10 @@
 # MEGVII (CBGS), the paper's Table I detector: the noise model is streammotp/world/detections.py; the values are
-# calibrated against the real MEGVII output of the 7 nuScenes-mini mini_train scenes (docs/realism.md).
+# calibrated against the real MEGVII output of the 7 nuScenes-mini mini_train scenes (docs/realism.md). A key left
+# out keeps the default (streammotp/world/profile.py).
+defaults: [schema, _self_]   # the keys, their types, meanings and defaults: streammotp/world/profile.py
 name: megvii
 path: ${data.dataroot}/detections/megvii.json
 profile:
-  perfect: false
-  range_m: 54.0                 # half width of the square detection area around the ego (metres)
   # detection probability = recall_max * class_recall * sigmoid((class range - range) / scale) * point term
   recall_max: 1.0
   recall_range_m: 60.0          # range at which the probability halves ...
@@ -56,7 +56,6 @@ profile:
            bicycle: {car: 0.145, truck: 0.1, motorcycle: 0.05, pedestrian: 0.245},
            pedestrian: {bicycle: 0.1, motorcycle: 0.03}}
     offset_m: [0.0, 0.6]
-    score_logit_mean: -2.0
     score_logit_std: 1.0
   duplicates:
     rate: {pedestrian: {pedestrian: 0.35}, car: {car: 0.09}}
@@ -76,7 +75,6 @@ profile:
   fp_score_high_logit_mean: 0.1
   fp_score_high_logit_std: 1.3
   score_min: 0.1                # boxes below are not written (the real reference files are cut at 0.1)
-  max_boxes: 500
   points_unknown:               # only where the GT has no lidar point counts (motp-data detect points=unknown)
-    range_edges_m: [20.0, 30.0]
+    # range bins of the default range_edges_m: below 20 m, 20 to 30 m, beyond
     visible_fraction: [0.929, 0.907, 0.956]   # fitted: python -m streammotp.world.realism ... --fit-visible

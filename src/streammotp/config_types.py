@@ -1,9 +1,10 @@
-"""The config dataclasses as Hydra structured configs. The ``data``, ``eval``, ``logger``, ``model`` and
-``train`` groups have a dataclass as their schema (stored in Hydra's ConfigStore as ``<group>/schema`` by
-:func:`register`; each option of the group starts ``defaults: [schema, _self_]``): the dataclass holds
-every key, its type and its default, the group's YAML files only what an option changes. A value of the
-wrong type then fails at composition, and :func:`build` makes the dataclass from a plain mapping (a
-checkpoint's saved config, library callers) through the same OmegaConf schema.
+"""The config dataclasses as Hydra structured configs. The ``data``, ``detector``, ``eval``, ``logger``,
+``model`` and ``train`` groups have a dataclass as their schema (stored in Hydra's ConfigStore as
+``<group>/schema`` by :func:`register`; each option of the group starts ``defaults: [schema, _self_]``):
+the dataclass holds every key, its type and its default, the group's YAML files only what an option
+changes. A value of the wrong type then fails at composition, and :func:`build` makes the dataclass from
+a plain mapping (a checkpoint's saved config, library callers, the synth group) through the same
+OmegaConf schema.
 
 A field whose YAML value may be written as an integer (epochs, minutes) is ``float | int``: OmegaConf
 would turn the ``2`` of a plain ``float`` field into ``2.0``, and the composed config (run params, the
@@ -36,10 +37,11 @@ def register() -> None:
     from streammotp.engine.config import LoggerConfig, TrainConfig
     from streammotp.model.config import ModelConfig
     from streammotp.tracking.config import EvalConfig
+    from streammotp.world.profile import DetectorConfig
 
     store = ConfigStore.instance()
-    for group, cls in (("data", DataConfig), ("eval", EvalConfig), ("logger", LoggerConfig), ("model", ModelConfig),
-                       ("train", TrainConfig)):
+    for group, cls in (("data", DataConfig), ("detector", DetectorConfig), ("eval", EvalConfig),
+                       ("logger", LoggerConfig), ("model", ModelConfig), ("train", TrainConfig)):
         store.store(group=group, name=SCHEMA, node=schema(cls))
 
 

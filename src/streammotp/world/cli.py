@@ -18,7 +18,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from streammotp.world.config import SynthConfig
-from streammotp.world.detections import DetectorProfile
+from streammotp.world.profile import DetectorProfile
 from streammotp.world.writer import TABLES
 
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # a single path component, not '.', '..' or hidden

@@ -23,7 +23,8 @@ from streammotp.data.tables import read_dataroot, table_path
 from streammotp.nusc.geometry import quaternion_to_yaw
 from streammotp.nusc.jsonfile import load_json
 from streammotp.resources import conf_dir
-from streammotp.world.detections import CATEGORY_TO_DETECTION, DetectorProfile, FrameGT, detect_frame
+from streammotp.world.detections import CATEGORY_TO_DETECTION, FrameGT, detect_frame
+from streammotp.world.profile import DetectorProfile, load_profile_values
 
 POINTS_MODES = ("auto", "known", "unknown")
 MAX_VELOCITY_GAP_S = 1.5
@@ -44,9 +45,9 @@ def load_profile(name_or_path: str) -> DetectorProfile:
         node = OmegaConf.load(path)
     except Exception as e:  # a YAML syntax error: name the file
         raise ValueError(f"{path}: not a readable YAML file ({e})") from None
-    if "profile" not in node:
+    if node.get("profile") is None:
         raise ValueError(f"{path}: detector {name_or_path!r} has no 'profile' block, so it cannot make detections")
-    return DetectorProfile.from_mapping(OmegaConf.to_container(node.profile, resolve=True), where=f"{path}:profile")
+    return load_profile_values(node.profile, where=f"{path}:profile")
 
 
 def fp_class_sizes() -> dict[str, np.ndarray]:

@@ -19,8 +19,7 @@ devkit-style GT velocity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cached_property
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ import numpy as np
 from streammotp.atomic import write_json_atomic
 from streammotp.nusc.classes import DETECTION_CLASSES
 from streammotp.nusc.geometry import wrap_angle, yaw_to_quaternion
-from streammotp.world.config import _build
+from streammotp.world.profile import DetectorProfile, ExtraBoxes, TPScore
 from streammotp.world.scene import SceneData
 from streammotp.world.sensing import Sensed
 from streammotp.world.writer import WrittenScene
@@ -51,135 +50,6 @@ whose import takes seconds; a test checks it against the devkit)."""
 _DETECTION_INDEX = {c: i for i, c in enumerate(DETECTION_CLASSES)}
 _VEHICLE = frozenset({"car", "truck", "bus", "trailer", "construction_vehicle"})
 _CYCLE = frozenset({"motorcycle", "bicycle"})
-
-
-@dataclass(frozen=True)
-class PointsUnknown:
-    """What replaces the lidar point count where the GT has none (``motp-data detect points=unknown``,
-    e.g. the real mini tables, whose every box has ``num_lidar_pts = 1``): the detection probability's
-    point term becomes the visible fraction of the GT box's range bin, and the score's point term
-    becomes a share ``hidden_frac[class]`` of boxes scored as partly hidden (their logit moved by
-    ``hidden_logit_shift``; the others as a box with ``score_points_ref`` points). ``motp-data synth``
-    never uses these values."""
-
-    range_edges_m: tuple[float, ...] = (20.0, 30.0)
-    visible_fraction: tuple[float, ...] = (1.0, 1.0, 1.0)
-    hidden_frac: dict[str, float] = field(default_factory=dict)
-    hidden_logit_shift: float = 0.0
-
-    def visible(self, dist: np.ndarray) -> np.ndarray:
-        return np.asarray(self.visible_fraction)[np.searchsorted(self.range_edges_m, dist, side="right")]
-
-
-@dataclass(frozen=True)
-class ExtraBoxes:
-    """False positives attached to objects: per object of class c the detector sees (siblings) or
-    detects (duplicates), ``rate[c][d]`` extra boxes of class d on average (siblings: d != c;
-    duplicates: d == c; the integer part always, one more with the fractional part's probability),
-    each at a distance in ``offset_m`` (min, max) from the true centre, scored by
-    ``sigmoid(N(score_logit_mean, score_logit_std))``."""
-
-    rate: dict[str, dict[str, float]] = field(default_factory=dict)
-    offset_m: tuple[float, float] = (0.0, 0.5)
-    score_logit_mean: float = -2.0
-    score_logit_std: float = 0.8
-
-    @cached_property
-    def table(self) -> np.ndarray:
-        """``rate`` as a [object class, extra class] array over DETECTION_CLASSES."""
-        return np.asarray([[self.rate.get(c, {}).get(d, 0.0) for d in DETECTION_CLASSES] for c in DETECTION_CLASSES])
-
-
-@dataclass(frozen=True)
-class TPScore:
-    """A class's true-positive score: ``sigmoid(logit_mean - logit_per_m * range + N(0, logit_std))``
-    (plus the profile's points term)."""
-
-    logit_mean: float
-    logit_per_m: float
-    logit_std: float
-
-
-@dataclass(frozen=True)
-class DetectorProfile:
-    perfect: bool = False
-    range_m: float = 54.0
-    recall_max: float = 0.92
-    recall_range_m: float = 45.0
-    recall_range_scale_m: float = 6.0
-    min_points_half: float = 4.0
-    class_recall: dict[str, float] = field(default_factory=dict)
-    pos_std_m: float = 0.08
-    pos_std_per_m: float = 0.004
-    pos_outlier_prob: float = 0.03
-    pos_outlier_std_m: float = 0.6
-    size_std_frac: float = 0.06
-    yaw_std_rad: float = 0.05
-    pedestrian_yaw_std_rad: float = 0.4
-    yaw_flip_prob: float = 0.03
-    vel_std: float = 0.25
-    vel_std_frac: float = 0.1
-    class_confusion_prob: float = 0.02
-    score_logit_mean: float = 2.0
-    score_logit_per_m: float = 0.04
-    score_points_gain: float = 0.3
-    score_logit_std: float = 0.9
-    fp_per_sample: float = 25.0
-    fp_duplicate_frac: float = 0.3
-    fp_score_logit_mean: float = -2.5
-    fp_score_logit_std: float = 0.8
-    fp_classes: dict[str, float] = field(default_factory=lambda: {"car": 0.4, "pedestrian": 0.3, "barrier": 0.1,
-                                                                   "traffic_cone": 0.1, "truck": 0.05, "bicycle": 0.05})
-    max_boxes: int = 500
-    score_min: float = 0.0
-    class_recall_range_m: dict[str, float] = field(default_factory=dict)
-    class_score: dict[str, TPScore] = field(default_factory=dict)
-    score_points_ref: float = 0.0
-    class_pos_std_scale: dict[str, float] = field(default_factory=dict)
-    pos_outlier_prob_per_m: float = 0.0
-    pos_tail_prob: float = 0.0
-    pos_tail_std_m: float = 0.0
-    yaw_flip_prob_per_m: float = 0.0
-    yaw_std_per_m: float = 0.0
-    pedestrian_yaw_laplace_rad: float = 0.0
-    yaw_outlier_prob_per_m: float = 0.0
-    yaw_outlier_std_rad: float = 0.0
-    class_yaw_flip_scale: dict[str, float] = field(default_factory=dict)
-    class_yaw_uniform_prob: dict[str, float] = field(default_factory=dict)
-    siblings: ExtraBoxes = field(default_factory=ExtraBoxes)
-    duplicates: ExtraBoxes = field(default_factory=ExtraBoxes)
-    fp_range_m: float = float("inf")
-    fp_clear_m: float = 0.0
-    fp_score_high_frac: float = 0.0
-    fp_score_high_logit_mean: float = 0.0
-    fp_score_high_logit_std: float = 1.0
-    points_unknown: PointsUnknown = field(default_factory=PointsUnknown)
-
-    @staticmethod
-    def from_mapping(data, where: str = "detector.profile") -> "DetectorProfile":
-        prof = _build(DetectorProfile, data, where)
-        bad = set(prof.class_recall) - set(DETECTION_CLASSES)
-        bad |= set(prof.fp_classes) - set(DETECTION_CLASSES)
-        for d in (prof.class_recall_range_m, prof.class_score, prof.class_pos_std_scale, prof.class_yaw_flip_scale,
-                  prof.class_yaw_uniform_prob):
-            bad |= set(d) - set(DETECTION_CLASSES)
-        for extra in (prof.siblings, prof.duplicates):
-            bad |= set(extra.rate) - set(DETECTION_CLASSES)
-            bad |= {k for v in extra.rate.values() for k in v} - set(DETECTION_CLASSES)
-        bad |= set(prof.points_unknown.hidden_frac) - set(DETECTION_CLASSES)
-        if bad:
-            raise ValueError(f"{where}: unknown detection class(es) {sorted(bad)}")
-        pu = prof.points_unknown
-        if len(pu.visible_fraction) != len(pu.range_edges_m) + 1 or not all(0 <= v <= 1 for v in pu.visible_fraction):
-            raise ValueError(f"{where}.points_unknown.visible_fraction must be {len(pu.range_edges_m) + 1} values in "
-                             f"[0, 1] (one per range bin of range_edges_m), got {list(pu.visible_fraction)}")
-        if any(c != d for c, v in prof.duplicates.rate.items() for d in v):
-            raise ValueError(f"{where}.duplicates.rate: a duplicate has its object's class (rate[c][c] only)")
-        if any(c == d for c, v in prof.siblings.rate.items() for d in v):
-            raise ValueError(f"{where}.siblings.rate: a sibling has another class than its object (rate[c][d], d != c)")
-        if not 0 < prof.max_boxes <= 500:
-            raise ValueError(f"{where}.max_boxes must be in 1..500 (the submission limit), got {prof.max_boxes}")
-        return prof
 
 
 def _attribute(name: str, speed: float) -> str:

@@ -37,7 +37,8 @@ from streammotp.nusc.geometry import quaternion_to_yaw, wrap_angle
 from streammotp.nusc.jsonfile import load_json
 from streammotp.world import compare
 from streammotp.world.detect import DatarootGT, detect_dataroot, load_profile, read_frames, resolve_points
-from streammotp.world.detections import DetectorProfile, write_detections
+from streammotp.world.detections import write_detections
+from streammotp.world.profile import DetectorProfile
 
 MAX_GAP_S = 1.5
 """Consecutive annotations further apart than this are not differenced."""

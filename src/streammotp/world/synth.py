@@ -17,7 +17,8 @@ import numpy as np
 
 from streammotp.progress import Progress, to_stderr
 from streammotp.world.config import SynthConfig
-from streammotp.world.detections import DetectorProfile, detect_scene, write_detections
+from streammotp.world.detections import detect_scene, write_detections
+from streammotp.world.profile import DetectorProfile
 from streammotp.world.scene import SceneData, simulate_scene
 from streammotp.world.sensing import Sensed, sense
 from streammotp.world.writer import (DatarootWriter, WrittenScene, annotation_velocity, official_scene_names,
