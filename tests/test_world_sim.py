@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from streammotp.world.cli import compose, load_profiles, main
 from streammotp.world.config import SynthConfig
@@ -16,7 +15,7 @@ from streammotp.world.sensing import sense
 
 @pytest.fixture(scope="module")
 def synth_cfg() -> SynthConfig:
-    return SynthConfig.from_mapping(OmegaConf.to_container(compose([]).synth, resolve=True))
+    return SynthConfig.load(compose([]).synth)
 
 
 def _scene(xy: list, size: list, buildings=np.zeros((0, 4, 2))) -> SceneData:
@@ -29,10 +28,9 @@ def _scene(xy: list, size: list, buildings=np.zeros((0, 4, 2))) -> SceneData:
 
 
 def test_box_hidden_behind_a_bus_has_no_points(synth_cfg):
-    w = synth_cfg.world
     bus, car = [2.9, 11.0, 3.4], [1.9, 4.5, 1.7]
     scene = _scene([[12.0, 0.0], [30.0, 0.0], [30.0, 12.0]], [bus, car, car])
-    s = sense(scene, w.lidar, w.ego, 80.0, np.random.default_rng(0))
+    s = sense(scene, synth_cfg.lidar, synth_cfg.ego, 80.0, np.random.default_rng(0))
     assert s.visible[1, 0] == 0.0 and s.num_lidar[1, 0] == 0 and s.num_radar[1, 0] == 0
     assert s.visibility[1, 0] == 1
     assert s.visible[0, 0] == 1.0 and s.num_lidar[0, 0] > 100
@@ -40,30 +38,28 @@ def test_box_hidden_behind_a_bus_has_no_points(synth_cfg):
 
 
 def test_a_low_object_does_not_hide_a_tall_one(synth_cfg):
-    w = synth_cfg.world
     cone, bus = [0.4, 0.4, 1.0], [2.9, 11.0, 3.4]
-    s = sense(_scene([[6.0, 0.0], [25.0, 0.0]], [cone, bus]), w.lidar, w.ego, 80.0, np.random.default_rng(0))
+    s = sense(_scene([[6.0, 0.0], [25.0, 0.0]], [cone, bus]), synth_cfg.lidar, synth_cfg.ego, 80.0,
+              np.random.default_rng(0))
     assert s.visible[1, 0] == 1.0
 
 
 def test_buildings_occlude(synth_cfg):
-    w = synth_cfg.world
     wall = np.array([[[10.0, -20.0], [14.0, -20.0], [14.0, 20.0], [10.0, 20.0]]])
-    s = sense(_scene([[30.0, 0.0], [5.0, 3.0]], [[1.9, 4.5, 1.7]] * 2, wall), w.lidar, w.ego, 80.0,
+    s = sense(_scene([[30.0, 0.0], [5.0, 3.0]], [[1.9, 4.5, 1.7]] * 2, wall), synth_cfg.lidar, synth_cfg.ego, 80.0,
               np.random.default_rng(0))
     assert s.visible[0, 0] == 0.0 and s.num_lidar[0, 0] == 0
     assert s.visible[1, 0] == 1.0
 
 
 def test_out_of_range_objects_are_not_annotated(synth_cfg):
-    w = synth_cfg.world
-    s = sense(_scene([[85.0, 0.0], [50.0, 0.0]], [[1.9, 4.5, 1.7]] * 2), w.lidar, w.ego, 80.0,
+    s = sense(_scene([[85.0, 0.0], [50.0, 0.0]], [[1.9, 4.5, 1.7]] * 2), synth_cfg.lidar, synth_cfg.ego, 80.0,
               np.random.default_rng(0))
     assert not s.annotated[0, 0] and s.annotated[1, 0]
 
 
 def test_keyframes_are_2hz_with_jitter(synth_cfg):
-    t = keyframe_times(synth_cfg.world, np.random.default_rng(0))
+    t = keyframe_times(synth_cfg, np.random.default_rng(0))
     gaps = np.diff(t)
     assert len(t) == 40 and t[0] == 0.0
     assert abs(gaps.mean() - 0.5) < 0.02 and gaps.std() > 0.005 and gaps.min() > 0.4 and gaps.max() < 0.6
@@ -82,7 +78,7 @@ def test_fillet_path_is_smooth_and_evenly_sampled():
 def test_traffic_moves_and_obeys_physics(synth_cfg):
     from streammotp.world.scene import simulate_scene
 
-    scene = simulate_scene(synth_cfg.world, np.random.default_rng(3))
+    scene = simulate_scene(synth_cfg, np.random.default_rng(3))
     moving = ~scene.parked
     dt = np.diff(scene.timestamps_us) / 1e6
     v = np.linalg.norm(np.diff(scene.xy, axis=1), axis=-1) / dt
@@ -117,6 +113,12 @@ def test_bad_configuration_is_named(tmp_path: Path, capsys):
         _synth(tmp_path / "x", "synth.detectors=[nosuchdet]")
     with pytest.raises(ValueError, match="synth.town.blok_min_m"):
         _synth(tmp_path / "x", "+synth.town.blok_min_m=3")
+    with pytest.raises(ValueError, match="synth.town.block_min_m='wide': expected a number"):
+        _synth(tmp_path / "x", "synth.town.block_min_m=wide")
+    with pytest.raises(ValueError, match=r"synth.classes.bus.size_mean=\[2.9, 11.0\]: expected a list of 3 values"):
+        _synth(tmp_path / "x", "synth.classes.bus.size_mean=[2.9,11.0]")
+    with pytest.raises(ValueError, match="missing config key synth.seed"):
+        _synth(tmp_path / "x", "~synth.seed")
     with pytest.raises(ValueError, match="frames_per_scene"):
         _synth(tmp_path / "x", "synth.frames_per_scene=1")
     with pytest.raises(ValueError, match="at most"):
@@ -130,7 +132,7 @@ def test_bad_configuration_is_named(tmp_path: Path, capsys):
 def test_buildings_stand_between_the_roads(synth_cfg):
     from streammotp.world.town import make_town
 
-    town = make_town(synth_cfg.world.town, np.random.default_rng(0))
+    town = make_town(synth_cfg.town, np.random.default_rng(0))
     b = town.buildings(-200.0, -100.0, 300.0, 150.0)
     assert len(b) >= 4
     centres = np.stack([(b[:, 0] + b[:, 2]) / 2, (b[:, 1] + b[:, 3]) / 2], axis=1)

@@ -71,8 +71,8 @@ def _writable(node: Any) -> None:
 
 def build(cls: type[T], values: Any, prefix: str, error: type[Exception] = ConfigError) -> T:
     """A ``cls`` from ``values`` (a mapping or an OmegaConf node, resolved first) merged over its defaults;
-    an unknown key or a value of the wrong type is ``error`` naming ``prefix.key``. Lists given for tuple
-    fields become tuples."""
+    an unknown or missing key or a value of the wrong type is ``error`` naming ``prefix.key``. Lists given
+    for tuple fields become tuples (of the fixed length a ``tuple[float, float]`` field says)."""
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
@@ -82,14 +82,16 @@ def build(cls: type[T], values: Any, prefix: str, error: type[Exception] = Confi
         obj = OmegaConf.to_object(OmegaConf.merge(schema(cls), values))
     except OmegaConfBaseException as err:
         raise error(config_error_message(err, prefix)) from None
-    return _tuples(obj)
+    return _tuples(obj, cls, prefix, error)
 
 
 def config_error_message(err: Exception, prefix: str = "") -> str:
     """One line for an OmegaConf error: ``prefix.key=value: expected <type>`` or the unknown key."""
-    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, MissingMandatoryValue, ValidationError
 
     key = ".".join(k for k in (prefix, str(getattr(err, "full_key", "") or "")) if k)
+    if isinstance(err, MissingMandatoryValue):
+        return f"missing config key {key} (set {key}=<value>)"
     if isinstance(err, (ConfigKeyError, ConfigAttributeError)):
         known = _known_keys(getattr(err, "object_type", None))
         return f"unknown config key {key}" + (f"; known: {known}" if known else "")
@@ -106,6 +108,8 @@ def _field_hint(err: Any) -> Any:
         hints = typing.get_type_hints(owner)
         if key in hints:
             return hints[key]
+    if isinstance(key, int) and typing.get_origin(err.ref_type) in (tuple, list):  # an item of a list
+        return typing.get_args(err.ref_type)[0]
     return err.ref_type
 
 
@@ -113,24 +117,31 @@ def _known_keys(owner: Any) -> list[str]:
     return sorted(f.name for f in dataclasses.fields(owner)) if dataclasses.is_dataclass(owner) else []
 
 
-def _tuples(obj: Any) -> Any:
-    """``obj`` with the lists OmegaConf returns for tuple-typed fields turned back into tuples."""
-    if not dataclasses.is_dataclass(obj):
-        return obj
-    hints = typing.get_type_hints(type(obj))
-    changes = {}
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        origin = typing.get_origin(hints[f.name])
-        if dataclasses.is_dataclass(value):
-            new = _tuples(value)
-        elif origin is tuple and isinstance(value, list):
-            new = tuple(value)
-        else:
-            continue
-        if new is not value:
-            changes[f.name] = new
-    return dataclasses.replace(obj, **changes) if changes else obj
+def _tuples(obj: Any, hint: Any, where: str, error: type[Exception]) -> Any:
+    """``obj`` (typed ``hint``, at key ``where``) with the lists OmegaConf returns for tuple-typed fields
+    turned back into tuples, in dataclasses and the values of dict fields; a fixed-length tuple of the
+    wrong length is ``error`` (OmegaConf types a tuple's items, not their count)."""
+    if dataclasses.is_dataclass(obj):
+        hints = typing.get_type_hints(type(obj))
+        changes = {}
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            new = _tuples(value, hints[f.name], f"{where}.{f.name}", error)
+            if new is not value:
+                changes[f.name] = new
+        return dataclasses.replace(obj, **changes) if changes else obj
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        kinds = [a for a in args if a is not type(None)]
+        return _tuples(obj, kinds[0], where, error) if len(kinds) == 1 else obj
+    if origin is dict and isinstance(obj, dict) and len(args) == 2:
+        new = {k: _tuples(v, args[1], f"{where}.{k}", error) for k, v in obj.items()}
+        return new if any(new[k] is not v for k, v in obj.items()) else obj
+    if origin is tuple and isinstance(obj, (list, tuple)):
+        if args and args[-1] is not Ellipsis and len(obj) != len(args):
+            raise error(f"{where}={list(obj)!r}: expected a list of {len(args)} values (set {where}=<value>)")
+        return tuple(obj)
+    return obj
 
 
 def _describe(hint: Any) -> str:

@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from streammotp.world.synth import synthesize
 
-    synth = SynthConfig.from_mapping(OmegaConf.to_container(cfg.synth, resolve=True))
+    synth = SynthConfig.load(cfg.synth)
     bad = unsafe_names(synth)
     if bad:
         print(f"motp-data synth: {bad}", file=sys.stderr)

@@ -1,147 +1,168 @@
 """Typed configuration of the synthetic world, filled from ``conf/synth/default.yaml`` (the only place
-the values live: these classes have no defaults).
+the values live: these classes have no defaults, but for ``ClassConfig.tow_prob``).
 
-Every field mirrors a key of that file; ``from_mapping`` rejects unknown or missing keys by name so
-that a typo in an override fails loudly instead of being ignored.
+The file is flat: :class:`SynthConfig` is the :class:`WorldConfig` the simulator takes plus the dataset's
+size, seed, detectors and prediction set, so ``synth.<key>`` on a command line names the field it sets.
+:meth:`SynthConfig.load` reads it through the typed OmegaConf path (``config_types.build``): an unknown
+or missing key, or a value of the wrong type, fails naming ``synth.<key>``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import types
-import typing
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+from streammotp.config_types import build
 
 
 @dataclass(frozen=True)
 class KeyframeConfig:
-    interval_s: float
-    offgrid_prob: float
-    sweep_s: float
-    jitter_std_s: float
+    """When keyframes are taken (``keyframe_times``)."""
+
+    interval_s: float    # nominal spacing (s)
+    offgrid_prob: float  # chance that a keyframe lands one lidar sweep early or late
+    sweep_s: float       # lidar sweep period (s)
+    jitter_std_s: float  # timestamp noise on top (s)
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    dt: float
-    warmup_s: float
+    dt: float        # simulation step (s); keyframes are interpolated between steps
+    warmup_s: float  # simulated time before the first keyframe, for traffic to settle (s)
 
 
 @dataclass(frozen=True)
 class TownConfig:
-    block_min_m: float
-    block_max_m: float
-    lane_width_m: float
-    two_lane_prob: float
-    sidewalk_width_m: float
-    building_setback_m: float
-    signal_prob: float
-    signal_green_s: tuple[float, float]
-    signal_amber_s: float
-    spawn_margin_m: float
-    annotation_range_m: float
-    global_offset_m: tuple[float, float]
+    """The road grid (``make_town``) and where agents live in it."""
+
+    block_min_m: float          # shortest block side (m) ...
+    block_max_m: float          # ... longest (uniform between)
+    lane_width_m: float         # (m)
+    two_lane_prob: float        # chance that a road has two lanes per direction (else one)
+    sidewalk_width_m: float     # (m)
+    building_setback_m: float   # gap between sidewalk and building footprint (m)
+    signal_prob: float          # chance that an intersection has traffic lights
+    signal_green_s: tuple[float, float]  # range of a light's green phase (s)
+    signal_amber_s: float       # amber phase (s)
+    spawn_margin_m: float       # agents spawn within this distance of the ego's route (m)
+    annotation_range_m: float   # objects are annotated within this xy distance of the ego (m)
+    global_offset_m: tuple[float, float]  # range of the town origin's random global x, y (m)
 
 
 @dataclass(frozen=True)
 class EgoConfig:
-    v0: tuple[float, float]
-    stationary_prob: float
-    lidar_height_m: float
-    lidar_forward_m: float
+    v0: tuple[float, float]  # range of the ego's desired speed (m/s)
+    stationary_prob: float   # chance that the ego waits at the curb for the whole scene
+    lidar_height_m: float    # LIDAR_TOP above the ego origin (m)
+    lidar_forward_m: float   # ... and ahead of it (m)
 
 
 @dataclass(frozen=True)
 class IdmConfig:
-    time_headway_s: float
-    min_gap_m: float
-    accel_exponent: float
-    comfort_decel: float
-    max_decel: float
-    lateral_margin_m: float
-    lookahead_m: float
+    """The intelligent driver model of every vehicle (``simulate_fleet``)."""
+
+    time_headway_s: float    # desired time gap to the leader (s)
+    min_gap_m: float         # bumper gap kept at standstill (m)
+    accel_exponent: float    # how acceleration falls towards the desired speed
+    comfort_decel: float     # comfortable braking (m/s^2)
+    max_decel: float         # hardest braking (m/s^2)
+    lateral_margin_m: float  # lateral clearance that makes an object ahead a leader (m)
+    lookahead_m: float       # leaders are looked for this far ahead (m)
 
 
 @dataclass(frozen=True)
 class RouteConfig:
-    straight_prob: float
-    left_prob: float
-    lane_change_prob: float
-    lane_change_len_m: float
-    right_turn_radius_m: tuple[float, float]
-    left_turn_radius_m: tuple[float, float]
-    bus_stop_prob: float
-    bus_stop_s: tuple[float, float]
+    """Vehicle routes (``vehicle_route``): turns at intersections, lane changes, bus stops."""
+
+    straight_prob: float      # at an intersection: chance to go straight ...
+    left_prob: float          # ... or turn left (the rest turn right)
+    lane_change_prob: float   # per straight stretch of a two-lane road
+    lane_change_len_m: float  # length of a lane change (m)
+    right_turn_radius_m: tuple[float, float]  # range of right-turn radii (m)
+    left_turn_radius_m: tuple[float, float]   # range of left-turn radii (m)
+    bus_stop_prob: float      # chance that a bus stops on its route ...
+    bus_stop_s: tuple[float, float]  # ... for a time in this range (s)
 
 
 @dataclass(frozen=True)
 class PedestrianConfig:
-    standing_prob: float
-    speed_mean: float
-    speed_std: float
-    pause_rate_per_s: float
-    pause_s: tuple[float, float]
-    cross_prob: float
-    jaywalk_prob: float
-    speed_noise_std: float
-    heading_noise_std: float
-    walk_heading_std: float
+    """Walkers and standing pedestrians (``pedestrian_route`` and the spawning in ``scene``)."""
+
+    standing_prob: float      # chance that a pedestrian waits in place the whole scene
+    speed_mean: float         # walking speed: mean (m/s) ...
+    speed_std: float          # ... and spread across walkers (m/s)
+    pause_rate_per_s: float   # a walker's stops per second ...
+    pause_s: tuple[float, float]  # ... each lasting a time in this range (s)
+    cross_prob: float         # at an intersection: chance to cross the road (else turn the corner)
+    jaywalk_prob: float       # chance that a walker crosses once mid-block
+    speed_noise_std: float    # speed wander along the walk (m/s)
+    heading_noise_std: float  # standing pedestrians' turning in place (rad per keyframe)
+    walk_heading_std: float   # walkers' body heading wander around their path direction (rad)
 
 
 @dataclass(frozen=True)
 class AnnotationNoiseConfig:
-    pos_std_m: float
-    yaw_std_rad: float
-    pedestrian_yaw_std_rad: float
-    size_std_frac: float
+    """Noise on the written GT boxes, as human annotators make it."""
+
+    pos_std_m: float               # centre noise of moving objects (m); static ones keep one box
+    yaw_std_rad: float             # heading noise (rad) ...
+    pedestrian_yaw_std_rad: float  # ... of pedestrians (rad)
+    size_std_frac: float           # relative size noise (0: one size per instance)
 
 
 @dataclass(frozen=True)
 class LidarConfig:
-    points_per_m2_at_10m: float
-    radar_points_vehicle: float
-    radar_range_m: float
-    occluder_height_frac: float
+    """Point counts and occlusion (``sense``)."""
+
+    points_per_m2_at_10m: float   # expected lidar points per visible m^2 at 10 m (falls as 1/d^2)
+    radar_points_vehicle: float   # expected radar points of a fully visible vehicle at 0 m ...
+    radar_range_m: float          # ... falling as exp(-range / this) (m)
+    occluder_height_frac: float   # an object occludes another only if at least this fraction of its height
 
 
 @dataclass(frozen=True)
 class PredictionConfig:
-    classes: tuple[str, ...]
-    past_s: float
-    future_s: float
+    """The prediction challenge's selection written with the dataroot (``maps/prediction``)."""
+
+    classes: tuple[str, ...]  # tracking classes whose instances are prediction targets
+    past_s: float             # history a target needs (s) ...
+    future_s: float           # ... and future (s)
 
 
-@dataclass(frozen=True)
+@dataclass
 class ClassConfig:
-    categories: dict[str, float]
-    size_mean: tuple[float, float, float]
-    size_std: tuple[float, float, float]
-    moving_per_km: float
-    parked_per_km: float
-    v0: tuple[float, float]
-    a_max: float
-    tow_prob: float = 0.0
+    """One tracking class (a value of ``classes``; not frozen: OmegaConf makes the node of a frozen
+    dataclass read-only, and a dict's elements are made during the merge that fills them)."""
+
+    categories: dict[str, float]  # nuScenes categories and their relative weights
+    size_mean: tuple[float, float, float]  # box size w, l, h: mean (m) ...
+    size_std: tuple[float, float, float]   # ... and std (m)
+    moving_per_km: float  # moving agents per km of lane (vehicles) or sidewalk (pedestrians) near the ego route
+    parked_per_km: float  # parked or static ones per km of curb
+    v0: tuple[float, float]  # range of the desired speed (m/s)
+    a_max: float             # maximum acceleration (m/s^2)
+    tow_prob: float = 0.0    # trailers only: chance that a moving truck tows one
 
 
 @dataclass(frozen=True)
 class StaticsConfig:
-    zones_per_scene: float
-    min_zones_per_scene: int
-    cones_per_zone: tuple[int, int]
-    barriers_per_zone: tuple[int, int]
-    construction_vehicle_prob: float
-    cone_size: tuple[float, float, float]
-    barrier_size: tuple[float, float, float]
-    construction_size: tuple[float, float, float]
+    """Construction zones of cones and barriers beside the ego's route, some with a parked vehicle."""
+
+    zones_per_scene: float           # expected zones per scene ...
+    min_zones_per_scene: int         # ... but at least this many
+    cones_per_zone: tuple[int, int]  # range of cones per zone (inclusive)
+    barriers_per_zone: tuple[int, int]  # range of barriers per zone (inclusive)
+    construction_vehicle_prob: float    # chance that a zone has a construction vehicle
+    cone_size: tuple[float, float, float]          # w, l, h (m)
+    barrier_size: tuple[float, float, float]       # w, l, h (m)
+    construction_size: tuple[float, float, float]  # w, l, h (m)
 
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything that shapes one simulated scene (not the dataset size or the writer)."""
 
-    frames_per_scene: int
+    frames_per_scene: int  # keyframes per scene
     keyframes: KeyframeConfig
     sim: SimConfig
     town: TownConfig
@@ -151,23 +172,22 @@ class WorldConfig:
     pedestrian: PedestrianConfig
     annotation_noise: AnnotationNoiseConfig
     lidar: LidarConfig
-    classes: dict[str, ClassConfig]
+    classes: dict[str, ClassConfig]  # per tracking class
     statics: StaticsConfig
 
 
 @dataclass(frozen=True)
-class SynthConfig:
-    """The ``synth`` config group: dataset size, seed, detector profiles to write, and the world."""
+class SynthConfig(WorldConfig):
+    """The ``synth`` config group: the world, plus the dataset's size, seed, the detector profiles to
+    write and the prediction challenge's selection."""
 
     seed: int
     num_train_scenes: int
+    num_tune_scenes: int
     num_val_scenes: int
-    frames_per_scene: int
     detectors: tuple[str, ...]
     version: str
-    world: WorldConfig
     prediction: PredictionConfig
-    num_tune_scenes: int = 0
 
     @property
     def tune_scenes(self) -> int:
@@ -176,27 +196,9 @@ class SynthConfig:
         return min(self.num_tune_scenes, self.num_train_scenes // 2)
 
     @staticmethod
-    def from_mapping(cfg: Mapping[str, Any]) -> SynthConfig:
-        cfg = dict(cfg)
-        world_keys = {f.name for f in dataclasses.fields(WorldConfig)} - {"frames_per_scene"}
-        top = {k: cfg.pop(k) for k in list(cfg) if k not in world_keys and k != "prediction"}
-        pred = _build(PredictionConfig, cfg.pop("prediction", {}), "synth.prediction")
-        world_map = dict(cfg)
-        world_map["frames_per_scene"] = top.get("frames_per_scene", 40)
-        world = _build(WorldConfig, world_map, "synth")
-        required = {"seed", "num_train_scenes", "num_val_scenes", "frames_per_scene", "detectors", "version"}
-        unknown = set(top) - required - {"num_tune_scenes"}
-        if unknown:
-            raise ValueError(f"unknown synth config key(s) {sorted(unknown)}")
-        missing = required - set(top)
-        if missing:
-            raise ValueError(f"missing synth config key(s) {sorted(missing)}")
-        synth = SynthConfig(
-            seed=int(top["seed"]), num_train_scenes=int(top["num_train_scenes"]),
-            num_val_scenes=int(top["num_val_scenes"]), frames_per_scene=int(top["frames_per_scene"]),
-            detectors=tuple(str(d) for d in top["detectors"]), version=str(top["version"]),
-            world=world, prediction=pred, num_tune_scenes=int(top.get("num_tune_scenes", 0)),
-        )
+    def load(values: Any) -> SynthConfig:
+        """The ``synth`` group (a mapping or an OmegaConf node) as a checked ``SynthConfig``."""
+        synth = build(SynthConfig, values, "synth", ValueError)
         synth.validate()
         return synth
 
@@ -210,49 +212,6 @@ class SynthConfig:
         if not self.version.endswith("trainval"):
             raise ValueError(f"synth.version must end in 'trainval' (official train/val scene names), got {self.version!r}")
         from streammotp.nusc.classes import TRACKING_CLASSES
-        missing = set(TRACKING_CLASSES) - set(self.world.classes)
+        missing = set(TRACKING_CLASSES) - set(self.classes)
         if missing:
             raise ValueError(f"synth.classes lacks tracking class(es) {sorted(missing)}")
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    """Instantiate dataclass ``cls`` from a mapping, recursively, naming the bad key on error."""
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{where} must be a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ValueError(f"unknown config key(s) {sorted(f'{where}.{k}' for k in unknown)}")
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ValueError(f"missing config key {where}.{f.name}")
-            continue
-        kwargs[f.name] = _convert(hints[f.name], data[f.name], f"{where}.{f.name}")
-    return cls(**kwargs)
-
-
-def _convert(tp: Any, value: Any, where: str) -> Any:
-    if dataclasses.is_dataclass(tp):
-        return _build(tp, value, where)
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin is dict:
-        if not isinstance(value, Mapping):
-            raise ValueError(f"{where} must be a mapping")
-        return {str(k): _convert(args[1], v, f"{where}.{k}") for k, v in value.items()}
-    if origin is tuple:
-        items = list(value)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, where) for v in items)
-        if len(items) != len(args):
-            raise ValueError(f"{where} must have {len(args)} entries, got {len(items)}")
-        return tuple(_convert(a, v, where) for a, v in zip(args, items))
-    if origin in (typing.Union, types.UnionType):
-        return value
-    try:
-        return tp(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: cannot read {value!r} as {tp.__name__}") from None

@@ -56,7 +56,7 @@ def fp_class_sizes() -> dict[str, np.ndarray]:
     from streammotp.world.synth import detection_class_sizes
 
     node = OmegaConf.load(conf_dir() / "synth" / "default.yaml")
-    return detection_class_sizes(SynthConfig.from_mapping(OmegaConf.to_container(node, resolve=True)))
+    return detection_class_sizes(SynthConfig.load(node))
 
 
 @dataclass

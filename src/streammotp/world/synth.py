@@ -40,8 +40,8 @@ def scene_rng(seed: int, scene_idx: int, stream: str) -> np.random.Generator:
 
 
 def detection_class_sizes(cfg: SynthConfig) -> dict[str, np.ndarray]:
-    sizes = {name: np.asarray(c.size_mean) for name, c in cfg.world.classes.items()}
-    st = cfg.world.statics
+    sizes = {name: np.asarray(c.size_mean) for name, c in cfg.classes.items()}
+    st = cfg.statics
     sizes.update(traffic_cone=np.asarray(st.cone_size), barrier=np.asarray(st.barrier_size),
                  construction_vehicle=np.asarray(st.construction_size))
     return sizes
@@ -50,9 +50,8 @@ def detection_class_sizes(cfg: SynthConfig) -> dict[str, np.ndarray]:
 def make_scene(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], index: int, name: str
                ) -> tuple[SceneData, Sensed, dict[str, dict[str, list]]]:
     """Simulate, sense and detect scene ``index`` (named ``name``)."""
-    w = cfg.world
-    scene = simulate_scene(w, scene_rng(cfg.seed, index, "world"))
-    sensed = sense(scene, w.lidar, w.ego, w.town.annotation_range_m, scene_rng(cfg.seed, index, "sensing"))
+    scene = simulate_scene(cfg, scene_rng(cfg.seed, index, "world"))
+    sensed = sense(scene, cfg.lidar, cfg.ego, cfg.town.annotation_range_m, scene_rng(cfg.seed, index, "sensing"))
     written = WrittenScene(name=name, sample_tokens=sample_tokens(cfg.seed, name, len(scene.timestamps_us)),
                            velocity=annotation_velocity(scene.xy, sensed.annotated, scene.timestamps_us / 1e6))
     sizes = detection_class_sizes(cfg)
@@ -71,8 +70,7 @@ def synthesize(cfg: SynthConfig, profiles: Mapping[str, DetectorProfile], out: P
     train, val = official_scene_names(cfg.num_train_scenes, cfg.num_val_scenes)
     fit = len(train) - cfg.tune_scenes  # the last train scenes form synth_tune
     jobs = [(n, "train" if i < fit else "tune") for i, n in enumerate(train)] + [(n, "val") for n in val]
-    w = cfg.world
-    writer = DatarootWriter(out, cfg.version, cfg.seed, w.ego.lidar_forward_m, w.ego.lidar_height_m)
+    writer = DatarootWriter(out, cfg.version, cfg.seed, cfg.ego.lidar_forward_m, cfg.ego.lidar_height_m)
     results: dict[str, dict[str, list]] = {name: {} for name in profiles}
     bar = Progress(len(jobs), "synth scenes", progress_every, to_stderr, enabled=progress, unit="scene")
     args = [(cfg, dict(profiles), i, name) for i, (name, _) in enumerate(jobs)]
