@@ -18,7 +18,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from streammotp.world.config import SynthConfig
-from streammotp.world.detections import DetectorProfile
+from streammotp.world.profile import DetectorProfile
 from streammotp.world.writer import TABLES
 
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")  # a single path component, not '.', '..' or hidden
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from streammotp.world.synth import synthesize
 
-    synth = SynthConfig.from_mapping(OmegaConf.to_container(cfg.synth, resolve=True))
+    synth = SynthConfig.load(cfg.synth)
     bad = unsafe_names(synth)
     if bad:
         print(f"motp-data synth: {bad}", file=sys.stderr)
