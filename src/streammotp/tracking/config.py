@@ -106,16 +106,16 @@ class KalmanConfig:
     mahalanobis_gate: Any = 3.0  # standard deviations of the predicted position (mahalanobis)
     second_stage_score: float | None = None  # detections below it meet only the tracks left unmatched; None = one stage
     unknown_velocity_speed: Any = None  # m/s (center): gate + speed x gap for a track whose velocity is not yet seen
-    min_hits: int = 1
-    max_age: int = 2
-    birth_score: float = 0.0
-    accel_std: float = 2.0
-    pos_std: float = 0.3
-    vel_std: float = 1.0
-    use_det_velocity: bool = True
-    omega_smoothing: float = 0.5
-    omega_max: float = 1.0
-    heading_min_speed: float = 1.0
+    min_hits: int = 1  # matches before a track is reported (tentative until then)
+    max_age: int = 2  # frames a lost track is kept before it is dropped
+    birth_score: float = 0.0  # an unmatched detection starts a track at or above this score
+    accel_std: float = 2.0  # m/s^2, process noise of the constant-velocity model
+    pos_std: float = 0.3  # m, measurement noise of a detection's centre
+    vel_std: float = 1.0  # m/s, measurement noise of a detection's velocity
+    use_det_velocity: bool = True  # measure the detector's velocity (False: position only)
+    omega_smoothing: float = 0.5  # weight of the newest heading change in the turn-rate average (CTRV mode)
+    omega_max: float = 1.0  # rad/s, turn-rate clip; a jump beyond twice this is a yaw flip, not a turn
+    heading_min_speed: float = 1.0  # m/s, below this a track's heading is the detection's yaw, not its velocity's
     report_detection: bool = True  # report the matched detection's centre (else the KF posterior)
     report_coasted: bool = False  # also report lost (confirmed) tracks, up to max_age, at their KF prediction
     coast_score_decay: float = 0.5  # ... with tracking_score = last score * decay ** misses
