@@ -16,3 +16,4 @@ logger:
   run_name: demo
 demo:
   synth_workers: 2   # processes simulating the default dataset when it is absent (the demo only, not a run param)
+  setting1_model: true  # Setting 1's table from a second model trained on its inputs (GT detections), in parallel

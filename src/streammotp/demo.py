@@ -3,7 +3,10 @@
 1. synthesize the default dataset (``data.dataroot``) when it is absent;
 2. train the small demo config (``experiment=demo``: conf/experiment/demo.yaml + conf/train/demo.yaml: a fixed number of steps,
    ``train.max_minutes`` only a safety cap), logging to the embedded MLflow store; the trainer
-   validates on ``data.tune_split`` and keeps the best checkpoint by its AMOTA;
+   validates on ``data.tune_split`` and keeps the best checkpoint by its AMOTA. Each setting has a
+   model trained on its own inputs (as the paper's Setting 1 protocol does): the demo's detector for
+   Setting 2, and (``demo.setting1_model``) GT detections for Setting 1, trained in a second process
+   at the same time (one thread each, so two cores train both in the time of one);
 3. evaluate on the val split, never used for any choice: the trained model and the Kalman baseline
    through the same tracking path and metrics, in the paper's two settings: Setting 2 (tracked
    histories, the demo's detector, prediction on vehicles at TP recall 0.6, 6 s) and Setting 1 (GT
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -88,6 +92,60 @@ def ui_hint(cfg, run_id: str) -> str:
     return f"{where}: run `{command}` and open http://127.0.0.1:5000"
 
 
+def setting1_overrides(argv: list[str], run_dir: Path) -> list[str]:
+    """``motp-train`` overrides of the Setting 1 model: the demo's config and the user's overrides, trained
+    on GT detections (Setting 1's inputs) into ``run_dir``."""
+    return ["experiment=demo", *argv, "detector=gt", "logger.run_name=demo-setting1", f"hydra.run.dir={run_dir}"]
+
+
+def _start_setting1_training(cfg, argv: list[str]) -> tuple[subprocess.Popen, Path]:
+    run_dir = Path(str(cfg.paths.runs)) / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S-demo-setting1")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log_path = run_dir / "stdout.log"
+    with open(log_path, "w") as log_file:
+        proc = subprocess.Popen([sys.executable, "-m", "streammotp.train", *setting1_overrides(argv, run_dir)],
+                                stdout=log_file, stderr=subprocess.STDOUT)
+    print(f"[demo] training the Setting 1 model (GT detections) in a second process: log {log_path}", flush=True)
+    return proc, run_dir
+
+
+def _load_best(run_dir: Path):
+    from streammotp.evaluate import load_checkpoint_model
+
+    best = run_dir / "best.pt"
+    return load_checkpoint_model(best if best.exists() else run_dir / "last.pt")[0]
+
+
+def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess.Popen, Path] | None):
+    """Both trackers on the val split through the same path and metrics (training validated and chose its
+    checkpoint on data.tune_split, so nothing here was tuned on these scenes): Setting 2 first, while the
+    Setting 1 model may still train, then Setting 1. Returns the two tables' rows."""
+    from omegaconf import OmegaConf
+
+    from streammotp.data import load_frames_from_cfg
+    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
+
+    model = _load_best(run_dir)
+    val = str(cfg.data.val_split)
+    setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
+    store = load_frames_from_cfg(cfg, splits=[val])
+    rows2 = {"streammotp": evaluate_model(model, store, val, setting2, run_dir / "val_setting2_streammotp"),
+             "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
+    if s1_training is not None:
+        proc, run_dir1 = s1_training
+        print("[demo] waiting for the Setting 1 model ...", flush=True)
+        if proc.wait():
+            raise SystemExit(f"[demo] the Setting 1 model's training failed (exit {proc.returncode}): see "
+                             f"{run_dir1 / 'stdout.log'}")
+        model = _load_best(run_dir1)
+    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
+    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
+    store1 = load_frames_from_cfg(cfg1, splits=[val])
+    rows1 = {"streammotp": evaluate_model(model, store1, val, setting1, run_dir / "val_setting1_streammotp"),
+             "kalman": evaluate_baseline(store1, val, setting1, run_dir / "val_setting1_kalman")}
+    return rows2, rows1
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     t0 = time.monotonic()
@@ -95,38 +153,23 @@ def main(argv: list[str] | None = None) -> int:
     _ensure_dataset(cfg, int(demo.synth_workers))
     from streammotp.train import run_training
 
-    print(f"[demo] training ({cfg.train.epochs} epochs; safety cap {cfg.train.max_minutes} min), then a validation "
-          f"on {cfg.data.get('tune_split') or cfg.data.val_split} ...", flush=True)
-    metrics = run_training(cfg)
-
-    # Both trackers on the val split through the same path and metrics (training validated and chose its
-    # checkpoint on data.tune_split, so nothing here was tuned on these scenes).
-    from omegaconf import OmegaConf
-
-    from streammotp.data import load_frames_from_cfg
-    from streammotp.evaluate import load_checkpoint_model
-    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
-
-    run_dir = Path(metrics["run_dir"])
-    best = run_dir / "best.pt"
-    model, _ = load_checkpoint_model(best if best.exists() else run_dir / "last.pt")
-    val = str(cfg.data.val_split)
-    setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
-    store = load_frames_from_cfg(cfg, splits=[val])
-    rows2 = {"streammotp": evaluate_model(model, store, val, setting2, run_dir / "val_setting2_streammotp"),
-             "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
-    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
-    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
-    store1 = load_frames_from_cfg(cfg1, splits=[val])
-    rows1 = {"streammotp": evaluate_model(model, store1, val, setting1, run_dir / "val_setting1_streammotp"),
-             "kalman": evaluate_baseline(store1, val, setting1, run_dir / "val_setting1_kalman")}
+    s1_training = _start_setting1_training(cfg, argv) if demo.setting1_model else None
+    try:
+        print(f"[demo] training ({cfg.train.epochs} epochs; safety cap {cfg.train.max_minutes} min), then a "
+              f"validation on {cfg.data.get('tune_split') or cfg.data.val_split} ...", flush=True)
+        metrics = run_training(cfg)
+        rows2, rows1 = _evaluate(cfg, argv, Path(metrics["run_dir"]), s1_training)
+    finally:
+        if s1_training is not None and s1_training[0].poll() is None:
+            s1_training[0].terminate()
 
     print(f"\n[demo] {metrics['step']} training steps (ended: {metrics['end_reason']}); results on the val split "
-          f"{val}, which nothing was tuned on\n")
+          f"{cfg.data.val_split}, which nothing was tuned on\n")
     print(f"Setting 2 (multi-step MOTP): {cfg.detector.name} detections, tracked histories; prediction on the "
           f"vehicle classes, true positives at recall {PRED_RECALL}\n")
     print(results_table(rows2))
-    print("\nSetting 1 (one-step MOTP): GT detections and GT past, all classes, 3 s\n")
+    trained_on = "the model trained on GT detections" if s1_training is not None else f"the {cfg.detector.name} model"
+    print(f"\nSetting 1 (one-step MOTP): GT detections and GT past, all classes, 3 s; StreamMOTP is {trained_on}\n")
     print(results_table(rows1, SETTING1_TABLE))
     if metrics["end_reason"] != "finished":
         print(f"\n[demo] WARNING: training ended early ({metrics['end_reason']}, safety cap train.max_minutes="
@@ -136,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n[demo] by AMOTA the better tracker here is: {better}. The demo trains for minutes on CPU; "
               f"train=cpu_long trains longer, the paper 180 epochs (conf/train/paper.yaml).")
     print(f"\n[demo] {ui_hint(cfg, metrics['run_id'])}; checkpoints in {metrics['run_dir']}")
+    if s1_training is not None:
+        print(f"[demo] the Setting 1 model (run 'demo-setting1'): checkpoints in {s1_training[1]}")
     print(f"[demo] total wall time {(time.monotonic() - t0) / 60:.1f} min")
     return 0
 
