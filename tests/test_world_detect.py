@@ -114,28 +114,20 @@ def test_detect_bad_input(tiny_dataroot: Path, tmp_path: Path, capsys):  # noqa:
     assert not (tmp_path / "x.json").exists()
 
 
-def test_profile_values_are_checked(tmp_path: Path):
+@pytest.mark.parametrize("text, message", [
+    ("profile:\n  points_unknown:\n    visible_fraction: [0.9, 0.8]\n", "visible_fraction must be 3 values"),
+    ("profile:\n  siblings:\n    rate: {car: {car: 0.1}}\n", "siblings.rate"),
+    ("profile:\n  class_score: {lorry: {logit_mean: 1.0, logit_per_m: 0.0, logit_std: 1.0}}\n", "lorry"),
+    ("profile:\n  duplicates:\n    score_logit_std: wide\n",
+     "profile.duplicates.score_logit_std='wide': expected a number"),
+    ("profile:\n  range_of_view_m: 50.0\n", "unknown config key .*profile.range_of_view_m"),
+    ("profile:\n  fp_per_sample: 10.0\n", "profile.fp_classes"),  # the default profile has no clutter classes
+    ("profile: [1, 2\n", "bad.yaml: not a readable YAML"),
+])
+def test_profile_values_are_checked(tmp_path: Path, text: str, message: str):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("profile:\n  points_unknown:\n    visible_fraction: [0.9, 0.8]\n")
-    with pytest.raises(ValueError, match="visible_fraction must be 3 values"):
-        load_profile(str(bad))
-    bad.write_text("profile:\n  siblings:\n    rate: {car: {car: 0.1}}\n")
-    with pytest.raises(ValueError, match="siblings.rate"):
-        load_profile(str(bad))
-    bad.write_text("profile:\n  class_score: {lorry: {logit_mean: 1.0, logit_per_m: 0.0, logit_std: 1.0}}\n")
-    with pytest.raises(ValueError, match="lorry"):
-        load_profile(str(bad))
-    bad.write_text("profile:\n  duplicates:\n    score_logit_std: wide\n")
-    with pytest.raises(ValueError, match="profile.duplicates.score_logit_std='wide': expected a number"):
-        load_profile(str(bad))
-    bad.write_text("profile:\n  range_of_view_m: 50.0\n")
-    with pytest.raises(ValueError, match="unknown config key .*profile.range_of_view_m"):
-        load_profile(str(bad))
-    bad.write_text("profile:\n  fp_per_sample: 10.0\n")  # the default profile has no clutter classes
-    with pytest.raises(ValueError, match="profile.fp_classes"):
-        load_profile(str(bad))
-    bad.write_text("profile: [1, 2\n")
-    with pytest.raises(ValueError, match="bad.yaml: not a readable YAML"):
+    bad.write_text(text)
+    with pytest.raises(ValueError, match=message):
         load_profile(str(bad))
 
 
