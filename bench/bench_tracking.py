@@ -114,8 +114,10 @@ def _model_and_knobs(ckpt: str | None):
 
 
 def _time_once(model, cfg, base: TensorDict, sizes: list[int], n_frames: int, kal_conf: dict) -> list[dict]:
+    from streammotp.config_types import build
     from streammotp.tracking.boxes import frame_detections
-    from streammotp.tracking.kalman import KalmanConfig, KalmanTracker
+    from streammotp.tracking.config import KalmanConfig
+    from streammotp.tracking.kalman import KalmanTracker
     from streammotp.tracking.online import ModelStep, OnlineTracker
     from streammotp.tracking.runner import ModelSceneTracker
 
@@ -135,7 +137,7 @@ def _time_once(model, cfg, base: TensorDict, sizes: list[int], n_frames: int, ka
                 trk.step(frames[t])
             total = time.perf_counter() - t0
         nf = frames.shape[0] - 3
-        kal = KalmanTracker(KalmanConfig.from_dict(kal_conf))
+        kal = KalmanTracker(build(KalmanConfig, kal_conf, "eval.kalman"))
         dets = [(frame_detections(frames[t]), float(frames[t]["timestamp"])) for t in range(frames.shape[0])]
         for d, ts in dets[:3]:
             kal.step(d, ts)

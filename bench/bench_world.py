@@ -12,7 +12,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
 
 from streammotp.world.cli import compose, load_profiles
 from streammotp.world.config import SynthConfig
@@ -28,9 +27,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--stage-scenes", type=int, default=5, help="scenes timed stage by stage")
     a = p.parse_args(argv)
-    cfg = SynthConfig.from_mapping(OmegaConf.to_container(compose([
-        f"synth.num_train_scenes={a.scenes - a.scenes // 4}", f"synth.num_val_scenes={a.scenes // 4}"]).synth,
-        resolve=True))
+    cfg = SynthConfig.load(compose([
+        f"synth.num_train_scenes={a.scenes - a.scenes // 4}", f"synth.num_val_scenes={a.scenes // 4}"]).synth)
     profiles = load_profiles(cfg.detectors)
     rows = []
     # stage timing on a few scenes, in process
@@ -42,9 +40,9 @@ def main(argv: list[str]) -> int:
     n_obj = 0
     for i, name in enumerate(names):
         t0 = time.perf_counter()
-        scene = simulate_scene(cfg.world, scene_rng(cfg.seed, i, "world"))
+        scene = simulate_scene(cfg, scene_rng(cfg.seed, i, "world"))
         t1 = time.perf_counter()
-        sense(scene, cfg.world.lidar, cfg.world.ego, cfg.world.town.annotation_range_m, scene_rng(cfg.seed, i, "sensing"))
+        sense(scene, cfg.lidar, cfg.ego, cfg.town.annotation_range_m, scene_rng(cfg.seed, i, "sensing"))
         t2 = time.perf_counter()
         make_scene(cfg, profiles, i, name)
         t3 = time.perf_counter()
