@@ -21,6 +21,7 @@ import os
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 # (key, higher is better) in the order the table shows them; metric names of docs/design.md.
@@ -99,7 +100,8 @@ def setting1_overrides(argv: list[str], run_dir: Path) -> list[str]:
 
 
 def _start_setting1_training(cfg, argv: list[str]) -> tuple[subprocess.Popen, Path]:
-    run_dir = Path(str(cfg.paths.runs)) / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S-demo-setting1")
+    now = datetime.now()  # microseconds, as conf/config.yaml's run folders: demos started together get their own
+    run_dir = Path(str(cfg.paths.runs)) / now.strftime("%Y-%m-%d") / now.strftime("%H-%M-%S-%f-demo-setting1")
     run_dir.mkdir(parents=True, exist_ok=True)
     log_path = run_dir / "stdout.log"
     with open(log_path, "w") as log_file:

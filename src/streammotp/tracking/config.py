@@ -26,7 +26,6 @@ def check_top_mode(top_mode: str) -> None:
         raise ValueError(f"eval.top_mode={top_mode!r}; expected one of {TOP_MODES}")
 
 
-
 @dataclass
 class OnlineConfig:
     """The tracker's knobs (``eval.*``; ``extensions=paper`` turns the track management of the ``full``
@@ -59,15 +58,13 @@ class OnlineConfig:
             raise ValueError(f"eval.assignment={self.assignment!r}; expected greedy or hungarian")
         if self.min_hits < 1:
             raise ValueError(f"eval.min_hits must be >= 1, got {self.min_hits}")
-        if self.gate_m is not None:
-            if set(self.gate_m) != set(TRACKING_CLASSES):
-                raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
-                                 f"got {sorted(self.gate_m)}")
-        if self.unknown_velocity_speed is not None:
-            unknown = set(self.unknown_velocity_speed) - set(TRACKING_CLASSES)
-            if unknown:
-                raise ValueError(f"eval.unknown_velocity_speed: unknown class(es) {sorted(unknown)}; "
-                                 f"expected some of {list(TRACKING_CLASSES)}")
+        if self.gate_m is not None and set(self.gate_m) != set(TRACKING_CLASSES):
+            raise ValueError(f"eval.gate_m must give a gate (m) for each of {list(TRACKING_CLASSES)}, "
+                             f"got {sorted(self.gate_m)}")
+        unknown = set(self.unknown_velocity_speed or ()) - set(TRACKING_CLASSES)
+        if unknown:
+            raise ValueError(f"eval.unknown_velocity_speed: unknown class(es) {sorted(unknown)}; "
+                             f"expected some of {list(TRACKING_CLASSES)}")
         needs_gate = {"second_stage_score": self.second_stage_score, "birth_suppress_scale": self.birth_suppress_scale,
                       "unknown_velocity_speed": self.unknown_velocity_speed}
         for name, value in needs_gate.items():
