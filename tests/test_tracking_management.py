@@ -15,8 +15,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
 from streammotp.tracking.config import OnlineConfig
+from streammotp.tracking.management import centre_gate, dustbin_assignment, gated_nearest, occupied
 from streammotp.tracking.online import ModelStep, OnlineTracker
 from tracking_fixtures import GeometricStep
 
@@ -225,3 +225,14 @@ def test_parked_car_missed_for_two_frames_keeps_id_yaw_and_real_history(coast_hi
     else:
         assert times == [0.0, 0.5, 1.0]  # only observed boxes, at their real times
         assert float(bank["t"][row]) == 1.0
+
+
+@pytest.mark.parametrize("knobs, message", [
+    ({"gate_m": {"car": 3.0}}, "eval.gate_m must give a gate"),
+    ({"gate_m": GATES, "unknown_velocity_speed": {"lorry": 5.0}}, r"unknown class\(es\) \['lorry'\]"),
+    ({"unknown_velocity_speed": {"car": 5.0}}, "needs eval.gate_m"),
+    ({"assignment": "auction"}, "eval.assignment='auction'"),
+])
+def test_bad_tracker_knobs_are_refused_naming_the_knob(knobs, message):
+    with pytest.raises(ValueError, match=message):
+        OnlineConfig(**knobs)
