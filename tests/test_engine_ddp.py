@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -93,8 +94,14 @@ def _ddp_watching_sockets(args: list[str]) -> tuple[subprocess.CompletedProcess,
         seen |= _listening(pids)
         tick += 1
         time.sleep(0.2)  # a rendezvous store listens for the whole run: a slow watch sees it
-    if proc.poll() is None:  # the ranks hold the pipes too: end the whole session, not just the launcher
-        os.killpg(proc.pid, 9)
+    if proc.poll() is None:  # stuck: the ranks' stacks to stderr (engine.spawn), then end the whole session
+        for pid in _tree(proc.pid) - {proc.pid}:
+            try:
+                os.kill(pid, signal.SIGUSR1)
+            except ProcessLookupError:
+                pass
+        time.sleep(2)
+        os.killpg(proc.pid, signal.SIGKILL)  # the ranks hold the pipes too, not just the launcher
     out, err = proc.communicate(timeout=60)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), seen, most
 
@@ -105,7 +112,7 @@ def test_ddp_two_ranks_identical_and_resume_keeps_world_size(tmp_path, tiny_data
 
     args = _overrides(tmp_path, tiny_dataroot, tiny_gt_det, "ddp", epochs=2) + ["train.batch_size=1"]
     res, listening, processes = _ddp_watching_sockets(args)
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-6000:]
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-12000:]
     assert processes >= 3, "the watch never saw the launcher and its two ranks"
     assert all(_is_loopback(s) for s in listening), f"a single-node DDP run listens beyond loopback: {sorted(listening)}"
     run_dir = tmp_path / "runs" / "ddp"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from datetime import timedelta
+from typing import NoReturn
 
 import torch
 import torch.distributed as dist
@@ -110,6 +111,31 @@ def barrier(ctx: DistContext) -> None:
         dist.barrier()
 
 
+_ended_groups: list = []
+"""Process groups :func:`shutdown` destroyed, kept referenced until :func:`end_rank`."""
+
+
 def shutdown(ctx: DistContext) -> None:
+    """Destroy the default group, but keep the object alive: when its last reference goes (often DDP's
+    reducer, freed as ``run_training`` returns), gloo's destructor joins its worker threads while holding
+    the GIL, and a worker still freeing a finished collective's Python tensors waits for that GIL forever.
+    A rank therefore ends through :func:`end_rank`, which never runs that destructor."""
     if ctx.distributed and dist.is_initialized():
+        _ended_groups.append(dist.group.WORLD)
         dist.destroy_process_group()
+
+
+def end_rank(code: int) -> NoReturn:
+    """End a DDP rank with ``code`` once its work is done: exit handlers, logs and standard streams flushed,
+    then ``os._exit``, skipping the interpreter's teardown of the groups :func:`shutdown` kept."""
+    import atexit
+    import logging
+    import sys
+
+    try:
+        atexit._run_exitfuncs()
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(code)

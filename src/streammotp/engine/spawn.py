@@ -7,11 +7,12 @@ gloo's connections between ranks use the loopback device (``GLOO_SOCKET_IFNAME=l
 (``NCCL_SOCKET_IFNAME=lo``). ``launch/ddp.sh``, ``make train-ddp`` and sweeps with ``sweep.nproc > 1`` start
 DDP this way; runs across machines keep torchrun (``launch/SLURM.md``). SIGTERM / SIGINT are passed on to
 every rank (each checkpoints and stops as a single process does); the exit code is the first failing
-rank's, else 0.
+rank's, else 0. SIGUSR1 to a rank prints the stacks of its threads to stderr (a stuck rank's diagnosis).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -30,6 +31,7 @@ def _rank(local_rank: int, nproc: int, init: str, overrides: list[str]) -> None:
     from streammotp.engine.distributed import meet_at
     from streammotp.train import main
 
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # kill -USR1 <rank>: its threads' stacks to stderr
     meet_at(init)
     sys.argv = ["motp-train", *overrides]
 
