@@ -93,3 +93,19 @@ def test_action_help_prints_usage_and_defaults(action, capsys, tmp_path, monkeyp
     out = capsys.readouterr().out
     assert out.startswith(f"usage: motp-data {action}") and f"conf/data_{action}.yaml" in out
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["synth", "out={tmp}/s", "synth.bogus=1"], "motp-data synth: error: Could not override 'synth.bogus'"),
+    (["synth", "out={tmp}/s", "synth.num_train_scenes=abc"], "synth.num_train_scenes='abc': expected an integer"),
+    (["synth", "out={tmp}/s", "synth.frames_per_scene=1"], "synth.frames_per_scene must be >= 2, got 1"),
+    (["synth", "out={tmp}/s", "synth.detectors=[nope]"], "synth.detectors: no detector profile 'nope'"),
+    (["detect", "dataroot={tmp}", "bogus=1"], "motp-data detect: error: Could not override 'bogus'"),
+    (["info", "dataroot={tmp}", "version=v", "bogus=1"], "motp-data info: error: Could not override 'bogus'"),
+])
+def test_bad_key_or_value_is_one_line_naming_it(argv, says, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    assert main([a.format(tmp=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert says in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "s").exists()  # nothing written

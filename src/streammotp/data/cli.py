@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from streammotp.cli_errors import report, take_debug_flag
+from streammotp.cli_errors import InputError, report, take_debug_flag
 
 from .errors import DataError
 
@@ -58,6 +58,12 @@ def info(argv: list[str]) -> int:
     else:
         print(format_text(summary, cfg.dataroot, cfg.version))
     return 0
+
+
+def _synth(argv: list[str]) -> int:
+    from streammotp.world.cli import main as synth_main
+
+    return synth_main(argv)
 
 
 def detect(argv: list[str]) -> int:
@@ -108,17 +114,15 @@ def main(argv: list[str] | None = None) -> int:
     if action in ACTION_CONFIGS and any(a in HELP_FLAGS for a in rest):
         print(action_help(action))
         return 0
-    if action == "synth":
-        from streammotp.world.cli import main as synth_main
+    actions = {"synth": _synth, "detect": detect, "info": info}
+    if action in actions:
+        from hydra.errors import HydraException
+        from omegaconf.errors import OmegaConfBaseException
 
-        return synth_main(rest)
-    if action == "detect":
-        return detect(rest)
-    if action == "info":
         try:
-            return info(rest)
-        except DataError as e:
-            return report("motp-data info", e)
+            return actions[action](rest)
+        except (InputError, HydraException, OmegaConfBaseException) as e:  # a bad key or value: one line
+            return report(f"motp-data {action}", e)
     print(f"motp-data: unknown action {action!r}\n{USAGE}", file=sys.stderr)
     return 2
 

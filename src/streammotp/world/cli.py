@@ -17,6 +17,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from streammotp.cli_errors import ConfigError
 from streammotp.world.config import SynthConfig
 from streammotp.world.profile import DetectorProfile
 from streammotp.world.writer import TABLES
@@ -36,7 +37,7 @@ def load_profiles(names: tuple[str, ...]) -> dict[str, DetectorProfile]:
     try:
         return {name: load_profile(name) for name in names}
     except ValueError as e:
-        raise ValueError(f"synth.detectors: {e}") from None
+        raise ConfigError(f"synth.detectors: {e}") from None
 
 
 def existing_data(out: Path) -> list[Path]:

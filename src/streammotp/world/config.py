@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from streammotp.cli_errors import ConfigError
 from streammotp.config_types import build
 
 
@@ -198,20 +199,20 @@ class SynthConfig(WorldConfig):
     @staticmethod
     def load(values: Any) -> SynthConfig:
         """The ``synth`` group (a mapping or an OmegaConf node) as a checked ``SynthConfig``."""
-        synth = build(SynthConfig, values, "synth", ValueError)
+        synth = build(SynthConfig, values, "synth", ConfigError)
         synth.validate()
         return synth
 
     def validate(self) -> None:
         if self.num_train_scenes < 0 or self.num_val_scenes < 0 or self.num_train_scenes + self.num_val_scenes == 0:
-            raise ValueError("synth.num_train_scenes + synth.num_val_scenes must be >= 1 (and neither negative)")
+            raise ConfigError("synth.num_train_scenes + synth.num_val_scenes must be >= 1 (and neither negative)")
         if self.num_tune_scenes < 0:
-            raise ValueError(f"synth.num_tune_scenes must be >= 0, got {self.num_tune_scenes}")
+            raise ConfigError(f"synth.num_tune_scenes must be >= 0, got {self.num_tune_scenes}")
         if self.frames_per_scene < 2:
-            raise ValueError(f"synth.frames_per_scene must be >= 2, got {self.frames_per_scene}")
+            raise ConfigError(f"synth.frames_per_scene must be >= 2, got {self.frames_per_scene}")
         if not self.version.endswith("trainval"):
-            raise ValueError(f"synth.version must end in 'trainval' (official train/val scene names), got {self.version!r}")
+            raise ConfigError(f"synth.version must end in 'trainval' (official train/val scene names), got {self.version!r}")
         from streammotp.nusc.classes import TRACKING_CLASSES
         missing = set(TRACKING_CLASSES) - set(self.classes)
         if missing:
-            raise ValueError(f"synth.classes lacks tracking class(es) {sorted(missing)}")
+            raise ConfigError(f"synth.classes lacks tracking class(es) {sorted(missing)}")
