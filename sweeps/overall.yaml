@@ -5,8 +5,8 @@
 name: overall
 table: "Table I: comparison, Megvii detections, Setting 1 and Setting 2"
 # Setting 1 evaluates on GT detections (its AMOTA is not Table I's MOT column: read AMOTA/MOTA from the
-# Setting 2 rows, which track Megvii detections). baseline = None is StreamMOTP.
-rows: [baseline, eval.setting, detector]
+# Setting 2 rows, which track Megvii detections). method: the run's streammotp.method tag (streammotp | kalman).
+rows: [method, eval.setting, detector]
 metrics: [amota, amotp, mota, minade_k6_3s, minfde_k6_3s, minade_k6_6s, minfde_k6_6s, mr_k6_6s]
 cells: [overall/streammotp_setting1, overall/streammotp_setting2, overall/kalman_setting1, overall/kalman_setting2]
 scales:
@@ -20,4 +20,4 @@ scales:
 plot:
   x: eval.setting
   y: [minade_k6_3s, minade_k6_6s]
-  hue: baseline
+  hue: method

@@ -10,7 +10,7 @@ import pytest
 from streammotp.experiments import spec as spec_mod
 from streammotp.experiments.cell import SweepContext
 from streammotp.experiments.cellkey import cell_hash
-from streammotp.experiments.history import effective_status
+from streammotp.experiments.history import IDENTITY, effective_status
 from streammotp.experiments.sweep import _is_sweep_value, cell_command, parse_args
 from streammotp.hydra_app import compose
 from streammotp.resources import sweeps_dir
@@ -38,8 +38,8 @@ def test_sweep_file_composes_every_cell(name, tmp_path, monkeypatch):
         for key, values in s.grid.items():  # every grid value is accepted by the config
             for v in values:
                 _compose(fixed + [f"{key}={v}"] + ([f"experiment={choice}"] if choice else []))
-        for row in s.rows:  # rows are config keys the cell runs record as params
-            if row not in s.grid and row != "baseline":
+        for row in s.rows:  # rows are config keys the cell runs record as params, or a run-identity name
+            if row not in s.grid and row not in IDENTITY:
                 assert OmegaConf.select(cfg, row) is not None, f"{name}: row key {row} is not in the config"
 
 
