@@ -81,6 +81,10 @@ BAD = {
                   "tracking_score is NaN"),
     "short_rotation": (_mut(lambda s, t: s["results"][t][0].__setitem__("rotation", [1, 0, 0])),
                        "'rotation' must be a list of 4 numbers"),
+    "string_number": (_mut(lambda s, t: s["results"][t][0]["translation"].__setitem__(0, "1.5")),
+                      "'translation' must be a list of 3 numbers"),
+    "bool_number": (_mut(lambda s, t: s["results"][t][0]["size"].__setitem__(2, True)),
+                    "'size' must be a list of 3 numbers"),
     "too_many_boxes": (_mut(lambda s, t: s["results"].__setitem__(t, [
         dict(s["results"][t][0], tracking_id=f"b{i}") for i in range(501)])), "has 501 boxes; at most 500"),
     "no_results": (lambda s: {"meta": {}}, "no field 'results'"),

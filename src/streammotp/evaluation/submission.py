@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from itertools import chain
 from pathlib import Path
 from typing import Any
 
@@ -108,10 +109,11 @@ def _parse_boxes(boxes: list, token: str, source: str) -> SampleBoxes:
     try:
         if not all(type(b) is dict and _REQUIRED <= b.keys() for b in boxes):
             raise ValueError
-        xyz = np.array([b["translation"] for b in boxes], dtype=np.float64).reshape(len(boxes), 3)
-        size = np.array([b["size"] for b in boxes], dtype=np.float64).reshape(len(boxes), 3)
-        rot = np.array([b["rotation"] for b in boxes], dtype=np.float64).reshape(len(boxes), 4)
-        np.array([b["velocity"] for b in boxes], dtype=np.float64).reshape(len(boxes), 2)
+        vectors = [[b[key] for b in boxes] for key in ("translation", "size", "rotation", "velocity")]
+        kinds = set(map(type, chain.from_iterable(chain.from_iterable(vectors))))
+        if not all(issubclass(k, (int, float)) and k is not bool for k in kinds):
+            raise ValueError  # np.array reads "1.5" and true as numbers; the devkit's box math does not
+        xyz, size, rot, _ = (np.array(v, dtype=np.float64).reshape(len(boxes), w) for v, w in zip(vectors, (3, 3, 4, 2)))
         if np.isnan(xyz).any() or np.isnan(size).any() or np.isnan(rot).any():
             raise ValueError
         ids = [b["tracking_id"] for b in boxes]
