@@ -128,6 +128,11 @@ def _first_entry(data: dict) -> dict:
     (lambda e: e["modes"][0][0].append(1.0), "must be numeric"),
     (lambda e: (e["modes"][0][0].append(1.0), e["modes"][0][1].pop()), "must be numeric"),  # same count of numbers
     (lambda e: e["modes"][0].__setitem__(0, "12"), "must be numeric"),  # a point of two characters
+    (lambda e: e["modes"][0][0].__setitem__(0, "1.5"), "must be numeric"),  # np.array would read it as 1.5
+    (lambda e: e["modes"][0][0].__setitem__(1, None), "must be numeric"),
+    (lambda e: e["probs"].__setitem__(0, "0.5"), "must be numeric"),
+    (lambda e: e["translation"].__setitem__(2, "1.5"), "must be numeric"),
+    (lambda e: e.__setitem__("tracking_score", "0.5"), "must be numeric"),
     (lambda e: e["modes"].pop(), "modes must have shape"),
     (lambda e: e.pop("modes"), "entry 0: missing field 'modes'"),
     (lambda e: e.__setitem__("modes", 3), "modes must have shape"),

@@ -13,6 +13,7 @@ least the threshold where the matched-detection recall first reaches ``tp_recall
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import chain
@@ -188,8 +189,8 @@ def entry_arrays(flat: list, K: int, T: int):
         if any(len(t) not in (2, 3) for t in trans):
             raise
         xy = _rows([t[:2] for t in trans], n, 2)
-        xyz = np.array([t for t in trans if len(t) == 3], dtype=np.float64)
-    score = np.array(scores, dtype=np.float64)
+        xyz = _numbers([t for t in trans if len(t) == 3])
+    score = _numbers(scores)
     if score.shape != (n,):
         raise ValueError
     for arr in (modes, probs, xyz, xy, score):
@@ -202,18 +203,20 @@ def entry_arrays(flat: list, K: int, T: int):
 
 
 def _modes(modes: list, n: int, K: int, T: int) -> np.ndarray:
-    """[n, K, T, 2] float64 of ``n`` nested ``[K][T][2]`` modes; ValueError (or TypeError) on any other shape.
-    Nested lists (what a JSON parse gives) are checked level by level and their numbers read flat, about twice
-    as fast as ``np.array`` rediscovering the shape of every innermost list; other sequences take ``np.array``."""
+    """[n, K, T, 2] float64 of ``n`` nested ``[K][T][2]`` modes; ValueError (or TypeError) on any other shape or on
+    a number that is not one (a string, null). Nested lists (what a JSON parse gives) are checked level by level
+    and their numbers read flat by ``array('d')``, which refuses what is not a number (``np.array`` reads "1.5");
+    other sequences take :func:`_numbers`."""
     level = modes
     for depth, width in enumerate((K, T, 2)):
-        if not (set(map(type, level)) <= {list} and set(map(len, level)) <= {width}):
+        if depth < 2 and not set(map(type, level)) <= {list}:
             break
-        if depth < 2:  # the points stay pairs: fromiter reads them flat
-            level = list(chain.from_iterable(level))
+        if not set(map(len, level)) <= {width}:  # a pair that is no list fails len() or array('d') below
+            break
+        level = list(chain.from_iterable(level))
     else:
-        return np.fromiter(chain.from_iterable(level), dtype=np.float64, count=2 * len(level)).reshape(n, K, T, 2)
-    arr = np.array(modes, dtype=np.float64)
+        return np.frombuffer(array("d", level), dtype=np.float64).reshape(n, K, T, 2)
+    arr = _numbers(modes)
     if arr.shape != (n, K, T, 2):
         if n or arr.size:
             raise ValueError
@@ -233,10 +236,18 @@ def track_codes(ids: list, sample_pos: np.ndarray) -> np.ndarray:
 
 def _rows(values: list, n: int, width: int) -> np.ndarray:
     """[n, width] float64 of ``n`` lists of ``width`` numbers; ValueError on any other shape."""
-    arr = np.array(values, dtype=np.float64)
+    arr = _numbers(values)
     if arr.shape != (n, width) and not (n == 0 and arr.size == 0):
         raise ValueError
     return arr.reshape(n, width)
+
+
+def _numbers(values) -> np.ndarray:
+    """``values`` as float64; TypeError when they are not all numbers (bools pass, as in the devkit's arrays)."""
+    arr = np.array(values)
+    if arr.dtype.kind not in "biuf":
+        raise TypeError
+    return arr.astype(np.float64, copy=False)
 
 
 def _positions(gt: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
@@ -266,10 +277,9 @@ def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str)
                 raise SubmissionError(f"{where}: tracking_id {tid!r} appears twice in this sample")
             seen.add(tid)
             try:
-                score = float(e["tracking_score"])
-                xyz = np.asarray(e["translation"], dtype=np.float64)
-                modes = np.asarray(e["modes"], dtype=np.float64)
-                probs = np.asarray(e["probs"], dtype=np.float64)
+                score, xyz, modes, probs = (_numbers(e[k]) for k in ("tracking_score", "translation", "modes", "probs"))
+                if score.shape != ():
+                    raise TypeError
             except (TypeError, ValueError):
                 raise SubmissionError(f"{where}: tracking_score, translation, modes and probs must be numeric") from None
             if xyz.shape not in ((2,), (3,)):
@@ -278,7 +288,7 @@ def _find_bad_entry(results: dict, gt: GroundTruth, K: int, T: int, source: str)
                 raise SubmissionError(f"{where}: modes must have shape [k={K}, horizon={T}, 2], got {list(modes.shape)}")
             if probs.shape != (K,):
                 raise SubmissionError(f"{where}: probs must have k={K} numbers, got shape {list(probs.shape)}")
-            for name, arr in (("tracking_score", np.array([score])), ("translation", xyz), ("modes", modes),
+            for name, arr in (("tracking_score", score), ("translation", xyz), ("modes", modes),
                               ("probs", probs)):
                 if not np.all(np.isfinite(arr)):
                     raise SubmissionError(f"{where}: {name} has NaN or infinite values")
