@@ -12,7 +12,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 from streammotp.world.cli import compose, load_profiles
 from streammotp.world.config import SynthConfig
 from streammotp.world.synth import make_scene, synthesize

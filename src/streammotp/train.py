@@ -18,11 +18,11 @@ step is logged twice. Either way the run claims its folder first (``engine/rundi
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
 import signal
-import sys
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -446,27 +446,15 @@ def task(cfg, on_epoch_end: Sequence[EpochHook] = ()):
 
 
 def main() -> None:
-    """``motp-train``; a DDP rank (``WORLD_SIZE`` > 1) ends through ``distributed.end_rank`` with the same code."""
+    """``motp-train``; a DDP rank (``WORLD_SIZE`` > 1) ends through ``distributed.run_rank`` with the same code."""
     from streammotp.hydra_app import run_app
 
-    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
-        run_app("motp-train", __doc__, task, check_config)
-        return
-    from streammotp.engine.distributed import end_rank
+    app = functools.partial(run_app, "motp-train", __doc__, task, check_config)
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        from streammotp.engine.distributed import run_rank
 
-    code = 0
-    try:
-        run_app("motp-train", __doc__, task, check_config)
-    except SystemExit as stop:
-        code = stop.code
-        if not isinstance(code, int):
-            if code is not None:
-                print(code, file=sys.stderr)
-            code = int(code is not None)
-    except BaseException:  # noqa: BLE001 - the traceback goes to stderr, the rank still ends without teardown
-        traceback.print_exc()
-        code = 1
-    end_rank(code)
+        run_rank(app)
+    app()
 
 
 if __name__ == "__main__":

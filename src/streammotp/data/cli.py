@@ -14,7 +14,6 @@ from pathlib import Path
 
 from streammotp.cli_errors import InputError, report, take_debug_flag
 
-
 ACTION_USAGE = {
     "info": "motp-data info dataroot=D version=V [detections=J] [splits_file=F] [format=json|text]",
     "synth": "motp-data synth out=DIR [key=value ...]",

@@ -12,6 +12,7 @@ do not oversubscribe the cores.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import NoReturn
@@ -123,6 +124,27 @@ def shutdown(ctx: DistContext) -> None:
     if ctx.distributed and dist.is_initialized():
         _ended_groups.append(dist.group.WORLD)
         dist.destroy_process_group()
+
+
+def run_rank(main: Callable[[], object]) -> NoReturn:
+    """Run a DDP rank's ``main`` and end the process with its exit code (``SystemExit``'s, 1 after any other
+    error, whose traceback goes to stderr) through :func:`end_rank`."""
+    import sys
+    import traceback
+
+    code = 0
+    try:
+        main()
+    except SystemExit as stop:
+        code = stop.code
+        if not isinstance(code, int):
+            if code is not None:
+                print(code, file=sys.stderr)
+            code = int(code is not None)
+    except BaseException:  # noqa: BLE001 - the rank still ends without the interpreter's teardown
+        traceback.print_exc()
+        code = 1
+    end_rank(code)
 
 
 def end_rank(code: int) -> NoReturn:

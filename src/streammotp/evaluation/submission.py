@@ -39,8 +39,13 @@ class SampleBoxes:
     num_pts: np.ndarray  # [n] int64, -1 when absent
 
 
+def _is_number_type(kind: type) -> bool:
+    """A JSON number's Python type: int or float (or a subclass), not bool."""
+    return issubclass(kind, (int, float)) and kind is not bool
+
+
 def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return _is_number_type(type(v))
 
 
 def _vector(box: dict, key: str, n: int, where: str, allow_nan: bool = False) -> list[float]:
@@ -110,10 +115,10 @@ def _parse_boxes(boxes: list, token: str, source: str) -> SampleBoxes:
         if not all(type(b) is dict and _REQUIRED <= b.keys() for b in boxes):
             raise ValueError
         vectors = [[b[key] for b in boxes] for key in ("translation", "size", "rotation", "velocity")]
-        kinds = set(map(type, chain.from_iterable(chain.from_iterable(vectors))))
-        if not all(issubclass(k, (int, float)) and k is not bool for k in kinds):
+        if not all(map(_is_number_type, set(map(type, chain.from_iterable(chain.from_iterable(vectors)))))):
             raise ValueError  # np.array reads "1.5" and true as numbers; the devkit's box math does not
-        xyz, size, rot, _ = (np.array(v, dtype=np.float64).reshape(len(boxes), w) for v, w in zip(vectors, (3, 3, 4, 2)))
+        xyz, size, rot, _ = (np.array(v, dtype=np.float64).reshape(len(boxes), width)
+                             for v, width in zip(vectors, (3, 3, 4, 2)))
         if np.isnan(xyz).any() or np.isnan(size).any() or np.isnan(rot).any():
             raise ValueError
         ids = [b["tracking_id"] for b in boxes]
