@@ -14,14 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.options import option
+
 HERE = Path(__file__).resolve().parent
-
-
-def _opt(argv: list[str], name: str, default: str) -> str:
-    for a in argv:
-        if a.startswith(f"--{name}="):
-            return a.split("=", 1)[1]
-    return default
 
 
 def _synth(out: Path, scenes: int) -> tuple[float | None, bool]:
@@ -52,9 +47,9 @@ def main(argv: list[str]) -> int:
     from streammotp.data import DataConfig, load_frames, make_window_buffer
 
     torch.set_num_threads(1)
-    scenes = int(_opt(argv, "scenes", "100"))
-    detector = _opt(argv, "detector", "centerpoint")
-    batch, k = int(_opt(argv, "batch", "8")), int(_opt(argv, "slice", "3"))
+    scenes = int(option(argv, "scenes", "100"))
+    detector = option(argv, "detector", "centerpoint")
+    batch, k = int(option(argv, "batch", "8")), int(option(argv, "slice", "3"))
     root = HERE / "results" / f"synth-{scenes}"
     synth_s, reused = _synth(root, scenes)
     cfg = DataConfig(dataroot=str(root), version="v1.0-trainval", train_split="synth_train",

@@ -24,6 +24,8 @@ from model_fixtures import make_window  # noqa: E402
 
 from streammotp.model import ModelConfig, build_model, rollout, window_loss  # noqa: E402
 
+from bench.options import option  # noqa: E402
+
 RESULTS = Path(__file__).parent / "results" / "model.json"
 
 
@@ -151,12 +153,9 @@ def main(argv: list[str]) -> int:
     sizes = [50, 100] if quick else [50, 100, 200, 400]
     if "--widths" in argv:
         return compare_widths(calib, sizes)
-    threads = [1] if quick else [1, 2]
-    for a in argv:
-        if a.startswith("--threads="):
-            threads = [int(x) for x in a.split("=", 1)[1].split(",")]
+    threads = [int(x) for x in option(argv, "threads", "1" if quick else "1,2").split(",")]
     torch.manual_seed(0)
-    width = {a.split("=")[0][2:]: int(a.split("=")[1]) for a in argv if a.startswith(("--dim=", "--heads="))}
+    width = {k: int(option(argv, k, "")) for k in ("dim", "heads") if option(argv, k, "")}
     cfg = ModelConfig(**width)
     model = build_model(cfg)
     print(f"model: dim={cfg.dim} heads={cfg.heads} layers={cfg.num_layers} K={cfg.num_modes} "

@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.options import option
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 VERSION = "v1.0-trainval"
@@ -93,13 +95,6 @@ out = {k: v for k, v in m.items() if k.startswith(('minade', 'minfde', 'mr_'))}
 out['scoring_s'] = time.perf_counter() - t0
 print(json.dumps(out))
 """
-
-
-def _opt(argv: list[str], name: str, default: str) -> str:
-    for a in argv:
-        if a.startswith(f"--{name}="):
-            return a.split("=", 1)[1]
-    return default
 
 
 def _synth(out: Path, scenes: int) -> None:
@@ -181,9 +176,9 @@ def _motp_eval_file(preds: dict, path: Path) -> Path:
 
 
 def main(argv: list[str]) -> int:
-    scenes = int(_opt(argv, "scenes", "10"))
-    split = _opt(argv, "split", "synth_val")
-    with_tracking = _opt(argv, "only", "all") != "prediction"
+    scenes = int(option(argv, "scenes", "10"))
+    split = option(argv, "split", "synth_val")
+    with_tracking = option(argv, "only", "all") != "prediction"
     root = HERE / "results" / f"synth-score-{scenes}"
     _synth(root, scenes)
     sys.path.insert(0, str(ROOT / "tests"))

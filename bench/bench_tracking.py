@@ -27,14 +27,9 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
+from bench.options import option  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
-
-
-def _arg(argv, name, default):
-    for a in argv:
-        if a.startswith(f"--{name}="):
-            return a.split("=", 1)[1]
-    return default
 
 
 def base_scene(workdir: Path):
@@ -157,10 +152,10 @@ def main(argv: list[str]) -> int:
     from bench_model import _calibration
 
     torch.set_num_threads(1)
-    n_frames = int(_arg(argv, "frames", 20))
-    sizes = [int(s) for s in _arg(argv, "sizes", "50,100,200").split(",")]
-    repeats = int(_arg(argv, "repeats", 2))
-    ckpt = _arg(argv, "ckpt", None)
+    n_frames = int(option(argv, "frames", 20))
+    sizes = [int(s) for s in option(argv, "sizes", "50,100,200").split(",")]
+    repeats = int(option(argv, "repeats", 2))
+    ckpt = option(argv, "ckpt", None)
     model, cfg, conf = _model_and_knobs(ckpt)
     from streammotp.tracking.kalman import kalman_preset
 

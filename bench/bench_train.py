@@ -19,15 +19,10 @@ import sys
 import time
 from pathlib import Path
 
+from bench.options import option
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-
-
-def _flag(argv: list[str], name: str, default: str) -> str:
-    for a in argv:
-        if a.startswith(f"--{name}="):
-            return a.split("=", 1)[1]
-    return default
 
 
 def _ensure_data(home: Path) -> None:
@@ -61,10 +56,10 @@ def _run(home: Path, nproc: int, steps: int, device: str, threads: int, tag: str
 
 
 def main(argv: list[str]) -> int:
-    steps = int(_flag(argv, "steps", "30"))
-    nproc = int(_flag(argv, "nproc", "2"))
-    device = _flag(argv, "device", "cpu")
-    home = Path(_flag(argv, "home", str(HERE / "results" / "train_home"))).resolve()
+    steps = int(option(argv, "steps", "30"))
+    nproc = int(option(argv, "nproc", "2"))
+    device = option(argv, "device", "cpu")
+    home = Path(option(argv, "home", str(HERE / "results" / "train_home"))).resolve()
     home.mkdir(parents=True, exist_ok=True)
     _ensure_data(home)
     cores = os.cpu_count() or 1
