@@ -140,3 +140,31 @@ def test_own_association_rows_build_tracklets_from_the_previous_plan():
     # the first frame is the cached one in both; later frames differ
     assert torch.equal(gt[:, 0].get(("trk", "mask")), own[:, 0].get(("trk", "mask")))
     assert not torch.equal(gt[:, 1].get(("trk", "id")), own[:, 1].get(("trk", "id")))
+
+
+def test_window_velocity_dropout_drops_a_row_in_all_its_frames():
+    """``vel_dropout_unit=window``: in training, a drawn row is velocity-less in every frame of its window (as a
+    detector without velocities gives it), and the model sees exactly that: the same weights run with those
+    rows' ``vel_known`` false and no dropout give the same outputs. Per-frame dropout leaves the frames alone."""
+    window = make_window(batch=16, k=3, seed=3)
+    kw = dict(dim=32, heads=4, num_layers=1, num_modes=3, vel_flag=True)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(**kw, vel_dropout=0.5, vel_dropout_unit="window")).train()
+    plain = build_model(ModelConfig(**kw)).train()
+    plain.load_state_dict(model.state_dict())
+    with torch.no_grad():
+        torch.manual_seed(4)
+        out = rollout(model, window)
+        known = out.get("vel_known")  # [B, k]
+        assert known.shape == (16, 3)
+        assert torch.equal(known, known[:, :1].expand_as(known))
+        rows = known[:, 0]
+        assert rows.any() and not rows.all()
+        flagged = window.clone()
+        flagged.set("vel_known", rows[:, None].expand(16, 3).clone())
+        want = rollout(plain, flagged)
+    assert torch.equal(out.get(("out", "pred_det")), want.get(("out", "pred_det")))
+    assert torch.equal(out.get(("out", "log_plan")), want.get(("out", "log_plan")))
+    per_frame = build_model(ModelConfig(**kw, vel_dropout=0.5)).train()
+    with torch.no_grad():
+        assert "vel_known" not in rollout(per_frame, window).keys()

@@ -25,6 +25,7 @@ ROWS = {
     "geo_affinity": ({"geo_affinity": True}, "previous", 0.0, {}),
     "motion_prior": ({"motion_prior": "cv"}, "previous", 0.0, {}),
     "vel_unknown": ({"vel_flag": True, "vel_dropout": 0.5}, "previous", 0.0, {}),
+    "vel_unknown_window": ({"vel_flag": True, "vel_dropout": 0.5, "vel_dropout_unit": "window"}, "previous", 0.0, {}),
     "tracker_tracklets": ({}, "tracker", 0.0, {}),
     "own_assoc": ({}, "tracker", 1.0, {}),
     "management": ({}, "previous", 0.0, {**FULL_EVAL, "assignment": "hungarian", "min_hits": 2,

@@ -34,6 +34,9 @@ class ModelConfig:
     # extension: a "velocity known" input, False for detectors without velocities (velocity zeroed) ...
     vel_flag: bool = False
     vel_dropout: float = 0.0  # ... training frames lose their velocities with this probability (one model serves both)
+    # ... per frame (each frame drawn alone) | window (a training window's frames all together, as a detector
+    # without velocities gives them: the memory and tracklets the model reads are then velocity-less too)
+    vel_dropout_unit: str = "frame"
     motion_prior: str = "none"  # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
     free_modes: int = 0  # ... how many of the K modes (the last ones) stay absolute, off the prior
     # extension: a learned pairwise term from the proposal's pose in the tracklet's predicted frame ...
@@ -85,6 +88,8 @@ class ModelConfig:
             raise ValueError(f"model.free_modes must be >= 0, got {self.free_modes}")
         if not 0.0 <= self.vel_dropout < 1.0:
             raise ValueError(f"model.vel_dropout must be in [0, 1), got {self.vel_dropout}")
+        if self.vel_dropout_unit not in ("frame", "window"):
+            raise ValueError(f"model.vel_dropout_unit={self.vel_dropout_unit!r}; expected frame or window")
         if self.vel_dropout > 0 and not self.vel_flag:
             raise ValueError("model.vel_dropout needs model.vel_flag=true (the model must see when velocity is unknown)")
         if self.dim % self.heads:

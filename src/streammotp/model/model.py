@@ -181,10 +181,11 @@ class StreamMOTPCore(TensorDictModuleBase):
 
     def _velocity_known(self, td: TensorDictBase, b: int, device: torch.device) -> Tensor:
         """``[B]`` bool: the frame's detector reports velocities (``vel_known``, absent = yes), dropped
-        at random in training with ``model.vel_dropout`` so one model serves detectors with and without."""
+        at random in training with ``model.vel_dropout`` so one model serves detectors with and without
+        (per frame here; ``vel_dropout_unit=window`` draws per window in :func:`.streaming.rollout`)."""
         known = td.get("vel_known", None)
         known = torch.ones(b, dtype=torch.bool, device=device) if known is None else known.reshape(b).bool()
-        if self.training and self.cfg.vel_dropout > 0:
+        if self.training and self.cfg.vel_dropout > 0 and self.cfg.vel_dropout_unit == "frame":
             known = known & (torch.rand(b, device=device) >= self.cfg.vel_dropout)
         return known
 

@@ -30,7 +30,9 @@ def rollout(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | No
 
     ``own_prob``: each row is, with this probability, trained on its own association: from its second
     frame on its tracklets, and in every frame its memory ids, come from the model's association of the
-    previous frame instead of the GT's (:mod:`.self_tracking`).
+    previous frame instead of the GT's (:mod:`.self_tracking`). In training with
+    ``model.vel_dropout_unit=window``, each row loses its velocities (``vel_known`` false) in all its frames
+    with probability ``model.vel_dropout``.
     """
     steps = [td.exclude("state", "next") for td in _steps(model, window, mem_keep_prob, own_prob, own)]
     return torch.stack(steps, dim=1)
@@ -55,9 +57,16 @@ def _steps(model: StreamMOTP, window: TensorDictBase, mem_keep_prob: float | Non
     if own_prob > 0 and k > 1:
         own_rows = torch.rand(b) < own_prob
         own = own or OwnAssociation()
+    cfg = model.cfg
+    vel_rows = None  # [B] bool: rows whose detector has velocities in every frame of the window
+    if model.training and cfg.vel_dropout > 0 and cfg.vel_dropout_unit == "window":
+        vel_rows = (torch.rand(b) >= cfg.vel_dropout).to(window.device)
     state = prev = prev_ids = None
     for t in range(k):
         td = window[:, t].clone(recurse=False)
+        if vel_rows is not None:
+            known = td.get("vel_known", None)
+            td.set("vel_known", vel_rows if known is None else known.reshape(b).bool() & vel_rows)
         if own_rows is not None and ("trk", "gt_inst") not in td.keys(True):
             td.set(("trk", "gt_inst"), td.get(("trk", "id")))  # frames built before the label: the id is the label
         if own_rows is not None and prev is not None:
