@@ -155,7 +155,7 @@ def main(argv: list[str]) -> int:
         return compare_widths(calib, sizes)
     threads = [int(x) for x in option(argv, "threads", "1" if quick else "1,2").split(",")]
     torch.manual_seed(0)
-    width = {k: int(option(argv, k, "")) for k in ("dim", "heads") if option(argv, k, "")}
+    width = {k: int(v) for k in ("dim", "heads") if (v := option(argv, k, ""))}
     cfg = ModelConfig(**width)
     model = build_model(cfg)
     print(f"model: dim={cfg.dim} heads={cfg.heads} layers={cfg.num_layers} K={cfg.num_modes} "

@@ -152,9 +152,9 @@ def main(argv: list[str]) -> int:
     from bench_model import _calibration
 
     torch.set_num_threads(1)
-    n_frames = int(option(argv, "frames", 20))
+    n_frames = int(option(argv, "frames", "20"))
     sizes = [int(s) for s in option(argv, "sizes", "50,100,200").split(",")]
-    repeats = int(option(argv, "repeats", 2))
+    repeats = int(option(argv, "repeats", "2"))
     ckpt = option(argv, "ckpt", None)
     model, cfg, conf = _model_and_knobs(ckpt)
     from streammotp.tracking.kalman import kalman_preset
