@@ -26,11 +26,11 @@ TINY = [
 ]
 
 
-def _sweep_file(folder: Path, dataroot: Path) -> Path:
+def _sweep_file(folder: Path, dataroot: Path, extra: tuple[str, ...] = ()) -> Path:
     spec = {
         "name": "tiny", "table": "test: memory bank on/off", "rows": ["model.memory_len"],
         "metrics": ["amota", "mota", "minade_k6_3s"], "grid": {"model.memory_len": [0, 2]},
-        "overrides": [f"data.dataroot={dataroot}", *TINY],
+        "overrides": [f"data.dataroot={dataroot}", *TINY, *extra],
         "scales": {"small": {"seeds": [0], "description": "smallest"}, "paper": {"seeds": [0, 1, 2]}},
         "plot": {"x": "model.memory_len", "y": ["amota"]},
     }
@@ -126,3 +126,66 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
     assert len(list((tmp_path / "viz").glob("*.png"))) == 2
     sweep_dirs = list((home / "multirun" / "sweeps" / "tiny").iterdir())
     assert any((d / "table.md").exists() and (d / "tiny.png").exists() for d in sweep_dirs)
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` now (Linux /proc)."""
+    found, todo = set(), [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
+            try:
+                kids = {int(c) for c in (task / "children").read_text().split()}
+            except OSError:
+                continue
+            todo.extend(kids - found)
+            found |= kids
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads the process tree from Linux /proc")
+def test_sigterm_stops_every_cell_of_a_parallel_sweep(synth_dataroot, tmp_path):
+    """A stop (SLURM's SIGTERM, kill, Ctrl-C) reaches the cells in the launcher's pool workers, not only
+    the multirun process: each checkpoints and ends KILLED and resumable, and no process of the sweep
+    is left when it exits."""
+    home = tmp_path / "home"
+    home.mkdir()
+    spec = _sweep_file(tmp_path, synth_dataroot, ("train.epochs=100000", "train.log_every=1"))
+    sweep = [sys.executable, "-m", "streammotp.experiments.sweep", str(spec), "hydra/launcher=parallel",
+             "hydra.launcher.n_jobs=2", "sweep.stop_timeout_s=120"]
+    client = ms.connect(ms.resolve_store(home))
+    proc = subprocess.Popen(sweep, env=_env(home), cwd=home, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    trains, deadline = [], time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline and proc.poll() is None and len(trains) < 2:
+            time.sleep(0.5)
+            exp = client.get_experiment_by_name("streammotp")
+            if exp is not None:  # both trainings are inside fit once they logged a step
+                runs = client.search_runs([exp.experiment_id], filter_string="attributes.run_name LIKE 'cell-% train %'")
+                trains = [r for r in runs if r.data.metrics]
+        assert len(trains) == 2 and proc.poll() is None, f"the two cells did not both start training: {proc.poll()}"
+        below = _descendants(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        out = proc.communicate(timeout=150)[0].decode()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, out[-3000:]
+    assert "still running after" not in out, out[-3000:]
+    assert below and not [p for p in below if _alive(p)], "processes of the stopped sweep are still running"
+    for r in trains:
+        run = client.get_run(r.info.run_id)
+        assert run.info.status == "KILLED", out[-3000:]
+        assert run.data.tags[ms.TAG_RESUMABLE] == "true" and run.data.tags[ms.TAG_END_REASON] == "signal:SIGTERM"
+    cells = _cells(client, trains[0].info.experiment_id)
+    assert len(cells) == 2 and all(c.info.status == "KILLED" for c in cells)
+    assert client.get_run(cells[0].data.tags[tags.PARENT]).info.status == "KILLED"

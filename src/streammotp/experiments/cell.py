@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -207,9 +208,7 @@ def run_cell(cfg) -> float | None:
         return _objective(metrics, ctx.objective)
     except (CellInterrupted, KeyboardInterrupt) as err:
         cell.close("KILLED")
-        # Hydra's launchers record an Exception as a failed job and go on with the next cell; a stop
-        # request must stop the whole sweep, so leave as a BaseException (exit status 128 + signal).
-        raise SystemExit(130 if isinstance(err, KeyboardInterrupt) or "SIGINT" in str(err) else 143) from err
+        _end_process(130 if isinstance(err, KeyboardInterrupt) or "SIGINT" in str(err) else 143)
     except Exception as err:  # noqa: BLE001 - one failed cell must not stop the sweep; it is recorded FAILED
         log.exception("cell %s [%s] failed: %s", h, label, err)
         try:
@@ -217,6 +216,16 @@ def run_cell(cfg) -> float | None:
         finally:
             cell.close("FAILED")
         return math.nan if ctx.objective else None
+
+
+def _end_process(code: int) -> None:
+    """End the cell's process after a stop request (exit status 128 + signal). Not an exception:
+    Hydra's launchers record one as a failed job and go on with the next cell, and a launcher's pool
+    worker (loky) would wait on for work after its stopped multirun process is gone."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _has_checkpoint(run, root) -> bool:

@@ -7,8 +7,9 @@ grid; one child run per cell), and prints/saves its paper-style table and plot.
 Arguments: ``sweep.scale=small|paper`` (default small), ``sweep.seeds=[0,1,2]`` (default: the
 scale's), ``sweep.nproc=N`` (DDP processes per cell, via ``streammotp.engine.spawn``), ``sweep.new=true`` (a fresh
 sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
-command only); everything else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``,
-``train.epochs=3``.
+command only), ``sweep.stop_timeout_s=300`` (on SIGTERM or Ctrl-C every cell is sent SIGTERM,
+checkpoints and exits; the sweep waits this long for them, then kills what is left); everything
+else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``, ``train.epochs=3``.
 
 Re-running a sweep (same file, scale and overrides; seeds and launcher may differ) continues its
 parent run: finished cells (same config hash) are skipped, interrupted ones resume from their
@@ -44,6 +45,7 @@ class SweepArgs:
     new: bool = False
     dry_run: bool = False
     overrides: tuple[str, ...] = ()
+    stop_timeout_s: float = 300.0
 
     @property
     def launcher(self) -> str:
@@ -68,6 +70,7 @@ class SweepOptions:
     nproc: int = 1
     new: bool = False
     dry_run: bool = False
+    stop_timeout_s: float = 300.0  # after SIGTERM/Ctrl-C: how long the cells may take to checkpoint and exit
 
 
 def parse_args(argv: list[str]) -> SweepArgs:
@@ -98,7 +101,7 @@ def parse_args(argv: list[str]) -> SweepArgs:
     if opts.seeds is not None and not opts.seeds:
         raise ValueError("sweep.seeds=[]: no seeds")
     return SweepArgs(argv[0], opts.scale, None if opts.seeds is None else tuple(opts.seeds), opts.nproc, opts.new,
-                     opts.dry_run, tuple(rest))
+                     opts.dry_run, tuple(rest), opts.stop_timeout_s)
 
 
 def project_root() -> Path:
@@ -236,22 +239,24 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
     (sweep_dir / "command.txt").write_text(" ".join(cmd) + "\n")
 
     status = "FAILED"
-    proc = subprocess.Popen(cmd, env=env)
+    # The multirun leads a process group of its own, so that a stop reaches every cell: a launcher's
+    # workers (loky, submitit) outlive a killed multirun process and would train on unseen.
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True)
     stopped: list[int] = []
 
-    def forward(signum, _frame):  # SIGTERM (SLURM, kill): the running cell checkpoints and ends KILLED
+    def forward(signum, _frame):  # SIGTERM (SLURM, kill) or Ctrl-C: every cell checkpoints and ends KILLED
         stopped.append(signum)
-        proc.send_signal(signum)
+        _signal_group(proc.pid, signal.SIGTERM)
 
-    previous = signal.signal(signal.SIGTERM, forward)
+    previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         rc = proc.wait()
+        if stopped:
+            _wait_for_group(proc.pid, args.stop_timeout_s)
         status = "KILLED" if stopped else ("FINISHED" if rc == 0 else "FAILED")
-    except KeyboardInterrupt:  # Ctrl-C reached the cells too (same process group): wait for them to stop
-        rc = proc.wait()
-        status = "KILLED"
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     try:
         parent_rec = runs_cli.find_sweep_run(client, spec.name, run_id=parent.run_id)
         table = runs_cli.sweep_table(client, parent_rec)
@@ -278,6 +283,28 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
         print(f"sweep {spec.name}: {status.lower()} (rc {rc}); re-run the same command to finish it", file=sys.stderr)
         return 1
     return 0
+
+
+def _signal_group(pgid: int, signum: int) -> None:
+    try:
+        os.killpg(pgid, signum)
+    except ProcessLookupError:
+        pass
+
+
+def _wait_for_group(pgid: int, timeout_s: float) -> None:
+    """Wait until no process of the cells' group is left (their checkpoints written); past ``timeout_s``
+    the group is killed (its cells resume from their last periodic checkpoint)."""
+    deadline = time.monotonic() + timeout_s
+    print(f"  stopping: waiting up to {timeout_s:.0f} s for the cells to checkpoint", file=sys.stderr)
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    print(f"  cells still running after {timeout_s:.0f} s: killed (sweep.stop_timeout_s)", file=sys.stderr)
+    _signal_group(pgid, signal.SIGKILL)
 
 
 def main(argv: list[str] | None = None) -> int:
