@@ -8,7 +8,8 @@ Arguments: ``sweep.scale=small|paper`` (default small), ``sweep.seeds=[0,1,2]`` 
 scale's), ``sweep.nproc=N`` (DDP processes per cell, via ``streammotp.engine.spawn``), ``sweep.new=true`` (a fresh
 sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
 command only), ``sweep.stop_timeout_s=300`` (on SIGTERM or Ctrl-C every cell is sent SIGTERM,
-checkpoints and exits; the sweep waits this long for them, then kills what is left); everything
+checkpoints and exits; the sweep waits this long for them, then kills what is left; a second Ctrl-C
+kills them at once); everything
 else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``, ``train.epochs=3``.
 
 Re-running a sweep (same file, scale and overrides; seeds and launcher may differ) continues its
@@ -245,8 +246,9 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
     stopped: list[int] = []
 
     def forward(signum, _frame):  # SIGTERM (SLURM, kill) or Ctrl-C: every cell checkpoints and ends KILLED
+        again = signum == signal.SIGINT and signal.SIGINT in stopped  # a second Ctrl-C: out now
         stopped.append(signum)
-        _signal_group(proc.pid, signal.SIGTERM)
+        _signal_group(proc.pid, signal.SIGKILL if again else signal.SIGTERM)
 
     previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
