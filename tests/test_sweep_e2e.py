@@ -14,6 +14,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+import psutil
 import pytest
 
 from streammotp.engine import mlflow_store as ms
@@ -128,34 +129,18 @@ def test_tiny_sweep_killed_resumed_and_tabled(synth_dataroot, tmp_path):
     assert any((d / "table.md").exists() and (d / "tiny.png").exists() for d in sweep_dirs)
 
 
-def _descendants(pid: int) -> set[int]:
-    """Every process below ``pid`` now (Linux /proc)."""
-    found, todo = set(), [pid]
-    while todo:
-        for task in Path(f"/proc/{todo.pop()}/task").glob("*"):
-            try:
-                kids = {int(c) for c in (task / "children").read_text().split()}
-            except OSError:
-                continue
-            todo.extend(kids - found)
-            found |= kids
-    return found
-
-
-def _alive(pid: int) -> bool:
+def _running(p: psutil.Process) -> bool:
     try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
+        return p.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
         return False
-    return state != "Z"
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads the process tree from Linux /proc")
 def test_sigterm_stops_every_cell_of_a_parallel_sweep(synth_dataroot, tmp_path):
-    """A stop (SLURM's SIGTERM, kill, Ctrl-C) reaches the cells in the launcher's pool workers, not only
-    the multirun process: each checkpoints and ends KILLED and resumable, and no process of the sweep
-    is left when it exits."""
+    """A stop sent to the sweep process alone (``kill PID``) reaches the cells in the launcher's pool workers,
+    not only the multirun process: each checkpoints and ends KILLED and resumable, and no process of the
+    sweep is left when it exits."""
     home = tmp_path / "home"
     home.mkdir()
     spec = _sweep_file(tmp_path, synth_dataroot, ("train.epochs=100000", "train.log_every=1"))
@@ -173,7 +158,7 @@ def test_sigterm_stops_every_cell_of_a_parallel_sweep(synth_dataroot, tmp_path):
                 runs = client.search_runs([exp.experiment_id], filter_string="attributes.run_name LIKE 'cell-% train %'")
                 trains = [r for r in runs if r.data.metrics]
         assert len(trains) == 2 and proc.poll() is None, f"the two cells did not both start training: {proc.poll()}"
-        below = _descendants(proc.pid)
+        below = psutil.Process(proc.pid).children(recursive=True)
         proc.send_signal(signal.SIGTERM)
         out = proc.communicate(timeout=150)[0].decode()
     finally:
@@ -181,7 +166,7 @@ def test_sigterm_stops_every_cell_of_a_parallel_sweep(synth_dataroot, tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 1, out[-3000:]
     assert "still running after" not in out, out[-3000:]
-    assert below and not [p for p in below if _alive(p)], "processes of the stopped sweep are still running"
+    assert below and not [p for p in below if _running(p)], "processes of the stopped sweep are still running"
     for r in trains:
         run = client.get_run(r.info.run_id)
         assert run.info.status == "KILLED", out[-3000:]

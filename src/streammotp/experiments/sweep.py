@@ -240,22 +240,19 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
     (sweep_dir / "command.txt").write_text(" ".join(cmd) + "\n")
 
     status = "FAILED"
-    # The multirun leads a process group of its own, so that a stop reaches every cell: a launcher's
-    # workers (loky, submitit) outlive a killed multirun process and would train on unseen.
-    proc = subprocess.Popen(cmd, env=env, start_new_session=True)
-    stopped: list[int] = []
+    proc = subprocess.Popen(cmd, env=env)
+    stopping: list = []  # the processes a stop was sent to
 
     def forward(signum, _frame):  # SIGTERM (SLURM, kill) or Ctrl-C: every cell checkpoints and ends KILLED
-        again = signum == signal.SIGINT and signal.SIGINT in stopped  # a second Ctrl-C: out now
-        stopped.append(signum)
-        _signal_group(proc.pid, signal.SIGKILL if again else signal.SIGTERM)
+        again = signum == signal.SIGINT and stopping  # a second Ctrl-C: out now
+        stopping.extend(_signal_tree(proc.pid, signal.SIGKILL if again else signal.SIGTERM))
 
     previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         rc = proc.wait()
-        if stopped:
-            _wait_for_group(proc.pid, args.stop_timeout_s)
-        status = "KILLED" if stopped else ("FINISHED" if rc == 0 else "FAILED")
+        if stopping:
+            _wait_for(stopping, args.stop_timeout_s)
+        status = "KILLED" if stopping else ("FINISHED" if rc == 0 else "FAILED")
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -287,26 +284,39 @@ def _run_sweep(spec: spec_mod.SweepSpec, args: SweepArgs, seeds: tuple[int, ...]
     return 0
 
 
-def _signal_group(pgid: int, signum: int) -> None:
+def _signal_tree(pid: int, signum: int) -> list:
+    """Send ``signum`` to the multirun process ``pid`` and every process below it: a launcher's workers
+    (loky, submitit) are its children and outlive it, so a signal to it alone would leave them training."""
+    import psutil
+
     try:
-        os.killpg(pgid, signum)
-    except ProcessLookupError:
-        pass
-
-
-def _wait_for_group(pgid: int, timeout_s: float) -> None:
-    """Wait until no process of the cells' group is left (their checkpoints written); past ``timeout_s``
-    the group is killed (its cells resume from their last periodic checkpoint)."""
-    deadline = time.monotonic() + timeout_s
-    print(f"  stopping: waiting up to {timeout_s:.0f} s for the cells to checkpoint", file=sys.stderr)
-    while time.monotonic() < deadline:
+        root = psutil.Process(pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+    for p in procs:
         try:
-            os.killpg(pgid, 0)
-        except ProcessLookupError:
-            return
-        time.sleep(0.2)
-    print(f"  cells still running after {timeout_s:.0f} s: killed (sweep.stop_timeout_s)", file=sys.stderr)
-    _signal_group(pgid, signal.SIGKILL)
+            p.send_signal(signum)
+        except psutil.NoSuchProcess:
+            pass
+    return procs
+
+
+def _wait_for(procs: list, timeout_s: float) -> None:
+    """Wait until the stopped processes are gone (their checkpoints written); past ``timeout_s`` they are
+    killed (their cells resume from their last periodic checkpoint)."""
+    import psutil
+
+    print(f"  stopping: waiting up to {timeout_s:.0f} s for the cells to checkpoint", file=sys.stderr)
+    _, alive = psutil.wait_procs(procs, timeout=timeout_s)
+    if alive:
+        print(f"  {len(alive)} processes still running after {timeout_s:.0f} s: killed (sweep.stop_timeout_s)",
+              file=sys.stderr)
+        for p in alive:
+            try:
+                p.kill()
+            except psutil.NoSuchProcess:
+                pass
 
 
 def main(argv: list[str] | None = None) -> int:
