@@ -9,8 +9,8 @@ scale's), ``sweep.nproc=N`` (DDP processes per cell, via ``streammotp.engine.spa
 sweep run instead of continuing the last one at this scale), ``sweep.dry_run=true`` (print the
 command only), ``sweep.stop_timeout_s=300`` (on SIGTERM or Ctrl-C every cell is sent SIGTERM,
 checkpoints and exits; the sweep waits this long for them, then kills what is left; a second Ctrl-C
-kills them at once); everything
-else is a Hydra override for every cell, e.g. ``hydra/launcher=parallel``, ``train.epochs=3``.
+kills them at once); everything else is a Hydra override for every cell, e.g.
+``hydra/launcher=parallel``, ``train.epochs=3``.
 
 Re-running a sweep (same file, scale and overrides; seeds and launcher may differ) continues its
 parent run: finished cells (same config hash) are skipped, interrupted ones resume from their
