@@ -102,7 +102,7 @@ def test_spec_errors_name_file_and_field(tmp_path):
 
 def test_sweep_arguments_and_override_merging():
     a = parse_args(["ablation", "sweep.seeds=[0,1,2]", "sweep.scale=paper", "hydra/launcher=parallel", "seed=5"])
-    assert a.seeds == (0, 1, 2) and a.scale == "paper" and a.launcher == "parallel" and a.overrides[-1] == "seed=5"
+    assert a.seeds == [0, 1, 2] and a.scale == "paper" and a.launcher == "parallel" and a.overrides[-1] == "seed=5"
     with pytest.raises(ValueError, match="unknown sweep argument 'sweep.seed'"):
         parse_args(["ablation", "sweep.seed=1"])
     for bad, msg in [("sweep.nproc=two", "sweep.nproc=two: Value 'two'"), ("sweep.seeds=[0,x]", "sweep.seeds=\\[0,x\\]: "),

@@ -38,15 +38,23 @@ CLUSTER_LAUNCHERS = ("slurm", "submitit_slurm")
 
 
 @dataclass
-class SweepArgs:
-    name: str
+class SweepOptions:
+    """Schema of the sweep command's own ``sweep.*`` arguments (OmegaConf checks names and types)."""
+
     scale: str = "small"
-    seeds: tuple[int, ...] | None = None
+    seeds: list[int] | None = None
     nproc: int = 1
     new: bool = False
     dry_run: bool = False
+    stop_timeout_s: float = 300.0  # after SIGTERM/Ctrl-C: how long the cells may take to checkpoint and exit
+
+
+@dataclass(kw_only=True)
+class SweepArgs(SweepOptions):
+    """A parsed command line: the sweep's name, its ``sweep.*`` options and the cells' Hydra overrides."""
+
+    name: str
     overrides: tuple[str, ...] = ()
-    stop_timeout_s: float = 300.0
 
     @property
     def launcher(self) -> str:
@@ -60,18 +68,6 @@ class SweepArgs:
             if o.lstrip("+").split("=", 1)[0] == key:
                 return o.split("=", 1)[1]
         return None
-
-
-@dataclass
-class SweepOptions:
-    """Schema of the sweep command's own ``sweep.*`` arguments (OmegaConf checks names and types)."""
-
-    scale: str = "small"
-    seeds: list[int] | None = None
-    nproc: int = 1
-    new: bool = False
-    dry_run: bool = False
-    stop_timeout_s: float = 300.0  # after SIGTERM/Ctrl-C: how long the cells may take to checkpoint and exit
 
 
 def parse_args(argv: list[str]) -> SweepArgs:
@@ -101,8 +97,7 @@ def parse_args(argv: list[str]) -> SweepArgs:
                              f"sweep.new=true)") from None
     if opts.seeds is not None and not opts.seeds:
         raise ValueError("sweep.seeds=[]: no seeds")
-    return SweepArgs(argv[0], opts.scale, None if opts.seeds is None else tuple(opts.seeds), opts.nproc, opts.new,
-                     opts.dry_run, tuple(rest), opts.stop_timeout_s)
+    return SweepArgs(name=argv[0], overrides=tuple(rest), **OmegaConf.to_container(opts))
 
 
 def project_root() -> Path:
@@ -173,7 +168,7 @@ def run(argv: list[str]) -> int:
     args = parse_args(argv)
     spec = spec_mod.load(args.name)
     scale = spec.scale(args.scale)
-    seeds = args.seeds or scale.seeds
+    seeds = tuple(args.seeds or scale.seeds)
     root = project_root()
     stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
     sweep_dir = root / "multirun" / "sweeps" / spec.name / f"{args.scale}_{stamp}"
