@@ -6,7 +6,7 @@ defaults:
   - _self_
 name: demo
 epochs: 3
-lr: 1.0e-3
+lr: 1.5e-3               # chosen on synth_tune (docs/prediction.md, "The demo's learning rate")
 max_minutes: 15          # safety cap; the budget is the 3 epochs
 val_every: 100           # validate once, at the end (the online evaluation of whole data.tune_split scenes)
 best_metric: amota       # best.pt by the tune split's AMOTA
