@@ -8,9 +8,9 @@
    Setting 2, and (``demo.setting1_model``) GT detections for Setting 1, trained in a second process
    at the same time (one thread each, so two cores train both in the time of one);
 3. evaluate on the val split, never used for any choice: the trained model and the Kalman baseline
-   through the same tracking path and metrics, in the paper's two settings: Setting 2 (tracked
-   histories, the demo's detector, prediction on vehicles at TP recall 0.6, 6 s) and Setting 1 (GT
-   detections and GT past, all classes, 3 s);
+   through the same tracking path and metrics, in the paper's two settings (one process each, at the
+   same time): Setting 2 (tracked histories, the demo's detector, prediction on vehicles at TP recall
+   0.6, 6 s) and Setting 1 (GT detections and GT past, all classes, 3 s);
 4. print the results tables (which is better, per metric) and how to open the run in MLflow.
 """
 
@@ -118,34 +118,61 @@ def _load_best(run_dir: Path):
     return load_checkpoint_model(best if best.exists() else run_dir / "last.pt")[0]
 
 
-def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess.Popen, Path] | None):
-    """Both trackers on the val split through the same path and metrics (training validated and chose its
-    checkpoint on data.tune_split, so nothing here was tuned on these scenes): Setting 2 first, while the
-    Setting 1 model may still train, then Setting 1. Returns the two tables' rows."""
+def setting1_rows(argv: list[str], run_dir: Path, out_dir: Path) -> dict[str, dict[str, float]]:
+    """Setting 1's rows (GT detections and GT past): the model of ``run_dir`` and the Kalman on the val split.
+    Runs in a process of its own beside Setting 2's (one thread: two cores score both settings at once)."""
+    import torch
     from omegaconf import OmegaConf
 
     from streammotp.data import load_frames_from_cfg
     from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
 
-    model = _load_best(run_dir)
-    val = str(cfg.data.val_split)
-    setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
-    store = load_frames_from_cfg(cfg, splits=[val])
-    rows2 = {"streammotp": evaluate_model(model, store, val, setting2, run_dir / "val_setting2_streammotp"),
-             "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
-    if s1_training is not None:
+    torch.set_num_threads(1)
+    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
+    val = str(cfg1.data.val_split)
+    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
+    store1 = load_frames_from_cfg(cfg1, splits=[val])
+    return {"streammotp": evaluate_model(_load_best(run_dir), store1, val, setting1, out_dir / "val_setting1_streammotp"),
+            "kalman": evaluate_baseline(store1, val, setting1, out_dir / "val_setting1_kalman")}
+
+
+def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess.Popen, Path] | None):
+    """Both trackers on the val split through the same path and metrics (training validated and chose its
+    checkpoint on data.tune_split, so nothing here was tuned on these scenes). Setting 1 is scored in a
+    second process (spawned once its model is trained) while this one scores Setting 2. Returns the two
+    tables' rows."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from omegaconf import OmegaConf
+
+    from streammotp.data import load_frames_from_cfg
+    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
+
+    def setting1_model_dir() -> Path:
+        if s1_training is None:
+            return run_dir
         proc, run_dir1 = s1_training
-        print("[demo] waiting for the Setting 1 model ...", flush=True)
+        if proc.poll() is None:
+            print("[demo] waiting for the Setting 1 model ...", flush=True)
         if proc.wait():
             raise SystemExit(f"[demo] the Setting 1 model's training failed (exit {proc.returncode}): see "
                              f"{run_dir1 / 'stdout.log'}")
-        model = _load_best(run_dir1)
-    cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
-    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
-    store1 = load_frames_from_cfg(cfg1, splits=[val])
-    rows1 = {"streammotp": evaluate_model(model, store1, val, setting1, run_dir / "val_setting1_streammotp"),
-             "kalman": evaluate_baseline(store1, val, setting1, run_dir / "val_setting1_kalman")}
-    return rows2, rows1
+        return run_dir1
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        rows1 = None
+        if s1_training is None or s1_training[0].poll() is not None:
+            rows1 = pool.submit(setting1_rows, argv, setting1_model_dir(), run_dir)
+        val = str(cfg.data.val_split)
+        setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
+        store = load_frames_from_cfg(cfg, splits=[val])
+        rows2 = {"streammotp": evaluate_model(_load_best(run_dir), store, val, setting2,
+                                              run_dir / "val_setting2_streammotp"),
+                 "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
+        if rows1 is None:
+            rows1 = pool.submit(setting1_rows, argv, setting1_model_dir(), run_dir)
+        return rows2, rows1.result()
 
 
 def main(argv: list[str] | None = None) -> int:
