@@ -54,6 +54,32 @@ def test_cv_prior_with_zero_residuals_is_a_pure_constant_velocity_prediction():
     assert none[m].abs().max() < 1e-6
 
 
+def test_shrunk_prior_stills_slow_agents_and_keeps_fast_ones():
+    """``model.prior_shrink_mps``: the zero-residual prediction is the CV path of v |v|^2 / (|v|^2 + s^2)."""
+    from streammotp.model.motion_prior import cv_path
+
+    v = torch.tensor([[[0.25, 0.0], [0.0, 10.0]]], dtype=torch.float64)  # a parked car's noise, a fast car
+    yaw = torch.zeros(1, 2, dtype=torch.float64)
+    path = cv_path(v, yaw, 12, 0.5, shrink=0.5)[0, :, -1]  # endpoints at 6 s
+    assert torch.allclose(path[0], torch.tensor([6 * 0.25 * 0.0625 / 0.3125, 0.0]).float())  # 1.5 m -> 0.3 m
+    assert torch.allclose(path[1], torch.tensor([0.0, 60 * 100 / 100.25]).float())
+    assert torch.equal(cv_path(v, yaw, 12, 0.5), cv_path(v, yaw, 12, 0.5, shrink=None))
+    window = make_window(batch=2, k=2, seed=5)
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(dim=32, heads=4, num_layers=1, num_modes=3, motion_prior="cv",
+                                    prior_shrink_mps=1.0)).eval()
+    _zero_residuals(model)
+    with torch.no_grad():
+        frame = rollout(model, window)[:, 1]
+    det = read_objects(frame, "det")
+    want = cv_path(det.vel.double(), det.yaw, 12, 0.5, shrink=1.0)  # [B, N, T, 2]
+    mu = frame.get(("out", "pred_det"))[..., :2]
+    m = det.mask
+    assert (mu[m] - want[m][:, None]).abs().max() < 1e-4
+    slow = m & (det.vel.norm(dim=-1) < 1.0)
+    assert slow.any() and (want[slow][:, -1].norm(dim=-1) <= 0.5 * 6 * det.vel[slow].norm(dim=-1)).all()
+
+
 def test_prior_without_detector_velocity_comes_from_the_track():
     """With the association a tracked proposal's velocity is estimated from its track; a birth gets 0."""
     from streammotp.model.losses import gt_association

@@ -116,9 +116,11 @@ class Components:
 
 
 def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int, seed: int,
-                       prior_dt: float | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+                       prior_dt: float | None = None,
+                       prior_shrink: float | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
     """Agent-frame GT endpoints ``[n, 2]`` at step Tf of matched training detections (at most ``limit``)
-    and, with ``prior_dt`` (a motion prior), the CV prior's endpoints of the same detections."""
+    and, with ``prior_dt`` (a motion prior), the CV prior's endpoints of the same detections (its velocity
+    shrunk by ``prior_shrink``, :func:`~streammotp.model.motion_prior.cv_path`)."""
     from streammotp.model import global_to_agent
     from streammotp.model.motion_prior import prior_endpoints
 
@@ -130,7 +132,7 @@ def training_endpoints(store, scene_ids: list[int], future_len: int, limit: int,
     end = global_to_agent(det.get("gt_future")[..., future_len - 1:future_len, :].to(torch.float64), xy,
                           det.get("yaw").to(torch.float64))[..., 0, :]
     points = end[ok]
-    prior = None if prior_dt is None else prior_endpoints(frames, future_len, prior_dt).to(end.dtype)[ok]
+    prior = None if prior_dt is None else prior_endpoints(frames, future_len, prior_dt, prior_shrink).to(end.dtype)[ok]
     if points.shape[0] > limit:
         g = torch.Generator().manual_seed(seed)
         pick = torch.randperm(points.shape[0], generator=g)[:limit]
@@ -147,7 +149,7 @@ def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, 
 
     k, m = model_cfg.num_modes, model_cfg.n_prior_modes
     points, prior = training_endpoints(store, train_ids, model_cfg.future_len, train_cfg.anchor_endpoints, seed,
-                                       model_cfg.dt if m else None)
+                                       model_cfg.dt if m else None, model_cfg.prior_shrink_mps)
     if torch.unique(points, dim=0).shape[0] < 4 * k:
         log.warning("only %d training detections have a full %d-step GT future: keeping the model's default "
                     "anchors instead of k-means ones", points.shape[0], model_cfg.future_len)
@@ -155,7 +157,8 @@ def fit_anchors(store, train_ids: list[int], model_cfg, train_cfg: TrainConfig, 
     key = {"frames": store.key, "split": split, "tf": model_cfg.future_len, "limit": train_cfg.anchor_endpoints}
     parts = []
     if m:
-        parts.append(load_or_compute_anchors(cache_dir / f"{store.key}-k{m}-residual.pt", {**key, "over": "cv"},
+        over = "cv" if model_cfg.prior_shrink_mps is None else f"cv-shrink{model_cfg.prior_shrink_mps:g}"
+        parts.append(load_or_compute_anchors(cache_dir / f"{store.key}-k{m}-residual-{over}.pt", {**key, "over": over},
                                              lambda: points - prior, m, seed))
     if k - m:
         parts.append(load_or_compute_anchors(cache_dir / f"{store.key}-k{k - m}.pt", key, lambda: points, k - m, seed))

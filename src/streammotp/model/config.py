@@ -39,6 +39,9 @@ class ModelConfig:
     vel_dropout_unit: str = "frame"
     motion_prior: str = "none"  # extension: cv = modes as residuals over the constant-velocity path (detector or track velocity)
     free_modes: int = 0  # ... how many of the K modes (the last ones) stay absolute, off the prior
+    # ... its velocity shrunk towards zero, v |v|^2 / (|v|^2 + s^2) (m/s; None = as given): a parked car's
+    # velocity noise then no longer drifts its prior away (docs/prediction.md)
+    prior_shrink_mps: float | None = None
     # extension: a learned pairwise term from the proposal's pose in the tracklet's predicted frame ...
     geo_affinity: bool = False
     geo_hidden: int = 32  # ... its MLP width
@@ -82,6 +85,8 @@ class ModelConfig:
                 and self.uncertainty_floor >= self.uncertainty_bound:
             raise ValueError(f"model.uncertainty_floor={self.uncertainty_floor} must be below "
                              f"model.uncertainty_bound={self.uncertainty_bound}")
+        if self.prior_shrink_mps is not None and self.prior_shrink_mps <= 0:
+            raise ValueError(f"model.prior_shrink_mps must be > 0 or null, got {self.prior_shrink_mps}")
         if self.mode_target_temp is not None and self.mode_target_temp <= 0:
             raise ValueError(f"model.mode_target_temp must be > 0 or null, got {self.mode_target_temp}")
         if self.free_modes < 0:

@@ -142,7 +142,8 @@ class StreamMOTPCore(TensorDictModuleBase):
         pred_trk = logit_trk = None
         if cfg.dual_stream:
             tt = sets["tt"]
-            prior_trk = cv_path(trk_vel, trk.yaw, cfg.future_len + 1, cfg.dt) if cfg.n_prior_modes else None
+            prior_trk = (cv_path(trk_vel, trk.yaw, cfg.future_len + 1, cfg.dt, cfg.prior_shrink_mps)
+                         if cfg.n_prior_modes else None)
             pred_trk, logit_trk = self.trk_pred(c_trk, tt.idx, tt.valid, tt.delta, self.anchors, trk.mask,
                                                 prior=prior_trk)
         geo = None
@@ -168,7 +169,7 @@ class StreamMOTPCore(TensorDictModuleBase):
         prior_det = None
         if cfg.n_prior_modes:
             prior_det = cv_path(proposal_velocity(det, trk, assoc, vel_known, trk_vel, cfg.dt), det.yaw,
-                                cfg.future_len, cfg.dt)
+                                cfg.future_len, cfg.dt, cfg.prior_shrink_mps)
         pred_det, logit_det = self.det_pred(c_det, dd.idx, dd.valid, dd.delta, self.anchors, det.mask,
                                             aux, aux_valid, prior=prior_det)
         td.set(("out", "affinity"), _scatter_pairs(aff, trk_idx, det_idx, trk_slots, det_slots, 0.0))

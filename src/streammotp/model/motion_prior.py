@@ -36,14 +36,20 @@ def proposal_velocity(det: Objects, trk: Objects, assoc: Tensor, vel_known: Tens
     return torch.where(vel_known[:, None, None], det.vel.to(torch.float64), from_tracks)
 
 
-def cv_path(velocity: Tensor, yaw: Tensor, steps: int, dt: float) -> Tensor:
-    """The CV path in each agent's frame, ``[B, A, steps, 2]`` float32: step s is (s+1) dt ahead."""
-    v = rotate(velocity.detach().to(torch.float64), -yaw.to(torch.float64))
+def cv_path(velocity: Tensor, yaw: Tensor, steps: int, dt: float, shrink: float | None = None) -> Tensor:
+    """The CV path in each agent's frame, ``[B, A, steps, 2]`` float32: step s is (s+1) dt ahead. With
+    ``shrink`` (m/s) the velocity ``[B, A, 2]`` is scaled by |v|^2 / (|v|^2 + shrink^2) first: speeds of the
+    order of a detector's velocity noise (a parked car's) shrink towards zero, fast ones barely change."""
+    v = velocity.detach().to(torch.float64)
+    if shrink is not None:
+        speed2 = v.square().sum(-1, keepdim=True)
+        v = v * speed2 / (speed2 + shrink ** 2)
+    v = rotate(v, -yaw.to(torch.float64))
     t = dt * torch.arange(1, steps + 1, dtype=torch.float64, device=v.device)
     return (v.unsqueeze(-2) * t[:, None]).float()
 
 
-def prior_endpoints(frames, future_len: int, dt: float, chunk: int = 64) -> Tensor:
+def prior_endpoints(frames, future_len: int, dt: float, shrink: float | None = None, chunk: int = 64) -> Tensor:
     """The CV prior's endpoint (agent frame, step ``future_len``) of every detection slot of stored
     frame records ``frames [F]``, ``[F, N, 2]``, with the GT association standing in for the plan
     (what the residual anchors are fitted on)."""
@@ -61,5 +67,5 @@ def prior_endpoints(frames, future_len: int, dt: float, chunk: int = 64) -> Tens
         trk_vel = tracklet_velocity(trk, known, hist[0].to(torch.float64), hist[1].to(torch.float64), hist[2].bool())
         assoc = gt_association(tracklet_labels(td), trk.mask, td.get(("det", "gt_inst")).long(), det.mask)[:, :-1, :-1]
         v = proposal_velocity(det, trk, assoc, known, trk_vel, dt)
-        out.append(cv_path(v, det.yaw, future_len, dt)[..., -1, :])
+        out.append(cv_path(v, det.yaw, future_len, dt, shrink)[..., -1, :])
     return torch.cat(out) if out else torch.zeros(0, frames.get(("det", "mask")).shape[-1], 2)
