@@ -12,6 +12,7 @@ model:
   num_layers: 1
   pred_layers: 1
   neighbours: 8
+  prior_shrink_mps: 0.5   # chosen on synth_tune for this budget (docs/prediction.md, "The demo's motion prior")
 logger:
   run_name: demo
 demo:
