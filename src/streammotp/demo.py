@@ -132,7 +132,8 @@ def setting1_rows(argv: list[str], run_dir: Path, out_dir: Path) -> dict[str, di
     val = str(cfg1.data.val_split)
     setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
     store1 = load_frames_from_cfg(cfg1, splits=[val])
-    return {"streammotp": evaluate_model(_load_best(run_dir), store1, val, setting1, out_dir / "val_setting1_streammotp"),
+    model = _load_best(run_dir)
+    return {"streammotp": evaluate_model(model, store1, val, setting1, out_dir / "val_setting1_streammotp"),
             "kalman": evaluate_baseline(store1, val, setting1, out_dir / "val_setting1_kalman")}
 
 
