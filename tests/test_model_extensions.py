@@ -78,6 +78,13 @@ def test_shrunk_prior_stills_slow_agents_and_keeps_fast_ones():
     assert (mu[m] - want[m][:, None]).abs().max() < 1e-4
     slow = m & (det.vel.norm(dim=-1) < 1.0)
     assert slow.any() and (want[slow][:, -1].norm(dim=-1) <= 0.5 * 6 * det.vel[slow].norm(dim=-1)).all()
+    # the residual anchors are fitted over the same shrunk prior (the detector's velocities are known here)
+    from streammotp.model.motion_prior import prior_endpoints
+
+    frames = window[:, 1]
+    plain, shrunk = prior_endpoints(frames, 12, 0.5), prior_endpoints(frames, 12, 0.5, shrink=1.0)
+    speed2 = det.vel.double().square().sum(-1, keepdim=True)
+    assert torch.allclose(shrunk[m], (plain.double() * speed2 / (speed2 + 1.0)).float()[m], atol=1e-5)
 
 
 def test_prior_without_detector_velocity_comes_from_the_track():

@@ -24,6 +24,7 @@ ROWS = {
     "paper": ({}, "previous", 0.0, {}),
     "geo_affinity": ({"geo_affinity": True}, "previous", 0.0, {}),
     "motion_prior": ({"motion_prior": "cv"}, "previous", 0.0, {}),
+    "prior_shrink": ({"motion_prior": "cv", "prior_shrink_mps": 0.5}, "previous", 0.0, {}),
     "vel_unknown": ({"vel_flag": True, "vel_dropout": 0.5}, "previous", 0.0, {}),
     "vel_unknown_window": ({"vel_flag": True, "vel_dropout": 0.5, "vel_dropout_unit": "window"}, "previous", 0.0, {}),
     "tracker_tracklets": ({}, "tracker", 0.0, {}),
