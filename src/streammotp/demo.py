@@ -118,23 +118,28 @@ def _load_best(run_dir: Path):
     return load_checkpoint_model(best if best.exists() else run_dir / "last.pt")[0]
 
 
+def _setting_rows(cfg, eval_cfg: dict, run_dir: Path, out_dir: Path, setting: str) -> dict[str, dict[str, float]]:
+    """One table's rows: the model of ``run_dir`` and the Kalman on ``cfg``'s val split, files under
+    ``out_dir/val_<setting>_{streammotp,kalman}``."""
+    from streammotp.data import load_frames_from_cfg
+    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
+
+    val = str(cfg.data.val_split)
+    store = load_frames_from_cfg(cfg, splits=[val])
+    model = _load_best(run_dir)
+    return {"streammotp": evaluate_model(model, store, val, eval_cfg, out_dir / f"val_{setting}_streammotp"),
+            "kalman": evaluate_baseline(store, val, eval_cfg, out_dir / f"val_{setting}_kalman")}
+
+
 def setting1_rows(argv: list[str], run_dir: Path, out_dir: Path) -> dict[str, dict[str, float]]:
     """Setting 1's rows (GT detections and GT past): the model of ``run_dir`` and the Kalman on the val split.
     Runs in a process of its own beside Setting 2's (one thread: two cores score both settings at once)."""
     import torch
     from omegaconf import OmegaConf
 
-    from streammotp.data import load_frames_from_cfg
-    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
-
     torch.set_num_threads(1)
     cfg1, _ = _compose([*argv, "detector=gt", "eval.setting=one_step", "data.tracklets.mode=previous"])
-    val = str(cfg1.data.val_split)
-    setting1 = OmegaConf.to_container(cfg1.eval, resolve=True)
-    store1 = load_frames_from_cfg(cfg1, splits=[val])
-    model = _load_best(run_dir)
-    return {"streammotp": evaluate_model(model, store1, val, setting1, out_dir / "val_setting1_streammotp"),
-            "kalman": evaluate_baseline(store1, val, setting1, out_dir / "val_setting1_kalman")}
+    return _setting_rows(cfg1, OmegaConf.to_container(cfg1.eval, resolve=True), run_dir, out_dir, "setting1")
 
 
 def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess.Popen, Path] | None):
@@ -146,9 +151,6 @@ def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess
     from concurrent.futures import ProcessPoolExecutor
 
     from omegaconf import OmegaConf
-
-    from streammotp.data import load_frames_from_cfg
-    from streammotp.tracking.evaluate import evaluate_baseline, evaluate_model
 
     def setting1_model_dir() -> Path:
         if s1_training is None:
@@ -165,12 +167,8 @@ def _evaluate(cfg, argv: list[str], run_dir: Path, s1_training: tuple[subprocess
         rows1 = None
         if s1_training is None or s1_training[0].poll() is not None:
             rows1 = pool.submit(setting1_rows, argv, setting1_model_dir(), run_dir)
-        val = str(cfg.data.val_split)
         setting2 = {**OmegaConf.to_container(cfg.eval, resolve=True), "tp_recall": PRED_RECALL}
-        store = load_frames_from_cfg(cfg, splits=[val])
-        rows2 = {"streammotp": evaluate_model(_load_best(run_dir), store, val, setting2,
-                                              run_dir / "val_setting2_streammotp"),
-                 "kalman": evaluate_baseline(store, val, setting2, run_dir / "val_setting2_kalman")}
+        rows2 = _setting_rows(cfg, setting2, run_dir, run_dir, "setting2")
         if rows1 is None:
             rows1 = pool.submit(setting1_rows, argv, setting1_model_dir(), run_dir)
         return rows2, rows1.result()
